@@ -1,0 +1,135 @@
+"""The one settings object. Every knob is an env var with prefix LESIONMAP_ (or a field of a
+config file passed to `lesionmap analyze --config`). Bad settings fail at start, saying what to change."""
+
+from __future__ import annotations
+
+import json
+import secrets
+from functools import lru_cache
+from pathlib import Path
+from typing import Any, Literal
+
+from pydantic import Field, model_validator
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+from app.engines.catalog import ENGINES, checkpoint_field
+
+DEV_SECRET = "dev-insecure-change-me"
+
+
+class Settings(BaseSettings):
+    model_config = SettingsConfigDict(env_prefix="LESIONMAP_", extra="forbid", validate_default=True)
+
+    env: Literal["development", "production"] = "development"
+    data_dir: Path = Path("data")
+    database_url: str | None = None
+    secret_key: str = DEV_SECRET
+    upload_max_bytes: int = Field(default=20 * 1024**3, gt=0)
+
+    queue_backend: Literal["sqlite", "redis", "immediate"] = "sqlite"
+    redis_url: str = "redis://127.0.0.1:6379/0"
+    job_max_attempts: int = Field(default=2, ge=1)
+
+    # Engines per role; deep ones need a local checkpoint (never downloaded).
+    descriptor_engine: str = "classical"
+    tracker_engine: str = "classical"
+    depth_engine: str = "classical"
+    embedder_engine: str = "classical"
+    device: Literal["auto", "cpu", "cuda"] = "auto"
+    netvlad_checkpoint: Path | None = None
+    sam2_checkpoint: Path | None = None
+    sam2_config: str = "configs/sam2.1/sam2.1_hiera_t.yaml"
+    vggt_checkpoint: Path | None = None
+    endo3r_checkpoint: Path | None = None
+    endofm_checkpoint: Path | None = None
+
+    # Layer 1 (registry and topology). stride None = 2 above `long_procedure_frames`, else 1.
+    stride: int | None = Field(default=None, ge=1)
+    long_procedure_frames: int = Field(default=5000, ge=1)
+    work_width: int = Field(default=320, ge=64)
+    revisit_gap: int = Field(default=150, ge=1)
+    entry_cut: int | None = Field(default=None, ge=0)
+
+    # Layer 3.
+    local3d_max_frames: int = Field(default=48, ge=2)
+
+    # Layer 4: pair score = weighted sum of components; thresholds as in the paper (adopted 0.5).
+    identity_merge_threshold: float = Field(default=0.5, ge=0, le=1)
+    identity_reject_threshold: float = Field(default=0.35, ge=0, le=1)
+    identity_weight_appearance: float = Field(default=0.6, ge=0)
+    identity_weight_node: float = Field(default=0.25, ge=0)
+    identity_weight_temporal: float = Field(default=0.15, ge=0)
+
+    @model_validator(mode="after")
+    def _check(self) -> Settings:
+        problems: list[str] = []
+        for role, engines in ENGINES.items():
+            name = getattr(self, f"{role}_engine")
+            if name not in engines:
+                problems.append(
+                    f"LESIONMAP_{role.upper()}_ENGINE={name!r} is unknown; choose one of {sorted(engines)}"
+                )
+                continue
+            field = checkpoint_field(role, name)
+            if field and getattr(self, field) is None:
+                problems.append(
+                    f"LESIONMAP_{role.upper()}_ENGINE={name!r} needs a local checkpoint: set "
+                    f"LESIONMAP_{field.upper()} to its path, or use the classical engine"
+                )
+            elif field and not Path(getattr(self, field)).is_file():
+                problems.append(f"LESIONMAP_{field.upper()}={getattr(self, field)} is not a file")
+        if self.env != "development" and self.secret_key == DEV_SECRET:
+            problems.append("LESIONMAP_SECRET_KEY must be set to a long random value outside development")
+        if self.identity_reject_threshold > self.identity_merge_threshold:
+            problems.append("LESIONMAP_IDENTITY_REJECT_THRESHOLD must not exceed the merge threshold")
+        if self.queue_backend == "redis" and not self.redis_url.startswith(("redis://", "rediss://", "unix://")):
+            problems.append("LESIONMAP_REDIS_URL must be a redis:// URL when the queue backend is redis")
+        if problems:
+            raise ValueError("bad lesionmap settings:\n  - " + "\n  - ".join(problems))
+        return self
+
+    @property
+    def db_url(self) -> str:
+        return self.database_url or f"sqlite:///{(self.data_dir / 'lesionmap.db').resolve()}"
+
+    @property
+    def videos_dir(self) -> Path:
+        return self.data_dir / "videos"
+
+    @property
+    def artifacts_dir(self) -> Path:
+        return self.data_dir / "artifacts"
+
+    @property
+    def queue_path(self) -> Path:
+        return self.data_dir / "queue.db"
+
+    def stride_for(self, frame_count: int) -> int:
+        if self.stride is not None:
+            return self.stride
+        return 2 if frame_count > self.long_procedure_frames else 1
+
+    def snapshot(self) -> dict[str, Any]:
+        """What reproduces a run: every field except secrets and deployment paths."""
+        skip = {"secret_key", "database_url", "data_dir", "redis_url"}
+        return json.loads(self.model_dump_json(exclude=skip))
+
+
+def load_config_file(path: Path) -> dict[str, Any]:
+    """A run config: JSON object of Settings fields (lower-case names, no prefix)."""
+    try:
+        data = json.loads(Path(path).read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise ValueError(f"cannot read config file {path}: {exc}") from exc
+    if not isinstance(data, dict):
+        raise ValueError(f"config file {path} must hold a JSON object of settings")
+    return data
+
+
+@lru_cache
+def get_settings() -> Settings:
+    return Settings()
+
+
+def random_secret() -> str:
+    return secrets.token_urlsafe(48)
