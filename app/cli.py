@@ -1,5 +1,7 @@
-"""`lesionmap` console script. Each subcommand lives in app/commands/<name>.py with
-NAME, HELP, add_arguments(parser) and run(args) -> exit code."""
+"""lesionmap: a lesion-centred spatial record of a recorded colonoscopy.
+
+Each subcommand lives in app/commands/<name>.py with NAME, HELP, add_arguments(parser) and
+run(args) -> exit code; heavy imports stay inside run() so that `--help` is instant."""
 
 from __future__ import annotations
 

@@ -31,41 +31,72 @@ def _open(path: Path) -> av.container.InputContainer:
     try:
         container = av.open(str(path))
     except (av.error.InvalidDataError, av.error.FFmpegError, OSError) as exc:
-        raise VideoError(f"not a readable video file ({exc.__class__.__name__}: {exc})") from exc
+        reason = getattr(exc, "strerror", None) or exc.__class__.__name__
+        raise VideoError(f"not a readable video file ({reason})") from exc
     if not container.streams.video:
         container.close()
         raise VideoError("the file holds no video stream")
     return container
 
 
-def probe(path: Path) -> VideoInfo:
-    """Validate by decoding: counts frames by decoding them all (container headers lie)."""
+def _fps(stream: av.video.stream.VideoStream) -> float:
+    rate = stream.average_rate or stream.guessed_rate
+    return float(rate) if rate else 0.0
+
+
+def check_decodable(path: Path) -> VideoInfo:
+    """Quick validation for uploads: decode the first frame and one near the end.
+
+    frame_count here comes from the container header and is provisional; `scan` gives the exact one."""
     container = _open(path)
     try:
         stream = container.streams.video[0]
-        stream.thread_type = "AUTO"
-        codec = stream.codec_context.name
-        rate = stream.average_rate or stream.guessed_rate
-        fps = float(rate) if rate else 0.0
-        count, width, height, last_t = 0, 0, 0, 0.0
         try:
-            for frame in container.decode(stream):
-                if count == 0:
-                    width, height = frame.width, frame.height
-                last_t = float(frame.time or 0.0)
-                count += 1
+            first = next(container.decode(stream), None)
         except (av.error.InvalidDataError, av.error.FFmpegError) as exc:
-            if count == 0:
-                raise VideoError(f"no frame could be decoded ({exc})") from exc
-            # A truncated tail still leaves the decoded frames usable; count what decoded.
+            raise VideoError(f"no frame could be decoded ({exc})") from exc
+        if first is None:
+            raise VideoError("the video has no decodable frames")
+        if stream.duration and stream.time_base:
+            try:
+                container.seek(int(stream.duration * 0.9), stream=stream)
+                next(container.decode(stream), None)
+            except (av.error.InvalidDataError, av.error.FFmpegError) as exc:
+                raise VideoError(f"the video is damaged past its start ({exc})") from exc
+        fps = _fps(stream) or 25.0
+        count = int(stream.frames or 0)
+        return VideoInfo(width=first.width, height=first.height, fps=fps, frame_count=count,
+                         duration_s=count / fps, codec=stream.codec_context.name)
     finally:
         container.close()
-    if count == 0:
-        raise VideoError("the video has no decodable frames")
-    if fps <= 0:
-        fps = (count - 1) / last_t if last_t > 0 else 25.0
-    return VideoInfo(width=width, height=height, fps=fps, frame_count=count,
-                     duration_s=count / fps, codec=codec)
+
+
+def scan(path: Path) -> tuple[VideoInfo, np.ndarray]:
+    """Exact frame count and per-frame timestamps (s) from the packets, without decoding them all."""
+    info = check_decodable(path)
+    container = _open(path)
+    try:
+        stream = container.streams.video[0]
+        base = float(stream.time_base) if stream.time_base else 0.0
+        pts = [p.pts for p in container.demux(stream) if p.size > 0]
+    finally:
+        container.close()
+    if not pts:
+        raise VideoError("the video has no frames")
+    if any(p is None for p in pts) or base == 0.0:
+        times = np.arange(len(pts), dtype=np.float64) / info.fps
+    else:
+        times = np.sort(np.asarray(pts, dtype=np.float64)) * base
+        times -= times[0]
+    count = len(times)
+    fps = info.fps if info.fps > 0 else (count - 1) / max(times[-1], 1e-9)
+    return (VideoInfo(width=info.width, height=info.height, fps=fps, frame_count=count,
+                      duration_s=count / fps, codec=info.codec), times)
+
+
+def probe(path: Path) -> VideoInfo:
+    """Validated metadata with the exact frame count."""
+    return scan(path)[0]
 
 
 def _resized(frame: av.VideoFrame, width: int | None) -> np.ndarray:
@@ -87,6 +118,40 @@ def iter_frames(path: Path, stride: int = 1, width: int | None = None,
                 break
             if index >= start and (index - start) % stride == 0:
                 yield index, _resized(frame, width)
+    finally:
+        container.close()
+
+
+@dataclass(frozen=True)
+class DecodedFrame:
+    index: int
+    time_s: float
+    rgb: np.ndarray
+    source_width: int
+    source_height: int
+
+
+def iter_decoded(path: Path, stride: int = 1, width: int | None = None) -> Iterator[DecodedFrame]:
+    """Like iter_frames, with each frame's pts time and source size (the frame registry needs both)."""
+    container = _open(path)
+    try:
+        stream = container.streams.video[0]
+        stream.thread_type = "AUTO"
+        for index, frame in enumerate(container.decode(stream)):
+            if index % stride == 0:
+                time_s = float(frame.time) if frame.time is not None else float("nan")
+                yield DecodedFrame(index, time_s, _resized(frame, width), frame.width, frame.height)
+    finally:
+        container.close()
+
+
+def stream_fps(path: Path) -> float:
+    """The stream's declared frame rate from its headers (0.0 when it declares none); decodes nothing."""
+    container = _open(path)
+    try:
+        stream = container.streams.video[0]
+        rate = stream.average_rate or stream.guessed_rate
+        return float(rate) if rate else 0.0
     finally:
         container.close()
 

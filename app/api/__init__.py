@@ -1,0 +1,1 @@
+"""HTTP layer: thin routers over models, workers and pipeline functions."""

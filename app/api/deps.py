@@ -1,0 +1,81 @@
+"""Dependencies shared by routers: sessions, the current user, CSRF, and ownership checks."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from typing import Annotated
+
+from fastapi import Depends, HTTPException, Request
+from sqlmodel import Session
+
+from app.config import Settings, get_settings
+from app.db import get_engine, write_bind
+from app.models import Procedure, Role, User
+from app.security import csrf_matches
+
+SAFE_METHODS = {"GET", "HEAD", "OPTIONS"}
+
+
+class LoginRequired(Exception):
+    """Raised for pages; turned into a redirect to /login by the app's handler."""
+
+
+def get_db(request: Request) -> Iterator[Session]:
+    engine = get_engine()
+    bind = engine if request.method in SAFE_METHODS else write_bind(engine)
+    with Session(bind) as session:
+        yield session
+
+
+SessionDep = Annotated[Session, Depends(get_db)]
+SettingsDep = Annotated[Settings, Depends(get_settings)]
+
+
+def _is_api(request: Request) -> bool:
+    return request.url.path.startswith(("/api/", "/openapi.json", "/docs"))
+
+
+async def check_csrf(request: Request) -> None:
+    """State-changing requests must carry the session's token (header, or form field for pages)."""
+    if request.method in SAFE_METHODS:
+        return
+    expected = request.session.get("csrf")
+    given = request.headers.get("x-csrf-token")
+    if given is None and request.headers.get("content-type", "").startswith(
+            ("application/x-www-form-urlencoded", "multipart/form-data")):
+        given = (await request.form()).get("csrf_token")
+    if not csrf_matches(expected, given):
+        raise HTTPException(status_code=403, detail="missing or wrong CSRF token; reload the page")
+
+
+def get_current_user(request: Request, session: SessionDep) -> User:
+    user_id = request.session.get("user_id")
+    user = session.get(User, user_id) if user_id else None
+    if user is None or not user.is_active:
+        request.session.pop("user_id", None)
+        if _is_api(request):
+            raise HTTPException(status_code=401, detail="log in first", headers={"WWW-Authenticate": "Cookie"})
+        raise LoginRequired()
+    return user
+
+
+CurrentUser = Annotated[User, Depends(get_current_user)]
+
+
+def get_writer(user: CurrentUser, _: Annotated[None, Depends(check_csrf)]) -> User:
+    if user.role == Role.reviewer:
+        raise HTTPException(status_code=403, detail="read-only reviewers cannot change records")
+    return user
+
+
+WriterUser = Annotated[User, Depends(get_writer)]
+
+
+def get_procedure(procedure_id: int, session: SessionDep, user: CurrentUser) -> Procedure:
+    procedure = session.get(Procedure, procedure_id)
+    if procedure is None:
+        raise HTTPException(status_code=404, detail=f"procedure {procedure_id} not found")
+    return procedure
+
+
+ProcedureDep = Annotated[Procedure, Depends(get_procedure)]

@@ -1,0 +1,24 @@
+"""OpenAPI schema and Swagger UI, behind login; Swagger's files come from the installed package."""
+
+from __future__ import annotations
+
+from fastapi import APIRouter, Request
+from fastapi.openapi.docs import get_swagger_ui_html
+from fastapi.responses import HTMLResponse, JSONResponse
+
+from app.api.deps import CurrentUser
+
+router = APIRouter(include_in_schema=False)
+
+
+@router.get("/openapi.json")
+def read_openapi(request: Request, user: CurrentUser) -> JSONResponse:
+    return JSONResponse(request.app.openapi())
+
+
+@router.get("/docs")
+def read_docs(user: CurrentUser) -> HTMLResponse:
+    return get_swagger_ui_html(openapi_url="/openapi.json", title="lesionmap API",
+                               swagger_js_url="/static/swagger/swagger-ui-bundle.js",
+                               swagger_css_url="/static/swagger/swagger-ui.css",
+                               swagger_favicon_url="/static/swagger/favicon-32x32.png")

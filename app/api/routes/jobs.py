@@ -1,0 +1,73 @@
+"""Jobs: list per procedure, read, enqueue a stage, cancel, retry."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from fastapi import APIRouter, HTTPException, status
+from pydantic import BaseModel, Field
+from sqlmodel import func, select
+
+from app.api.deps import CurrentUser, ProcedureDep, SessionDep, WriterUser
+from app.models import AuditEvent, Job, JobPublic, JobsPublic
+from app.workers import runner
+from app.workers.stages import STAGES
+
+router = APIRouter(prefix="/api", tags=["jobs"])
+
+
+class JobCreate(BaseModel):
+    stage: str = Field(min_length=1, max_length=32)
+    params: dict[str, Any] = Field(default_factory=dict)
+
+
+@router.get("/procedures/{procedure_id}/jobs", response_model=JobsPublic)
+def read_procedure_jobs(procedure: ProcedureDep, session: SessionDep) -> JobsPublic:
+    rows = session.exec(select(Job).where(Job.procedure_id == procedure.id).order_by(Job.id)).all()
+    return JobsPublic(data=[JobPublic.model_validate(j) for j in rows], count=len(rows))
+
+
+@router.post("/procedures/{procedure_id}/jobs", response_model=JobPublic, status_code=status.HTTP_201_CREATED)
+def create_job(procedure: ProcedureDep, body: JobCreate, session: SessionDep, user: WriterUser) -> Job:
+    if body.stage not in STAGES:
+        raise HTTPException(status_code=422, detail=f"unknown stage {body.stage!r}; one of {sorted(STAGES)}")
+    running = session.exec(select(func.count()).select_from(Job).where(
+        Job.procedure_id == procedure.id, Job.stage == body.stage, Job.status.in_(["queued", "running"]))).one()
+    if running:
+        raise HTTPException(status_code=409, detail=f"a {body.stage} job is already queued or running")
+    session.add(AuditEvent(user_id=user.id, action="enqueue", target_type="procedure", target_id=procedure.id,
+                           detail={"stage": body.stage, "params": body.params}))
+    job = runner.enqueue(session, procedure.id, body.stage, body.params)
+    session.refresh(job)
+    return job
+
+
+def _job(session: SessionDep, job_id: int) -> Job:
+    job = session.get(Job, job_id)
+    if job is None:
+        raise HTTPException(status_code=404, detail=f"job {job_id} not found")
+    return job
+
+
+@router.get("/jobs/{job_id}", response_model=JobPublic)
+def read_job(job_id: int, session: SessionDep, user: CurrentUser) -> Job:
+    return _job(session, job_id)
+
+
+@router.post("/jobs/{job_id}/cancel", response_model=JobPublic)
+def cancel_job(job_id: int, session: SessionDep, user: WriterUser) -> Job:
+    job = _job(session, job_id)
+    if job.status in ("done", "failed", "cancelled"):
+        raise HTTPException(status_code=409, detail=f"the job is already {job.status}")
+    session.add(AuditEvent(user_id=user.id, action="cancel", target_type="job", target_id=job.id))
+    return runner.request_cancel(session, job)
+
+
+@router.post("/jobs/{job_id}/retry", response_model=JobPublic)
+def retry_job(job_id: int, session: SessionDep, user: WriterUser) -> Job:
+    job = _job(session, job_id)
+    try:
+        session.add(AuditEvent(user_id=user.id, action="retry", target_type="job", target_id=job.id))
+        return runner.retry(session, job)
+    except ValueError as exc:
+        raise HTTPException(status_code=409, detail=str(exc)) from exc

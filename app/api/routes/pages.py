@@ -1,0 +1,57 @@
+"""Server-rendered pages. Data comes from the JSON API in the browser; pages stay thin."""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+from fastapi import APIRouter, Depends, Form, Request
+from fastapi.responses import HTMLResponse, RedirectResponse
+
+from app.api.deps import CurrentUser, ProcedureDep, SessionDep, check_csrf
+from app.api.routes.auth import authenticate, start_session
+from app.security import csrf_matches, new_csrf_token
+from app.templating import templates
+
+router = APIRouter(include_in_schema=False)
+
+
+def _safe_next(target: str | None) -> str:
+    return target if target and target.startswith("/") and not target.startswith("//") else "/"
+
+
+@router.get("/login", response_class=HTMLResponse)
+def login_page(request: Request, next: str | None = None) -> HTMLResponse:
+    request.session.setdefault("csrf", new_csrf_token())
+    return templates.TemplateResponse(request, "login.html", {"next": _safe_next(next), "error": None})
+
+
+@router.post("/login", response_class=HTMLResponse)
+def login_form(request: Request, session: SessionDep, email: Annotated[str, Form()],
+               password: Annotated[str, Form()], csrf_token: Annotated[str, Form()] = "",
+               next: Annotated[str, Form()] = "/"):
+    if not csrf_matches(request.session.get("csrf"), csrf_token):
+        request.session["csrf"] = new_csrf_token()
+        return templates.TemplateResponse(request, "login.html", {"next": _safe_next(next),
+                                          "error": "The form expired; please try again."}, status_code=403)
+    user = authenticate(session, email, password)
+    if user is None:
+        return templates.TemplateResponse(request, "login.html", {"next": _safe_next(next),
+                                          "error": "Wrong e-mail or password."}, status_code=401)
+    start_session(request, session, user)
+    return RedirectResponse(_safe_next(next), status_code=303)
+
+
+@router.post("/logout", dependencies=[Depends(check_csrf)])
+def logout_form(request: Request, user: CurrentUser) -> RedirectResponse:
+    request.session.clear()
+    return RedirectResponse("/login", status_code=303)
+
+
+@router.get("/", response_class=HTMLResponse)
+def procedures_page(request: Request, user: CurrentUser) -> HTMLResponse:
+    return templates.TemplateResponse(request, "procedures.html", {"user": user})
+
+
+@router.get("/procedures/{procedure_id}", response_class=HTMLResponse)
+def procedure_page(request: Request, procedure: ProcedureDep, user: CurrentUser) -> HTMLResponse:
+    return templates.TemplateResponse(request, "procedure.html", {"user": user, "procedure": procedure})

@@ -1,0 +1,27 @@
+"""`lesionmap migrate`: bring the database schema to the newest revision (Alembic)."""
+
+from __future__ import annotations
+
+import argparse
+
+from app.config import get_settings
+
+NAME = "migrate"
+HELP = "Create or upgrade the database schema (Alembic); --check verifies models and migrations agree"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--revision", default="head")
+    parser.add_argument("--check", action="store_true", help="fail if the models need a new migration")
+
+
+def run(args: argparse.Namespace) -> int:
+    from app.migrate import check, upgrade
+
+    settings = get_settings()
+    settings.data_dir.mkdir(parents=True, exist_ok=True)
+    upgrade(revision=args.revision)
+    if args.check:
+        check()
+    print(f"database at {settings.db_url} is at {args.revision}")
+    return 0

@@ -1,0 +1,45 @@
+"""`lesionmap serve`: migrate, start one worker process, and serve the web app on loopback."""
+
+from __future__ import annotations
+
+import argparse
+import subprocess
+import sys
+
+from app.config import get_settings
+
+NAME = "serve"
+HELP = "Serve the review tool (binds 127.0.0.1 by default) with one background worker"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--host", default="127.0.0.1")
+    parser.add_argument("--port", type=int, default=8000)
+    parser.add_argument("--no-worker", action="store_true", help="do not start a worker (run `lesionmap worker`)")
+
+
+def serve(host: str, port: int, start_worker: bool) -> int:
+    import uvicorn
+
+    from app.migrate import upgrade
+
+    settings = get_settings()
+    upgrade()
+    worker = None
+    if start_worker and settings.queue_backend != "immediate":
+        worker = subprocess.Popen([sys.executable, "-m", "app.cli", "worker"])
+    print(f"lesionmap {'(with worker) ' if worker else ''}serving at http://{host}:{port}/", flush=True)
+    try:
+        uvicorn.run("app.main:create_app", factory=True, host=host, port=port, log_level="info")
+    finally:
+        if worker:
+            worker.terminate()
+            try:
+                worker.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                worker.kill()
+    return 0
+
+
+def run(args: argparse.Namespace) -> int:
+    return serve(args.host, args.port, not args.no_worker)

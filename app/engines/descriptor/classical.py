@@ -1,0 +1,235 @@
+"""Classical place descriptor that needs no weights: VLAD over dense RootSIFT with a codebook learnt on
+the procedure itself, plus an illumination-flattened thumbnail (SeqSLAM-style).
+
+The endoscope's light moves with the camera, so raw intensity mostly encodes distance to the wall;
+flattening divides that out before the thumbnail is compared. Local SIFT statistics (VLAD) carry the
+mucosa texture and vessel pattern, which is what identifies a place."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import cv2
+import numpy as np
+
+from app.engines.base import Descriptor
+
+
+@dataclass(frozen=True)
+class ClassicalParams:
+    sift_width: int = 160            # dense SIFT runs on a frame this wide
+    grid_step: int = 12              # pixels between dense keypoints at sift_width
+    patch_size: float = 16.0         # SIFT support at sift_width
+    clusters: int = 32               # VLAD codebook size (k-means on this procedure)
+    pca_dims: int = 192              # VLAD (clusters*128) projected to this, learnt on this procedure
+    thumb_size: tuple[int, int] = (20, 17)   # (w, h) of the flattened thumbnail
+    thumb_weight: float = 0.35       # share of the cosine similarity that comes from the thumbnail
+    flatten_sigma: float = 0.12      # illumination blur, fraction of the frame width
+    codebook_descriptors: int = 40000
+    pca_frames: int = 4000
+    seed: int = 0
+
+
+@dataclass
+class LocalFeatures:
+    """Per-frame features kept between the decode pass and the encoding (compact on purpose)."""
+    sift: np.ndarray                 # (n, 128) uint8 RootSIFT * 255
+    thumb: np.ndarray                # (t,) float16 unit-norm flattened thumbnail
+
+
+@dataclass
+class _Model:
+    centers: np.ndarray              # (k, 128) float32
+    pca_mean: np.ndarray             # (k*128,) float32
+    pca_basis: np.ndarray            # (k*128, d) float32
+
+
+def flatten_illumination(grey: np.ndarray, mask: np.ndarray, sigma: float) -> np.ndarray:
+    """grey / local mean brightness inside the mask (normalised convolution ignores the border)."""
+    g = grey.astype(np.float32)
+    m = mask.astype(np.float32)
+    blur_g = cv2.GaussianBlur(g * m, (0, 0), sigma)
+    blur_m = cv2.GaussianBlur(m, (0, 0), sigma)
+    flat = (g + 1.0) / (blur_g / np.maximum(blur_m, 1e-3) + 1.0)
+    return np.where(mask, flat, 0.0).astype(np.float32)
+
+
+class ClassicalDescriptor(Descriptor):
+    name = "classical"
+    version = "vlad-rootsift+flatthumb/1"
+
+    def __init__(self, params: ClassicalParams | None = None, **_: Any):
+        self.params = params or ClassicalParams()
+        self._grid_for: tuple[tuple[int, int], int] | None = None
+        self._masks: dict[str, np.ndarray] = {}
+        self.model: _Model | None = None
+
+    # ---- per-frame extraction (runs inside the decode loop, so it must be cheap) ----
+    def _prepare(self, shape: tuple[int, int], mask: np.ndarray | None) -> None:
+        key = (shape, id(mask))
+        if self._grid_for == key:
+            return
+        p = self.params
+        h, w = shape
+        sw = min(p.sift_width, w)
+        sh = max(8, round(h * sw / w))
+        full = np.ones((h, w), dtype=bool) if mask is None else mask
+        small_mask = cv2.resize(full.astype(np.uint8), (sw, sh), interpolation=cv2.INTER_NEAREST).astype(bool)
+        half = p.patch_size / 2
+        cy, cx = np.meshgrid(np.arange(half, sh - half + 1e-6, p.grid_step),
+                             np.arange(half, sw - half + 1e-6, p.grid_step), indexing="ij")
+        cy, cx = cy.ravel(), cx.ravel()
+        # keep only keypoints whose whole patch lies inside the field of view
+        k = int(p.patch_size) // 2 * 2 + 1
+        inner = cv2.erode(small_mask.astype(np.uint8), np.ones((k, k), np.uint8)).astype(bool)
+        keep = inner[cy.astype(int), cx.astype(int)]
+        if keep.sum() >= 8:   # tiny or odd masks: fall back to the whole small frame
+            cy, cx = cy[keep], cx[keep]
+        cell = p.patch_size / 4
+        offs = (np.arange(4) - 1.5) * cell
+        # sample positions of the 4x4 spatial cells of every keypoint: (n, 16)
+        sy = np.clip(np.round(cy[:, None, None] + offs[None, :, None]), 0, sh - 1).astype(np.intp)
+        sx = np.clip(np.round(cx[:, None, None] + offs[None, None, :]), 0, sw - 1).astype(np.intp)
+        self._cells = (np.broadcast_to(sy, (cy.size, 4, 4)).reshape(cy.size, 16),
+                       np.broadcast_to(sx, (cy.size, 4, 4)).reshape(cy.size, 16))
+        self._cell = max(1, int(round(cell)))
+        self._small = (sw, sh)
+        fw = max(p.thumb_size[0] * 3, 48)
+        fh = max(8, round(h * fw / w))
+        tw, th = p.thumb_size
+        self._flat_size = (fw, fh)
+        self._masks = {
+            "flat": cv2.resize(full.astype(np.uint8), (fw, fh), interpolation=cv2.INTER_AREA) > 0,
+            "thumb": cv2.resize(full.astype(np.uint8), (tw, th), interpolation=cv2.INTER_AREA) > 0,
+        }
+        self._grid_for = key
+
+    def _dense_sift(self, small: np.ndarray) -> np.ndarray:
+        """SIFT-layout descriptors (4x4 cells x 8 orientations) on a fixed grid, vectorised.
+
+        OpenCV's SIFT.compute builds a full scale pyramid per call (~12 ms at 160 px); the dense,
+        single-scale variant (as VLFeat's dsift) needs only gradients and box-pooled orientation maps."""
+        g = small.astype(np.float32)
+        gx = cv2.Sobel(g, cv2.CV_32F, 1, 0, ksize=1)
+        gy = cv2.Sobel(g, cv2.CV_32F, 0, 1, ksize=1)
+        mag = np.sqrt(gx * gx + gy * gy)
+        ang = (np.arctan2(gy, gx) % (2 * np.pi)) * (8 / (2 * np.pi))
+        lo = np.floor(ang).astype(np.int32) % 8
+        frac = ang - np.floor(ang)
+        sy, sx = self._cells
+        n = sy.shape[0]
+        out = np.empty((n, 16, 8), np.float32)
+        for o in range(8):
+            # soft orientation binning between the two nearest of 8 bins
+            m = np.where(lo == o, mag * (1 - frac), 0) + np.where((lo + 1) % 8 == o, mag * frac, 0)
+            pooled = cv2.boxFilter(m.astype(np.float32), -1, (self._cell, self._cell), normalize=False)
+            out[:, :, o] = pooled[sy, sx]
+        return out.reshape(n, 128)
+
+    def extract(self, frame: np.ndarray, mask: np.ndarray | None = None) -> LocalFeatures:
+        p = self.params
+        self._prepare(frame.shape[:2], mask)
+        grey = cv2.cvtColor(frame, cv2.COLOR_RGB2GRAY)
+        small = cv2.resize(grey, self._small, interpolation=cv2.INTER_AREA)
+        desc = self._dense_sift(small)
+        desc = desc / np.maximum(desc.sum(axis=1, keepdims=True), 1e-6)
+        root = np.sqrt(desc)                        # RootSIFT: Hellinger kernel via L1 + sqrt
+        sift = np.clip(root * 255.0 + 0.5, 0, 255).astype(np.uint8)
+
+        tiny = cv2.resize(small, self._flat_size, interpolation=cv2.INTER_AREA)
+        flat = flatten_illumination(tiny, self._masks["flat"], p.flatten_sigma * self._flat_size[0])
+        tw, th = p.thumb_size
+        thumb = cv2.resize(flat, (tw, th), interpolation=cv2.INTER_AREA)
+        v = thumb[self._masks["thumb"]].astype(np.float32)
+        v = v - v.mean()
+        v = v / max(float(np.linalg.norm(v)), 1e-6)
+        return LocalFeatures(sift=sift, thumb=v.astype(np.float16))
+
+    # ---- the per-procedure model ----
+    def fit(self, features: list[LocalFeatures]) -> None:
+        p = self.params
+        rng = np.random.default_rng(p.seed)
+        counts = np.array([f.sift.shape[0] for f in features])
+        total = int(counts.sum())
+        if total < p.clusters * 4:
+            raise ValueError(f"too few local features ({total}) to learn a {p.clusters}-word codebook")
+        per_frame = max(1, int(np.ceil(p.codebook_descriptors / max(len(features), 1))))
+        sample = []
+        for f in features:
+            if f.sift.shape[0] == 0:
+                continue
+            take = rng.choice(f.sift.shape[0], size=min(per_frame, f.sift.shape[0]), replace=False)
+            sample.append(f.sift[take])
+        data = np.concatenate(sample).astype(np.float32) / 255.0
+        if data.shape[0] > p.codebook_descriptors:
+            data = data[rng.choice(data.shape[0], p.codebook_descriptors, replace=False)]
+        cv2.setRNGSeed(p.seed)
+        criteria = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 30, 1e-4)
+        _, _, centers = cv2.kmeans(data, p.clusters, None, criteria, 2, cv2.KMEANS_PP_CENTERS)
+        centers = centers.astype(np.float32)
+        pick = np.sort(rng.choice(len(features), size=min(p.pca_frames, len(features)), replace=False))
+        raw = self._vlad([features[i] for i in pick], centers)
+        mean = raw.mean(axis=0)
+        dims = max(1, min(p.pca_dims, raw.shape[0] - 1, raw.shape[1]))
+        _, _, vt = np.linalg.svd(raw - mean, full_matrices=False)
+        self.model = _Model(centers, mean.astype(np.float32), vt[:dims].T.astype(np.float32).copy())
+
+    @staticmethod
+    def _vlad(features: list[LocalFeatures], centers: np.ndarray) -> np.ndarray:
+        k = centers.shape[0]
+        counts = np.array([f.sift.shape[0] for f in features])
+        out = np.zeros((len(features) * k, 128), np.float32)
+        if counts.sum():
+            x = np.concatenate([f.sift for f in features]).astype(np.float32) / 255.0
+            owner = np.repeat(np.arange(len(features)), counts)
+            d = (x * x).sum(1)[:, None] - 2 * x @ centers.T + (centers * centers).sum(1)[None, :]
+            word = d.argmin(axis=1)
+            np.add.at(out, owner * k + word, x - centers[word])
+        out = out.reshape(len(features), k, 128)
+        out /= np.maximum(np.linalg.norm(out, axis=2, keepdims=True), 1e-9)   # intra-normalisation
+        out = out.reshape(len(features), k * 128)
+        out = np.sign(out) * np.sqrt(np.abs(out))                               # signed square root
+        out /= np.maximum(np.linalg.norm(out, axis=1, keepdims=True), 1e-9)
+        return out
+
+    def encode(self, features: list[LocalFeatures], batch: int = 512) -> np.ndarray:
+        if self.model is None:
+            raise RuntimeError("the classical descriptor has no codebook yet: call fit() on this procedure")
+        w = self.params.thumb_weight
+        chunks = []
+        for s in range(0, len(features), batch):
+            part = features[s:s + batch]
+            v = (self._vlad(part, self.model.centers) - self.model.pca_mean) @ self.model.pca_basis
+            v /= np.maximum(np.linalg.norm(v, axis=1, keepdims=True), 1e-9)
+            t = np.stack([f.thumb.astype(np.float32) for f in part])
+            chunks.append(np.hstack([np.sqrt(1 - w) * v, np.sqrt(w) * t]).astype(np.float32))
+        if not chunks:
+            return np.zeros((0, self.model.pca_basis.shape[1]), np.float32)
+        out = np.vstack(chunks)
+        out /= np.maximum(np.linalg.norm(out, axis=1, keepdims=True), 1e-9)
+        return out
+
+    def describe(self, frames: list[np.ndarray], mask: np.ndarray | None = None) -> np.ndarray:
+        """Learns the codebook on these frames when none is fitted yet (the procedure is its own corpus)."""
+        feats = [self.extract(f, mask) for f in frames]
+        if self.model is None:
+            self.fit(feats)
+        return self.encode(feats)
+
+    def info(self) -> dict[str, Any]:
+        out = super().info()
+        out["params"] = {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(self.params).items()}
+        return out
+
+    def state(self) -> dict[str, np.ndarray]:
+        if self.model is None:
+            return {}
+        return {"centers": self.model.centers, "pca_mean": self.model.pca_mean, "pca_basis": self.model.pca_basis}
+
+    def load_state(self, state: dict[str, np.ndarray]) -> None:
+        self.model = _Model(np.asarray(state["centers"]), np.asarray(state["pca_mean"]),
+                            np.asarray(state["pca_basis"]))
+
+
+__all__ = ["ClassicalDescriptor", "ClassicalParams", "LocalFeatures", "flatten_illumination"]

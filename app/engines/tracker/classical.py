@@ -1,0 +1,285 @@
+"""A lesion tracker that needs no weights: GrabCut mask from the box, DIS optical flow to carry the mask
+and the box to the next frame, GrabCut re-segmentation seeded by the warped mask, and guards that end
+the masklet instead of letting it slide onto the colon wall.
+
+Guards, each a recorded constant (ClassicalParams):
+- out of view: most of the mask flows out of the frame, or the visible mask shrinks far below the
+  largest it has been while touching the border;
+- occluded / lost: forward-backward flow consistency over the mask collapses, or the colour histogram
+  of the mask no longer resembles the lesion's (running) reference;
+- washed out: specular / saturated pixels fill the box (water jet, light flare).
+A frame failing a guard is tolerated `patience - 1` times in a row (motion blur of one frame should not
+end a track); on the patience-th failure the first failing frame is reported lost and the masklet ends.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Iterator
+from dataclasses import asdict, dataclass
+
+import cv2
+import numpy as np
+
+from app.engines.tracker.common import Box, StreamingTracker, box_iou, clip_box, mask_box
+from app.pipeline.tracking import MaskletFrame
+
+
+@dataclass(frozen=True)
+class ClassicalParams:
+    work_width: int = 320
+    context: float = 0.6  # crop margin around the box, as a fraction of its size (min context_px)
+    context_px: int = 16
+    grabcut_iters_init: int = 4
+    grabcut_iters_step: int = 2
+    init_min_fill: float = 0.15  # GrabCut mask below this share of the box -> inscribed ellipse instead
+    init_max_fill: float = 0.97
+    refine_max_ratio: float = 1.5  # refined/warped area outside [1/r, r] -> keep the warped mask
+    box_mask_weight: float = 0.5  # box = w * (mask box + prompt padding) + (1 - w) * flow-moved box
+    min_area_px: int = 25
+    out_of_view_flow_share: float = 0.6  # share of mask pixels whose flow leaves the frame
+    out_of_view_shrink: float = 0.2  # visible area / largest area, when touching the border
+    fb_tolerance_px: float = 2.0
+    min_fb_consistency: float = 0.35
+    min_appearance: float = 0.45  # 1 - Bhattacharyya distance of H-S histograms to the reference
+    reference_update: float = 0.05  # running reference = (1 - u) * ref + u * current on good frames
+    washed_fraction: float = 0.4
+    specular_value: float = 0.92
+    specular_saturation: float = 0.25
+    patience: int = 2
+    dis_preset: int = cv2.DISOPTICAL_FLOW_PRESET_MEDIUM
+
+
+class ClassicalTracker(StreamingTracker):
+    name = "classical"
+    version = "1"
+
+    def __init__(self, params: ClassicalParams | None = None, **_: object):
+        self.params = params or ClassicalParams()
+        self.work_width = self.params.work_width
+
+    def info(self) -> dict:
+        return {"name": self.name, "version": self.version, "params": asdict(self.params)}
+
+    # ---- the propagation loop --------------------------------------------------------------------
+
+    def propagate_iter(self, frames: Iterable[np.ndarray], prompt_box: Box,
+                       direction: str) -> Iterator[MaskletFrame]:
+        p = self.params
+        it = iter(frames)
+        first = next(it, None)
+        if first is None:
+            return
+        h, w = first.shape[:2]
+        box = clip_box(tuple(float(v) for v in prompt_box), w, h)
+        if box[2] - box[0] < 2 or box[3] - box[1] < 2:
+            yield MaskletFrame(box, None, 0.0, lost=True, reason="empty_box")
+            return
+        mask = self._initial_mask(first, box)
+        mbox = mask_box(mask) or box
+        # How far the operator's box reaches past the mask's own box, relative to its size: the
+        # output box keeps that margin so it stays comparable to the operator's drawing.
+        mw, mh = max(1.0, mbox[2] - mbox[0]), max(1.0, mbox[3] - mbox[1])
+        pad = ((mbox[0] - box[0]) / mw, (mbox[1] - box[1]) / mh, (box[2] - mbox[2]) / mw, (box[3] - mbox[3]) / mh)
+        hsv = cv2.cvtColor(first, cv2.COLOR_RGB2HSV)
+        reference = self._hist(hsv, mask)
+        max_area = float(mask.sum())
+        yield MaskletFrame(box, mask, 1.0)
+
+        dis = cv2.DISOpticalFlow.create(p.dis_preset)
+        prev_gray = cv2.cvtColor(first, cv2.COLOR_RGB2GRAY)
+        prev_mask, prev_box = mask, box
+        failed: list[MaskletFrame] = []
+        for rgb in it:
+            gray = cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY)
+            hsv = cv2.cvtColor(rgb, cv2.COLOR_RGB2HSV)
+            result, new_mask, new_box, hist = self._step(dis, prev_gray, gray, rgb, hsv, prev_mask, prev_box,
+                                                         reference, max_area, pad)
+            prev_gray = gray
+            if result.lost:
+                failed.append(result)
+                if len(failed) >= p.patience or result.reason == "out_of_view":
+                    yield failed[0]
+                    return
+                # carry the prediction through the tolerated frame, without learning from it
+                if new_mask is not None and new_mask.sum() >= p.min_area_px:
+                    prev_mask, prev_box = new_mask, new_box
+                continue
+            for f in failed:  # recovered: the tolerated frames were part of the track after all
+                yield MaskletFrame(f.box, f.mask, f.score)
+            failed = []
+            yield result
+            prev_mask, prev_box = new_mask, new_box
+            max_area = max(max_area, float(new_mask.sum()))
+            reference = (1 - p.reference_update) * reference + p.reference_update * hist
+
+    def _step(self, dis, prev_gray, gray, rgb, hsv, prev_mask, prev_box, reference, max_area, pad):
+        p = self.params
+        h, w = gray.shape
+        x0, y0, x1, y1 = self._crop(prev_box, w, h)
+        cur_c = np.ascontiguousarray(gray[y0:y1, x0:x1])
+        prev_c = np.ascontiguousarray(prev_gray[y0:y1, x0:x1])
+        flow_b = dis.calc(cur_c, prev_c, None)  # current -> previous
+        flow_f = dis.calc(prev_c, cur_c, None)  # previous -> current
+        pm = prev_mask[y0:y1, x0:x1]
+        ys, xs = np.nonzero(pm)
+        if xs.size < p.min_area_px:
+            return MaskletFrame(prev_box, None, 0.0, True, "too_small"), None, prev_box, None
+        # Where the previous mask pixels go, in frame coordinates, and how many leave the frame.
+        fx = xs + flow_f[ys, xs, 0] + x0
+        fy = ys + flow_f[ys, xs, 1] + y0
+        inside = (fx >= 0) & (fx < w) & (fy >= 0) & (fy < h)
+        left = 1.0 - inside.mean()
+        # Forward-backward consistency, measured where the pixels stay within the crop.
+        cx, cy = np.round(fx - x0).astype(int), np.round(fy - y0).astype(int)
+        ok = (cx >= 0) & (cx < x1 - x0) & (cy >= 0) & (cy < y1 - y0)
+        if ok.any():
+            back = flow_b[cy[ok], cx[ok]]
+            err = np.hypot(back[:, 0] + flow_f[ys[ok], xs[ok], 0], back[:, 1] + flow_f[ys[ok], xs[ok], 1])
+            fb = float((err < p.fb_tolerance_px).mean())
+        else:
+            fb = 0.0
+        # Carry the mask with the backward flow (every current pixel looks up where it came from).
+        gx, gy = np.meshgrid(np.arange(x1 - x0, dtype=np.float32), np.arange(y1 - y0, dtype=np.float32))
+        warped_crop = cv2.remap(pm.astype(np.uint8), gx + flow_b[..., 0], gy + flow_b[..., 1],
+                                cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT, borderValue=0) > 0
+        warped = np.zeros_like(prev_mask)
+        warped[y0:y1, x0:x1] = warped_crop
+        # Box moved by the median flow of consistent pixels, scaled by their spread.
+        moved = self._moved_box(prev_box, xs + x0, ys + y0, fx, fy, inside)
+        moved = clip_box(moved, w, h)
+        if left >= p.out_of_view_flow_share:
+            return MaskletFrame(moved, None, 0.0, True, "out_of_view"), None, moved, None
+        area_w = float(warped.sum())
+        touching = self._touches_border(warped, w, h)
+        if area_w < p.min_area_px or (touching and area_w < p.out_of_view_shrink * max_area):
+            return MaskletFrame(moved, None, 0.0, True, "out_of_view"), None, moved, None
+        mask = self._refine(rgb, warped)
+        area = float(mask.sum())
+        if not (1 / p.refine_max_ratio <= area / area_w <= p.refine_max_ratio):
+            mask, area = warped, area_w
+        mb = mask_box(mask)
+        if mb is None:
+            return MaskletFrame(moved, None, 0.0, True, "too_small"), None, moved, None
+        mw, mh = mb[2] - mb[0], mb[3] - mb[1]
+        from_mask = (mb[0] - pad[0] * mw, mb[1] - pad[1] * mh, mb[2] + pad[2] * mw, mb[3] + pad[3] * mh)
+        if box_iou(from_mask, moved) < 0.3:  # the mask jumped: trust the flow-moved box
+            from_mask = moved
+        a = p.box_mask_weight
+        box = clip_box(tuple(a * m + (1 - a) * v for m, v in zip(from_mask, moved, strict=True)), w, h)
+        hist = self._hist(hsv, mask)
+        appearance = 1.0 - float(cv2.compareHist(reference, hist, cv2.HISTCMP_BHATTACHARYYA))
+        washed = self._washed(hsv, box)
+        score = float(np.clip(min(appearance, 1.0) * (0.5 + 0.5 * fb), 0.0, 1.0))
+        reason = None
+        if washed > p.washed_fraction:
+            reason = "washed_out"
+        elif fb < p.min_fb_consistency:
+            reason = "flow_inconsistent"
+        elif appearance < p.min_appearance:
+            reason = "appearance"
+        if reason:
+            return MaskletFrame(box, mask, score, True, reason), mask, box, hist
+        return MaskletFrame(box, mask, score), mask, box, hist
+
+    # ---- pieces ----------------------------------------------------------------------------------
+
+    def _crop(self, box: Box, w: int, h: int) -> tuple[int, int, int, int]:
+        p = self.params
+        bw, bh = box[2] - box[0], box[3] - box[1]
+        mx, my = max(p.context_px, p.context * bw), max(p.context_px, p.context * bh)
+        return (max(0, int(box[0] - mx)), max(0, int(box[1] - my)), min(w, int(np.ceil(box[2] + mx))),
+                min(h, int(np.ceil(box[3] + my))))
+
+    def _initial_mask(self, rgb: np.ndarray, box: Box) -> np.ndarray:
+        p = self.params
+        h, w = rgb.shape[:2]
+        x0, y0, x1, y1 = self._crop(box, w, h)
+        crop = cv2.cvtColor(rgb[y0:y1, x0:x1], cv2.COLOR_RGB2BGR)
+        rect = (int(box[0] - x0), int(box[1] - y0), max(1, int(box[2] - box[0])), max(1, int(box[3] - box[1])))
+        gc = np.zeros(crop.shape[:2], np.uint8)
+        bgd, fgd = np.zeros((1, 65), np.float64), np.zeros((1, 65), np.float64)
+        mask = np.zeros((h, w), bool)
+        try:
+            cv2.grabCut(crop, gc, rect, bgd, fgd, p.grabcut_iters_init, cv2.GC_INIT_WITH_RECT)
+            fg = (gc == cv2.GC_FGD) | (gc == cv2.GC_PR_FGD)
+            mask[y0:y1, x0:x1] = self._largest_component(fg)
+        except cv2.error:
+            pass
+        box_area = max(1.0, (box[2] - box[0]) * (box[3] - box[1]))
+        if not (p.init_min_fill <= mask.sum() / box_area <= p.init_max_fill):
+            # GrabCut found nothing sensible (flat colour, tiny box): the inscribed ellipse is the
+            # least-assuming shape for a lesion drawn as a box.
+            mask = np.zeros((h, w), np.uint8)
+            cx, cy = (box[0] + box[2]) / 2, (box[1] + box[3]) / 2
+            cv2.ellipse(mask, (round(cx), round(cy)), (max(1, round((box[2] - box[0]) / 2)),
+                        max(1, round((box[3] - box[1]) / 2))), 0, 0, 360, 1, -1)
+            mask = mask > 0
+        return mask
+
+    def _refine(self, rgb: np.ndarray, warped: np.ndarray) -> np.ndarray:
+        """GrabCut seeded by the warped mask: its eroded core is lesion, a ring around it is maybe-wall."""
+        p = self.params
+        h, w = warped.shape
+        mb = mask_box(warped)
+        x0, y0, x1, y1 = self._crop(mb, w, h)
+        wm = warped[y0:y1, x0:x1].astype(np.uint8)
+        size = max(3, int(0.15 * min(mb[2] - mb[0], mb[3] - mb[1])) | 1)
+        kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (size, size))
+        core = cv2.erode(wm, kernel)
+        ring = cv2.dilate(wm, kernel, iterations=2)
+        gc = np.full(wm.shape, cv2.GC_BGD, np.uint8)
+        gc[ring > 0] = cv2.GC_PR_BGD
+        gc[wm > 0] = cv2.GC_PR_FGD
+        gc[core > 0] = cv2.GC_FGD
+        if not (gc == cv2.GC_FGD).any() or (gc == cv2.GC_BGD).sum() < 16:
+            return warped
+        crop = cv2.cvtColor(rgb[y0:y1, x0:x1], cv2.COLOR_RGB2BGR)
+        bgd, fgd = np.zeros((1, 65), np.float64), np.zeros((1, 65), np.float64)
+        try:
+            cv2.grabCut(crop, gc, None, bgd, fgd, p.grabcut_iters_step, cv2.GC_INIT_WITH_MASK)
+        except cv2.error:
+            return warped
+        fg = (gc == cv2.GC_FGD) | (gc == cv2.GC_PR_FGD)
+        out = np.zeros_like(warped)
+        out[y0:y1, x0:x1] = self._largest_component(fg)
+        return out
+
+    @staticmethod
+    def _largest_component(fg: np.ndarray) -> np.ndarray:
+        n, labels, stats, _ = cv2.connectedComponentsWithStats(fg.astype(np.uint8), connectivity=8)
+        if n <= 1:
+            return fg.astype(bool)
+        best = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
+        return labels == best
+
+    @staticmethod
+    def _hist(hsv: np.ndarray, mask: np.ndarray) -> np.ndarray:
+        hist = cv2.calcHist([hsv], [0, 1], mask.astype(np.uint8), [16, 8], [0, 180, 0, 256])
+        total = float(hist.sum())
+        return hist / total if total > 0 else hist
+
+    def _washed(self, hsv: np.ndarray, box: Box) -> float:
+        p = self.params
+        x0, y0, x1, y1 = (int(round(v)) for v in box)
+        crop = hsv[max(0, y0):max(y0 + 1, y1), max(0, x0):max(x0 + 1, x1)]
+        if crop.size == 0:
+            return 0.0
+        spec = (crop[..., 2] >= p.specular_value * 255) & (crop[..., 1] <= p.specular_saturation * 255)
+        return float(spec.mean())
+
+    @staticmethod
+    def _touches_border(mask: np.ndarray, w: int, h: int, margin: int = 2) -> bool:
+        return bool(mask[:margin].any() or mask[-margin:].any() or mask[:, :margin].any() or mask[:, -margin:].any())
+
+    def _moved_box(self, box: Box, xs, ys, fx, fy, inside) -> Box:
+        """The previous box shifted by the median motion and scaled by the change in spread."""
+        if inside.sum() < 3:
+            inside = np.ones_like(inside)
+        dx, dy = float(np.median(fx - xs)), float(np.median(fy - ys))
+        sx0, sy0 = np.std(xs), np.std(ys)
+        sx1, sy1 = np.std(fx[inside]), np.std(fy[inside])
+        spread0 = np.hypot(sx0, sy0)
+        scale = float(np.clip(np.hypot(sx1, sy1) / spread0, 0.8, 1.25)) if spread0 > 1 and inside.all() else 1.0
+        cx, cy = (box[0] + box[2]) / 2 + dx, (box[1] + box[3]) / 2 + dy
+        hw, hh = (box[2] - box[0]) / 2 * scale, (box[3] - box[1]) / 2 * scale
+        return (cx - hw, cy - hh, cx + hw, cy + hh)

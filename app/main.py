@@ -1,0 +1,41 @@
+"""create_app(): FastAPI with routers, static files, templates and the login redirect."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import swagger_ui_bundle
+from fastapi import Depends, FastAPI, Request
+from fastapi.responses import RedirectResponse
+from fastapi.staticfiles import StaticFiles
+from starlette.middleware.sessions import SessionMiddleware
+
+from app import __version__
+from app.api.deps import LoginRequired, get_current_user
+from app.api.routes import auth, docs, health, jobs, pages, procedures
+from app.config import get_settings
+
+STATIC_DIR = Path(__file__).parent / "static"
+
+
+def create_app() -> FastAPI:
+    settings = get_settings()
+    app = FastAPI(title="lesionmap", version=__version__, docs_url=None, redoc_url=None, openapi_url=None)
+    app.add_middleware(SessionMiddleware, secret_key=settings.secret_key, session_cookie="lesionmap_session",
+                       same_site="lax", https_only=settings.env == "production", max_age=12 * 3600)
+
+    @app.exception_handler(LoginRequired)
+    async def _to_login(request: Request, exc: LoginRequired) -> RedirectResponse:
+        return RedirectResponse(f"/login?next={request.url.path}", status_code=303)
+
+    app.mount("/static/swagger", StaticFiles(directory=swagger_ui_bundle.swagger_ui_path), name="swagger")
+    app.mount("/static", StaticFiles(directory=STATIC_DIR), name="static")
+
+    # Public: health, login. Everything else requires a user (enforced per router, tested by route walk).
+    app.include_router(health.router)
+    app.include_router(auth.router)
+    app.include_router(pages.router)
+    app.include_router(docs.router)
+    for router in (procedures.router, jobs.router):
+        app.include_router(router, dependencies=[Depends(get_current_user)])
+    return app

@@ -1,0 +1,20 @@
+"""SQLModel tables and their Create/Public shapes, one module per layer. Alembic owns the schema:
+importing this package registers every table on SQLModel.metadata for env.py."""
+
+from app.models.core import (  # noqa: F401
+    AuditEvent,
+    Job,
+    JobPublic,
+    JobsPublic,
+    JobStatus,
+    Procedure,
+    ProcedurePublic,
+    ProceduresPublic,
+    ProcedureStatus,
+    RegistryFrame,
+    Role,
+    User,
+    UserCreate,
+    UserPublic,
+    utcnow,
+)

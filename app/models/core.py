@@ -1,0 +1,177 @@
+"""Foundation tables: users, procedures, jobs, the frame registry and audit events."""
+
+from __future__ import annotations
+
+from datetime import UTC, datetime
+from enum import StrEnum
+from typing import Any
+
+from sqlalchemy import JSON, Column, Index, UniqueConstraint
+from sqlmodel import Field, SQLModel
+
+# Named constraints so that Alembic batch migrations on SQLite can drop and alter them.
+SQLModel.metadata.naming_convention = {
+    "ix": "ix_%(column_0_label)s",
+    "uq": "uq_%(table_name)s_%(column_0_name)s",
+    "ck": "ck_%(table_name)s_%(constraint_name)s",
+    "fk": "fk_%(table_name)s_%(column_0_name)s_%(referred_table_name)s",
+    "pk": "pk_%(table_name)s",
+}
+
+
+def utcnow() -> datetime:
+    return datetime.now(UTC)
+
+
+class Role(StrEnum):
+    physician = "physician"
+    reviewer = "reviewer"  # read-only
+    admin = "admin"
+
+
+class UserBase(SQLModel):
+    email: str = Field(max_length=255, index=True, unique=True)
+    full_name: str = Field(default="", max_length=255)
+    role: Role = Field(default=Role.physician)
+    is_active: bool = True
+
+
+class User(UserBase, table=True):
+    id: int | None = Field(default=None, primary_key=True)
+    hashed_password: str
+    created_at: datetime = Field(default_factory=utcnow)
+
+
+class UserCreate(UserBase):
+    password: str = Field(min_length=8, max_length=128)
+
+
+class UserPublic(UserBase):
+    id: int
+
+
+class ProcedureStatus(StrEnum):
+    ingesting = "ingesting"
+    ready = "ready"
+    failed = "failed"
+
+
+class ProcedureBase(SQLModel):
+    name: str = Field(max_length=255)
+
+
+class Procedure(ProcedureBase, table=True):
+    id: int | None = Field(default=None, primary_key=True)
+    owner_id: int = Field(foreign_key="user.id", index=True)
+    video_file: str = Field(max_length=512)  # relative to the data dir
+    original_filename: str = Field(default="", max_length=255)
+    sha256: str = Field(max_length=64, index=True)
+    size_bytes: int
+    fps: float
+    frame_count: int
+    width: int
+    height: int
+    codec: str = Field(default="", max_length=32)
+    stride: int = 1
+    status: ProcedureStatus = Field(default=ProcedureStatus.ingesting)
+    created_at: datetime = Field(default_factory=utcnow)
+
+
+class ProcedurePublic(ProcedureBase):
+    id: int
+    owner_id: int
+    original_filename: str
+    sha256: str
+    size_bytes: int
+    fps: float
+    frame_count: int
+    width: int
+    height: int
+    codec: str
+    stride: int
+    status: ProcedureStatus
+    created_at: datetime
+
+
+class ProceduresPublic(SQLModel):
+    data: list[ProcedurePublic]
+    count: int
+
+
+class JobStatus(StrEnum):
+    queued = "queued"
+    running = "running"
+    done = "done"
+    failed = "failed"
+    cancelled = "cancelled"
+
+
+class Job(SQLModel, table=True):
+    __table_args__ = (Index("ix_job_procedure_stage", "procedure_id", "stage"),)
+
+    id: int | None = Field(default=None, primary_key=True)
+    procedure_id: int = Field(foreign_key="procedure.id", ondelete="CASCADE")
+    stage: str = Field(max_length=32)
+    status: JobStatus = Field(default=JobStatus.queued, index=True)
+    progress: float = 0.0
+    message: str = Field(default="", max_length=500)
+    params: dict[str, Any] = Field(default_factory=dict, sa_column=Column(JSON, nullable=False))
+    attempts: int = 0
+    max_attempts: int = 2
+    cancel_requested: bool = False
+    error: str | None = None
+    engine_name: str | None = Field(default=None, max_length=64)
+    engine_version: str | None = Field(default=None, max_length=64)
+    heartbeat_at: datetime | None = None
+    created_at: datetime = Field(default_factory=utcnow)
+    started_at: datetime | None = None
+    finished_at: datetime | None = None
+
+
+class JobPublic(SQLModel):
+    id: int
+    procedure_id: int
+    stage: str
+    status: JobStatus
+    progress: float
+    message: str
+    params: dict[str, Any]
+    attempts: int
+    max_attempts: int
+    cancel_requested: bool
+    error: str | None
+    engine_name: str | None
+    engine_version: str | None
+    heartbeat_at: datetime | None
+    created_at: datetime
+    started_at: datetime | None
+    finished_at: datetime | None
+
+
+class JobsPublic(SQLModel):
+    data: list[JobPublic]
+    count: int
+
+
+class RegistryFrame(SQLModel, table=True):
+    """Registry index r <-> video frame r*stride <-> timestamp (from the stream's pts)."""
+
+    __tablename__ = "registry_frame"
+    __table_args__ = (UniqueConstraint("procedure_id", "video_frame"),)
+
+    procedure_id: int = Field(foreign_key="procedure.id", primary_key=True, ondelete="CASCADE")
+    registry_index: int = Field(primary_key=True)
+    video_frame: int
+    timestamp_s: float
+
+
+class AuditEvent(SQLModel, table=True):
+    __tablename__ = "audit_event"
+
+    id: int | None = Field(default=None, primary_key=True)
+    at: datetime = Field(default_factory=utcnow, index=True)
+    user_id: int | None = Field(default=None, foreign_key="user.id")
+    action: str = Field(max_length=64)
+    target_type: str = Field(default="", max_length=32)
+    target_id: int | None = None
+    detail: dict[str, Any] = Field(default_factory=dict, sa_column=Column(JSON, nullable=False))

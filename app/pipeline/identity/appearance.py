@@ -1,0 +1,78 @@
+"""Appearance component: embedding similarity of the two tracks' views, plus feature-match verification.
+
+The embedder is any object with `embed(crops, masks) -> (N, D)` whose rows are non-negative and
+L2-normalised blocks (the classical embedder's dot product is the mean Bhattacharyya coefficient of its
+histograms); the verifier, optional, has `features(crop, mask)` and `inliers(fa, fb) -> int`."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Protocol
+
+import numpy as np
+
+from app.pipeline.identity.types import IdentityParams, TrackInput
+
+
+class Verifier(Protocol):
+    def features(self, crop: np.ndarray, mask: np.ndarray) -> Any: ...
+
+    def inliers(self, fa: Any, fb: Any) -> int: ...
+
+
+@dataclass
+class AppearanceIndex:
+    """Embeddings (and match features) of every view of every track, computed once per stage run."""
+
+    track_ids: list[int]
+    view_slices: dict[int, slice]
+    view_frames: list[int]
+    embeddings: np.ndarray
+    features: list[Any] | None
+
+    @classmethod
+    def build(cls, tracks: list[TrackInput], embedder: Any, verifier: Verifier | None = None) -> AppearanceIndex:
+        crops, masks, frames, slices = [], [], [], {}
+        for t in tracks:
+            start = len(crops)
+            for v in t.views:
+                crops.append(v.crop)
+                masks.append(v.mask)
+                frames.append(int(v.frame))
+            slices[t.track_id] = slice(start, len(crops))
+        emb = np.asarray(embedder.embed(crops, masks), dtype=np.float32) if crops else np.zeros((0, 1), np.float32)
+        if emb.shape[0] != len(crops):
+            raise ValueError(f"embedder returned {emb.shape[0]} rows for {len(crops)} crops")
+        feats = [verifier.features(c, m) for c, m in zip(crops, masks, strict=True)] if verifier else None
+        return cls([t.track_id for t in tracks], slices, frames, emb, feats)
+
+
+def appearance_terms(index: AppearanceIndex, a: int, b: int, params: IdentityParams,
+                     verifier: Verifier | None = None) -> dict[str, Any]:
+    """hist (ramped similarity of the best view pair), inliers (best over view pairs), match, appearance."""
+    sa, sb = index.view_slices[a], index.view_slices[b]
+    sim = index.embeddings[sa] @ index.embeddings[sb].T
+    ia, ib = np.unravel_index(int(np.argmax(sim)), sim.shape)
+    raw = float(sim[ia, ib])
+    hist = float(np.clip((raw - params.hist_floor) / (params.hist_ceiling - params.hist_floor), 0.0, 1.0))
+    best_inliers = 0
+    if verifier is not None and index.features is not None:
+        for i in range(sa.start, sa.stop):
+            for j in range(sb.start, sb.stop):
+                n = int(verifier.inliers(index.features[i], index.features[j]))
+                if n > best_inliers:
+                    best_inliers, ia, ib = n, i - sa.start, j - sb.start
+    if best_inliers >= params.match_min_inliers:
+        span = max(params.match_saturation - params.match_min_inliers, 1)
+        match = float(min(1.0, (best_inliers - params.match_min_inliers + 1) / span))
+    else:
+        match = 0.0
+    appearance = 1.0 - (1.0 - hist) * (1.0 - match)
+    return {
+        "appearance": appearance,
+        "hist_raw": raw,
+        "hist": hist,
+        "inliers": best_inliers,
+        "match": match,
+        "views": (index.view_frames[sa.start + ia], index.view_frames[sb.start + ib]),
+    }

@@ -1,0 +1,165 @@
+"""The shapes Layer 4 takes and gives. Frame numbers are VIDEO frame indices; gaps are in registry frames."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+
+PROPOSALS = ("auto-merge", "review", "reject")
+
+
+@dataclass(frozen=True)
+class IdentityParams:
+    """Every constant of the identity stage; its values are written with every result.
+
+    Score = weighted mean of the available components (a component with no evidence, e.g. the node
+    component of a track that was never localized, drops out and the other weights are renormalised:
+    missing evidence is not negative evidence)."""
+
+    weight_appearance: float = 0.6
+    weight_node: float = 0.25
+    weight_temporal: float = 0.15
+    merge_threshold: float = 0.5
+    reject_threshold: float = 0.35
+    # Appearance: the mean Bhattacharyya coefficient of the colour/texture histograms is mapped linearly
+    # from [hist_floor, hist_ceiling] onto [0, 1]; two mucosa crops of different lesions already share
+    # most of their colour mass, so the raw coefficient is never near 0 and needs this ramp.
+    hist_floor: float = 0.55
+    hist_ceiling: float = 0.95
+    # Feature-match verification: RANSAC inliers between the two tracks' views; `match_saturation`
+    # inliers count as full verification. Combined with the histogram term as a probabilistic OR,
+    # because many geometric inliers are strong evidence while their absence (viewpoint change) is weak.
+    match_min_inliers: int = 8
+    match_saturation: int = 30
+    # Node co-assignment: a node of one track counts in full if the other track has a node within
+    # `node_hops` hops, linearly less up to node_hops + 1 hops.
+    node_hops: int = 2
+    # Temporal separation: exp(-gap / temporal_scale), gap in registry frames between the two tracks'
+    # visible intervals. Short gaps are track fragmentation (the masklet was lost and restarted).
+    temporal_scale: float = 150.0
+
+    def __post_init__(self) -> None:
+        if self.reject_threshold > self.merge_threshold:
+            raise ValueError("reject_threshold must not exceed merge_threshold")
+        if min(self.weight_appearance, self.weight_node, self.weight_temporal) < 0:
+            raise ValueError("identity weights must be non-negative")
+        if self.hist_ceiling <= self.hist_floor:
+            raise ValueError("hist_ceiling must exceed hist_floor")
+
+    @classmethod
+    def from_settings(cls, settings: Any, **overrides: Any) -> IdentityParams:
+        values = dict(
+            weight_appearance=settings.identity_weight_appearance,
+            weight_node=settings.identity_weight_node,
+            weight_temporal=settings.identity_weight_temporal,
+            merge_threshold=settings.identity_merge_threshold,
+            reject_threshold=settings.identity_reject_threshold,
+        )
+        values.update(overrides)
+        return cls(**values)
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+@dataclass(frozen=True)
+class TrackView:
+    """One frame of a track as the identity stage sees it: an RGB crop around the lesion and its mask."""
+
+    frame: int  # video frame index
+    crop: np.ndarray  # RGB uint8 (h, w, 3)
+    mask: np.ndarray  # bool (h, w): the lesion inside the crop
+    role: str = "representative"  # first | representative | last | other
+
+
+@dataclass
+class TrackInput:
+    """What Layers 1 and 2 hand over for one track.
+
+    `frames` are the tracked video frames (sorted), `outside[i]` says the target was not visible in
+    frames[i]; `nodes[i]` is Layer 1's node for frames[i] (-1 = not localized). `views` holds the
+    crops (representative first is customary, any order works)."""
+
+    track_id: int
+    frames: np.ndarray
+    outside: np.ndarray
+    views: list[TrackView]
+    nodes: np.ndarray | None = None
+    boxes: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        self.frames = np.asarray(self.frames, dtype=np.int64)
+        self.outside = np.asarray(self.outside, dtype=bool)
+        if self.frames.shape != self.outside.shape:
+            raise ValueError(f"track {self.track_id}: frames and outside differ in length")
+        if self.nodes is not None:
+            self.nodes = np.asarray(self.nodes, dtype=np.int64)
+            if self.nodes.shape != self.frames.shape:
+                raise ValueError(f"track {self.track_id}: nodes and frames differ in length")
+        if not self.views:
+            raise ValueError(f"track {self.track_id}: at least one view (crop + mask) is needed")
+
+    @property
+    def visible_frames(self) -> np.ndarray:
+        return self.frames[~self.outside]
+
+    @property
+    def node_set(self) -> np.ndarray:
+        """Distinct nodes of the visible frames that Layer 1 placed (sorted)."""
+        if self.nodes is None:
+            return np.zeros(0, dtype=np.int64)
+        placed = self.nodes[~self.outside]
+        return np.unique(placed[placed >= 0])
+
+    def representative_view(self) -> TrackView:
+        for view in self.views:
+            if view.role == "representative":
+                return view
+        return self.views[0]
+
+
+@dataclass
+class PairScore:
+    """One candidate pair. `components` holds appearance / node / temporal (None = no evidence) and the
+    raw terms behind them; `reason` says in words why the proposal is what it is."""
+
+    a: int
+    b: int
+    score: float
+    components: dict[str, float | None]
+    proposal: str
+    reason: str
+    cannot_link_frame: int | None = None
+    gap_registry: int = 0
+    gap_frames: int = 0
+    gap_seconds: float | None = None
+    shared_nodes: list[int] = field(default_factory=list)
+    views: tuple[int, int] | None = None  # video frames of the best-matching views (a's, b's)
+
+    @property
+    def key(self) -> tuple[int, int]:
+        return (self.a, self.b)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "a": self.a,
+            "b": self.b,
+            "score": round(float(self.score), 6),
+            "components": {k: (None if v is None else round(float(v), 6)) for k, v in self.components.items()},
+            "proposal": self.proposal,
+            "reason": self.reason,
+            "cannot_link_frame": self.cannot_link_frame,
+            "gap_registry": self.gap_registry,
+            "gap_frames": self.gap_frames,
+            "gap_seconds": self.gap_seconds,
+            "shared_nodes": list(self.shared_nodes),
+            "views": list(self.views) if self.views else None,
+        }
+
+
+def pair_key(a: int, b: int) -> tuple[int, int]:
+    if a == b:
+        raise ValueError(f"a pair needs two different tracks, got {a} twice")
+    return (a, b) if a < b else (b, a)

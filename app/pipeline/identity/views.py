@@ -1,0 +1,33 @@
+"""Cut the crop Layer 4 compares out of a full frame: the lesion box plus some surrounding mucosa."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from app.pipeline.identity.types import TrackView
+
+
+def crop_box(box: tuple[float, float, float, float], shape: tuple[int, ...],
+             margin: float = 0.25) -> tuple[int, int, int, int]:
+    """Integer (x0, y0, x1, y1) of `box` grown by `margin` of its size on every side, clipped to the frame."""
+    h, w = shape[:2]
+    x0, y0, x1, y1 = (float(v) for v in box)
+    mx, my = margin * (x1 - x0), margin * (y1 - y0)
+    ix0, iy0 = max(0, int(np.floor(x0 - mx))), max(0, int(np.floor(y0 - my)))
+    ix1, iy1 = min(w, int(np.ceil(x1 + mx))), min(h, int(np.ceil(y1 + my)))
+    if ix1 <= ix0 or iy1 <= iy0:
+        raise ValueError(f"box {box} lies outside the {w}x{h} frame")
+    return ix0, iy0, ix1, iy1
+
+
+def make_view(frame_rgb: np.ndarray, frame_index: int, box: tuple[float, float, float, float],
+              mask: np.ndarray | None = None, role: str = "representative", margin: float = 0.25) -> TrackView:
+    """A TrackView from a full RGB frame, the track's box there and its full-frame mask (box if None)."""
+    x0, y0, x1, y1 = crop_box(box, frame_rgb.shape, margin)
+    if mask is None:
+        mask = np.zeros(frame_rgb.shape[:2], dtype=bool)
+        bx0, by0, bx1, by1 = (int(round(v)) for v in box)
+        mask[max(by0, 0):by1, max(bx0, 0):bx1] = True
+    crop = np.ascontiguousarray(frame_rgb[y0:y1, x0:x1])
+    sub = np.ascontiguousarray(np.asarray(mask, dtype=bool)[y0:y1, x0:x1])
+    return TrackView(frame=int(frame_index), crop=crop, mask=sub, role=role)

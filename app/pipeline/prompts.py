@@ -1,0 +1,230 @@
+"""Lesion prompts: operator boxes from the API, a JSON prompt file, or a PASCAL VOC XML directory.
+
+REAL-Colon writes one VOC XML per annotated frame (`<filename>002-001_18185.jpg</filename>`, objects
+with `name`, `unique_id` and a `bndbox` whose children come in any order). Imports are all-or-nothing:
+every bad file is named in one PromptImportError and no prompt of the batch is returned."""
+
+from __future__ import annotations
+
+import json
+import re
+from collections.abc import Iterable
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+from defusedxml import DefusedXmlException
+from defusedxml import ElementTree as SafeET
+
+Box = tuple[float, float, float, float]
+SOURCES = ("api", "voc", "json")
+
+
+class PromptImportError(ValueError):
+    """Lists every problem found; `problems` holds (file or item, reason) pairs."""
+
+    def __init__(self, problems: list[tuple[str, str]]):
+        self.problems = problems
+        lines = "\n  - ".join(f"{where}: {why}" for where, why in problems)
+        super().__init__(f"{len(problems)} prompt problem(s), nothing imported:\n  - {lines}")
+
+
+@dataclass(frozen=True)
+class Prompt:
+    frame: int  # video frame index
+    box: Box  # x0, y0, x1, y1 in source pixels
+    label: str | None = None
+    source: str = "api"
+    unique_id: str | None = None
+
+    def to_json(self) -> dict:
+        d = asdict(self)
+        d["box"] = [float(v) for v in self.box]
+        return d
+
+    @classmethod
+    def from_json(cls, d: dict) -> Prompt:
+        return cls(frame=int(d["frame"]), box=tuple(float(v) for v in d["box"]), label=d.get("label"),
+                   source=d.get("source", "api"), unique_id=d.get("unique_id"))
+
+
+def validate_box(box: object, width: int | None = None, height: int | None = None) -> Box:
+    """A finite (x0, y0, x1, y1) with x0 < x1 and y0 < y1, inside the frame when its size is known."""
+    if not isinstance(box, (list, tuple)) or len(box) != 4:
+        raise ValueError("box must be a list of 4 numbers [x0, y0, x1, y1]")
+    if not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in box):
+        raise ValueError("box values must be numbers")
+    x0, y0, x1, y1 = (float(v) for v in box)
+    if any(v != v or v in (float("inf"), float("-inf")) for v in (x0, y0, x1, y1)):
+        raise ValueError("box values must be finite")
+    if not (x1 > x0 and y1 > y0):
+        raise ValueError(f"box {list(box)} is empty: need x0 < x1 and y0 < y1")
+    if x0 < 0 or y0 < 0:
+        raise ValueError(f"box {list(box)} has negative coordinates")
+    if width is not None and x1 > width:
+        raise ValueError(f"box {list(box)} extends past the frame width {width}")
+    if height is not None and y1 > height:
+        raise ValueError(f"box {list(box)} extends past the frame height {height}")
+    return (x0, y0, x1, y1)
+
+
+def make_prompt(frame: int, box: object, label: str | None = None, source: str = "api",
+                unique_id: str | None = None, width: int | None = None, height: int | None = None,
+                frame_count: int | None = None) -> Prompt:
+    if isinstance(frame, bool) or not isinstance(frame, int) or frame < 0:
+        raise ValueError("frame must be a non-negative integer video frame index")
+    if frame_count is not None and frame >= frame_count:
+        raise ValueError(f"frame {frame} is beyond the video's {frame_count} frames")
+    if label is not None and not isinstance(label, str):
+        raise ValueError("label must be a string")
+    if source not in SOURCES:
+        raise ValueError(f"source must be one of {SOURCES}")
+    return Prompt(frame=frame, box=validate_box(box, width, height), label=label, source=source,
+                  unique_id=unique_id)
+
+
+# --- JSON prompt file ------------------------------------------------------------------------------
+
+
+def parse_prompt_json(data: object, name: str = "prompts", width: int | None = None,
+                      height: int | None = None, frame_count: int | None = None) -> list[Prompt]:
+    """`[{"frame": int, "box": [x0, y0, x1, y1], "label": str?}]`; unknown keys are an error."""
+    if not isinstance(data, list):
+        raise PromptImportError([(name, "must be a JSON list of {frame, box, label?} objects")])
+    problems: list[tuple[str, str]] = []
+    prompts: list[Prompt] = []
+    for i, item in enumerate(data):
+        where = f"{name}[{i}]"
+        if not isinstance(item, dict):
+            problems.append((where, "must be an object"))
+            continue
+        extra = set(item) - {"frame", "box", "label"}
+        if extra:
+            problems.append((where, f"unknown keys {sorted(extra)}"))
+            continue
+        if "frame" not in item or "box" not in item:
+            problems.append((where, "needs both 'frame' and 'box'"))
+            continue
+        try:
+            prompts.append(make_prompt(item["frame"], item["box"], item.get("label"), "json",
+                                       width=width, height=height, frame_count=frame_count))
+        except ValueError as exc:
+            problems.append((where, str(exc)))
+    if problems:
+        raise PromptImportError(problems)
+    return prompts
+
+
+def load_prompt_file(path: Path, width: int | None = None, height: int | None = None,
+                     frame_count: int | None = None) -> list[Prompt]:
+    path = Path(path)
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise PromptImportError([(path.name, f"not readable JSON ({exc})")]) from exc
+    return parse_prompt_json(data, path.name, width, height, frame_count)
+
+
+# --- PASCAL VOC (REAL-Colon) -----------------------------------------------------------------------
+
+_TRAILING_INT = re.compile(r"(\d+)$")
+MAX_XML_BYTES = 1 << 20  # a VOC file is a few hundred bytes; refuse anything absurd before parsing
+
+
+def _frame_from_name(name: str) -> int | None:
+    m = _TRAILING_INT.search(Path(name).stem)
+    return int(m.group(1)) if m else None
+
+
+def _text(el, tag: str) -> str | None:
+    child = el.find(tag)
+    if child is None or child.text is None:
+        return None
+    return child.text.strip()
+
+
+def parse_voc_file(path: Path, width: int | None = None, height: int | None = None,
+                   frame_count: int | None = None) -> list[Prompt]:
+    """Prompts of one VOC file (possibly none: a negative frame). Raises ValueError saying why not."""
+    path = Path(path)
+    if path.stat().st_size > MAX_XML_BYTES:
+        raise ValueError(f"larger than {MAX_XML_BYTES} bytes")
+    try:
+        root = SafeET.parse(str(path), forbid_dtd=True).getroot()
+    except DefusedXmlException as exc:
+        raise ValueError(f"refused unsafe XML ({exc.__class__.__name__})") from exc
+    except SafeET.ParseError as exc:
+        raise ValueError(f"malformed XML ({exc})") from exc
+    if root.tag != "annotation":
+        raise ValueError(f"root element is <{root.tag}>, expected <annotation>")
+    filename = _text(root, "filename")
+    frame = _frame_from_name(filename) if filename else None
+    if frame is None:
+        frame = _frame_from_name(path.name)
+    if frame is None:
+        raise ValueError("no frame number: neither <filename> nor the file name ends in digits")
+    size = root.find("size")
+    if size is not None and width is None:
+        try:
+            width = int(_text(size, "width") or 0) or None
+            height = int(_text(size, "height") or 0) or None
+        except ValueError as exc:
+            raise ValueError(f"bad <size> ({exc})") from exc
+    prompts = []
+    for k, obj in enumerate(root.findall("object")):
+        bnd = obj.find("bndbox")
+        if bnd is None:
+            raise ValueError(f"object {k} has no <bndbox>")
+        coords = {}
+        for tag in ("xmin", "ymin", "xmax", "ymax"):
+            raw = _text(bnd, tag)
+            if raw is None:
+                raise ValueError(f"object {k} <bndbox> lacks <{tag}>")
+            try:
+                coords[tag] = float(raw)
+            except ValueError as exc:
+                raise ValueError(f"object {k} <{tag}> is not a number: {raw!r}") from exc
+        box = [coords["xmin"], coords["ymin"], coords["xmax"], coords["ymax"]]
+        try:
+            prompts.append(make_prompt(frame, box, _text(obj, "name"), "voc", _text(obj, "unique_id"),
+                                       width=width, height=height, frame_count=frame_count))
+        except ValueError as exc:
+            raise ValueError(f"object {k}: {exc}") from exc
+    return prompts
+
+
+def load_voc_dir(directory: Path, width: int | None = None, height: int | None = None,
+                 frame_count: int | None = None) -> list[Prompt]:
+    """Every box of every *.xml in the directory (recursively), sorted by frame; all or nothing."""
+    directory = Path(directory)
+    if not directory.is_dir():
+        raise PromptImportError([(str(directory), "not a directory")])
+    files = sorted(p for p in directory.rglob("*") if p.is_file() and p.suffix.lower() == ".xml")
+    if not files:
+        raise PromptImportError([(str(directory), "holds no .xml files")])
+    problems: list[tuple[str, str]] = []
+    prompts: list[Prompt] = []
+    for path in files:
+        try:
+            prompts.extend(parse_voc_file(path, width, height, frame_count))
+        except (ValueError, OSError) as exc:
+            problems.append((str(path.relative_to(directory)), str(exc)))
+    if problems:
+        raise PromptImportError(problems)
+    return sorted(prompts, key=lambda p: (p.frame, p.unique_id or "", p.box))
+
+
+def seed_prompts(prompts: Iterable[Prompt], max_gap: int = 1) -> list[Prompt]:
+    """The first box of each appearance: per unique_id (or label when absent), a box whose frame
+    follows the previous box of that id by more than `max_gap` frames starts a new appearance.
+
+    A VOC directory boxes a lesion on every frame it is visible; tracking each box would give
+    thousands of copies of one track, so only appearance starts seed tracks."""
+    last: dict[str, int] = {}
+    seeds = []
+    for p in sorted(prompts, key=lambda p: p.frame):
+        key = p.unique_id or p.label or f"anon:{p.frame}:{p.box}"
+        prev = last.get(key)
+        if prev is None or p.frame - prev > max_gap:
+            seeds.append(p)
+        last[key] = p.frame
+    return seeds

@@ -1,0 +1,63 @@
+"""Geometric verification standing in for ColonMapper's LoFTR test: ORB matches with a ratio test and
+RANSAC (fundamental matrix: the colon wall is not a plane), counted as inliers."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+
+@dataclass(frozen=True)
+class GeometryParams:
+    orb_features: int = 300
+    orb_scale: float = 1.2
+    orb_levels: int = 4
+    ratio: float = 0.8
+    ransac_px: float = 2.0          # at working resolution
+    ransac_confidence: float = 0.99
+
+
+@dataclass
+class KeyFeatures:
+    xy: np.ndarray                  # (n, 2) float16 working pixels
+    desc: np.ndarray                # (n, 32) uint8 ORB
+
+    @property
+    def count(self) -> int:
+        return int(self.xy.shape[0])
+
+
+class OrbExtractor:
+    def __init__(self, params: GeometryParams = GeometryParams()):
+        self.params = params
+        self._orb = cv2.ORB_create(nfeatures=params.orb_features, scaleFactor=params.orb_scale,
+                                   nlevels=params.orb_levels, edgeThreshold=15, patchSize=15)
+        self._mask_for: int | None = None
+        self._mask_u8: np.ndarray | None = None
+
+    def __call__(self, grey: np.ndarray, mask: np.ndarray | None) -> KeyFeatures:
+        if mask is not None and self._mask_for != id(mask):
+            self._mask_u8, self._mask_for = mask.astype(np.uint8) * 255, id(mask)
+        kps, desc = self._orb.detectAndCompute(grey, self._mask_u8 if mask is not None else None)
+        if desc is None or not kps:
+            return KeyFeatures(np.zeros((0, 2), np.float16), np.zeros((0, 32), np.uint8))
+        xy = np.array([k.pt for k in kps], dtype=np.float16)
+        return KeyFeatures(xy, desc)
+
+
+_matcher = cv2.BFMatcher(cv2.NORM_HAMMING)
+
+
+def count_inliers(a: KeyFeatures, b: KeyFeatures, params: GeometryParams = GeometryParams()) -> int:
+    if a.count < 8 or b.count < 8:
+        return 0
+    pairs = _matcher.knnMatch(a.desc, b.desc, k=2)
+    good = [m for m, *rest in pairs if rest and m.distance < params.ratio * rest[0].distance]
+    if len(good) < 8:
+        return 0
+    pa = a.xy[[m.queryIdx for m in good]].astype(np.float32)
+    pb = b.xy[[m.trainIdx for m in good]].astype(np.float32)
+    _, inl = cv2.findFundamentalMat(pa, pb, cv2.FM_RANSAC, params.ransac_px, params.ransac_confidence)
+    return 0 if inl is None else int(inl.sum())

@@ -1,0 +1,118 @@
+"""Bayesian localization of registry frames against a node map (ColonMapper's discrete filter).
+
+State: a probability per node. Prediction spreads mass to nodes within `radius` hops of the chain
+(symmetric, no forward bias: withdrawal runs backwards). Likelihood: the top-K nodes by similarity get
+their (rescaled) similarity or a floor, the rest a constant. A frame is localized at the centre of the
+7-node window holding the most mass, if that mass exceeds the gate; otherwise it is 'N' and the filter
+keeps running."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class LocalizationParams:
+    alpha: float = 0.95             # mass kept within the neighbourhood by the prediction
+    radius: int = 2                 # hops of the neighbourhood (including the node itself)
+    top_k: int = 7
+    tau_l: float = 0.5              # rescaled similarity below which a top-K node gets l_weak
+    l_weak: float = 0.3
+    l_other: float = 0.2            # likelihood of nodes outside the top-K
+    window: int = 7                 # nodes in the gate window (i-3..i+3)
+    start_prior: float = 0.9        # prior mass on the known start node (node 0: the scope enters there)
+    query_step: int = 1             # localize every n-th registry frame
+    use_rejects: bool = True        # 'diffusion' strategy: frames that look like rejected views are N
+    sim_lo: float = 0.0             # similarity rescaling to [0.2, 1]: lo -> 0.2, hi -> 1 (recalibrated)
+    sim_hi: float = 1.0
+
+
+@dataclass
+class Localization:
+    query: np.ndarray               # (Q,) registry indices queried
+    node: np.ndarray                # (Q,) node id (map numbering) or -1 when not localized
+    mass: np.ndarray                # (Q,) posterior mass of the best 7-node window
+    best: np.ndarray                # (Q,) node id at the best window even when below the gate
+    gate: float
+
+
+def transition_matrix(n: int, alpha: float, radius: int) -> np.ndarray:
+    """T[j, i] = P(node i | node j): alpha spread evenly over Nb(j), 1 - alpha over the rest."""
+    idx = np.arange(n)
+    near = np.abs(idx[:, None] - idx[None, :]) <= radius
+    nb = near.sum(axis=1, keepdims=True).astype(np.float64)
+    far = np.maximum(n - nb, 1.0)
+    t = np.where(near, alpha / nb, (1 - alpha) / far)
+    t[nb[:, 0] == n] = 1.0 / n      # tiny maps: everything is a neighbour
+    return t
+
+
+def rescale(sim: np.ndarray, lo: float, hi: float) -> np.ndarray:
+    return 0.2 + 0.8 * np.clip((sim - lo) / max(hi - lo, 1e-6), 0.0, 1.0)
+
+
+def node_similarity(queries: np.ndarray, views: np.ndarray, owner: np.ndarray, n_nodes: int,
+                    batch: int = 2048) -> np.ndarray:
+    """(Q, N) max cosine similarity of each query to each node's views."""
+    out = np.full((queries.shape[0], n_nodes), -1.0, np.float32)
+    order = np.argsort(owner, kind="stable")
+    owner_sorted = owner[order]
+    starts = np.searchsorted(owner_sorted, np.arange(n_nodes))
+    for s in range(0, queries.shape[0], batch):
+        sims = queries[s:s + batch] @ views[order].T
+        present = np.bincount(owner_sorted, minlength=n_nodes) > 0
+        red = np.maximum.reduceat(sims, starts[present], axis=1) if present.any() else sims[:, :0]
+        out[s:s + batch, present] = red
+    return out
+
+
+def localize(descriptors: np.ndarray, views: np.ndarray, owner: np.ndarray, n_nodes: int,
+             params: LocalizationParams, gate: float, reject_views: np.ndarray | None = None,
+             node_ids: np.ndarray | None = None) -> Localization:
+    """Run the filter over registry frames 0, step, 2*step, ... against nodes 0..n_nodes-1 (positions).
+
+    views/owner: stacked view descriptors and the node position of each; node_ids maps positions to
+    the map's node ids in the output."""
+    query = np.arange(0, descriptors.shape[0], params.query_step, dtype=np.int64)
+    ids = np.arange(n_nodes) if node_ids is None else np.asarray(node_ids)
+    q_count = query.size
+    if n_nodes == 0 or q_count == 0:
+        empty = np.full(q_count, -1, np.int64)
+        return Localization(query, empty, np.zeros(q_count, np.float32), empty.copy(), gate)
+    sims = node_similarity(descriptors[query], views, owner, n_nodes)
+    k = min(params.top_k, n_nodes)
+    top = np.argpartition(-sims, k - 1, axis=1)[:, :k]
+    like = np.full((q_count, n_nodes), params.l_other, np.float64)
+    top_s = rescale(np.take_along_axis(sims, top, axis=1), params.sim_lo, params.sim_hi)
+    np.put_along_axis(like, top, np.where(top_s >= params.tau_l, top_s, params.l_weak), axis=1)
+
+    diffuse = np.zeros(q_count, bool)
+    if params.use_rejects and reject_views is not None and reject_views.shape[0] > 0:
+        r3 = min(3, reject_views.shape[0])
+        rs = np.sort(descriptors[query] @ reject_views.T, axis=1)[:, -r3:].mean(axis=1)
+        m3 = np.sort(sims, axis=1)[:, -min(3, n_nodes):].mean(axis=1)
+        diffuse = rs > m3
+
+    trans = transition_matrix(n_nodes, params.alpha, params.radius)
+    p = np.full(n_nodes, 1.0 / n_nodes)
+    p[0] = params.start_prior         # then renormalised, as ColonMapper does
+    p /= p.sum()
+    half = params.window // 2
+    kernel = np.ones(2 * half + 1)
+    node = np.full(q_count, -1, np.int64)
+    best = np.zeros(q_count, np.int64)
+    mass = np.zeros(q_count, np.float32)
+    for q in range(q_count):
+        p = p @ trans
+        if not diffuse[q]:
+            p = p * like[q]
+            total = p.sum()
+            p = p / total if total > 0 else np.full(n_nodes, 1.0 / n_nodes)
+        a = np.convolve(p, kernel, mode="same")
+        b = int(np.argmax(a))
+        best[q], mass[q] = ids[b], a[b]
+        if a[b] > gate and not diffuse[q]:
+            node[q] = ids[b]
+    return Localization(query, node, mass, best, gate)
