@@ -1,0 +1,1 @@
+"""Evaluation against ground truth, one module per layer; GT arrives as arguments only."""
