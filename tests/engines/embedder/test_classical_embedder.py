@@ -1,0 +1,61 @@
+import sys
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from app.engines.embedder.classical import ClassicalEmbedder
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "pipeline" / "identity"))
+from identity_helpers import render_lesion  # noqa: E402
+
+
+def test_embeddings_are_unit_rows_whose_dot_is_a_similarity_in_0_1():
+    emb = ClassicalEmbedder()
+    crops, masks = zip(*[render_lesion(lesion, view) for lesion in range(4) for view in range(2)], strict=True)
+    e = emb.embed(list(crops), list(masks))
+    assert e.shape == (8, emb.dim) and e.dtype == np.float32
+    assert np.allclose(np.linalg.norm(e, axis=1), 1.0, atol=1e-5)
+    s = e @ e.T
+    assert s.min() >= 0.0 and s.max() <= 1.0 + 1e-5
+    for lesion in range(4):
+        same = s[2 * lesion, 2 * lesion + 1]
+        others = [s[2 * lesion, 2 * o] for o in range(4) if o != lesion]
+        assert same > max(others)
+
+
+def test_colour_comes_from_inside_the_mask_and_highlights_are_ignored():
+    emb = ClassicalEmbedder()
+    crop, mask = render_lesion(0, 0)
+    altered = crop.copy()
+    altered[~mask] = (20, 200, 20)  # repaint the surroundings only
+    e0, e1 = emb.embed([crop, altered], [mask, mask])
+    colour_dims = emb.params.hs_bins[0] * emb.params.hs_bins[1] + emb.params.ab_bins[0] * emb.params.ab_bins[1]
+    assert np.allclose(e0[:colour_dims], e1[:colour_dims])
+    spec = crop.copy()
+    ys, xs = np.nonzero(mask)
+    spec[ys[::7], xs[::7]] = 255  # white specular dots on the lesion
+    e2 = emb.embed([spec], [mask])[0]
+    assert float(e0[:colour_dims] @ e2[:colour_dims]) * 2 > 0.98  # the two colour blocks barely move
+
+
+def textured(lesion, size=160):
+    """A lesion crop with fine surface detail (pits, vessels), which is what SIFT keys on."""
+    crop, mask = render_lesion(lesion, 0, size=size)
+    rng = np.random.default_rng(lesion)
+    detail = cv2.GaussianBlur(rng.normal(0, 1, (size, size)).astype(np.float32), (0, 0), 1.2)
+    out = crop.astype(np.float32)
+    out[mask] += 60 * detail[mask, None]
+    return np.clip(out, 0, 255).astype(np.uint8), mask
+
+
+def test_feature_matching_verifies_a_warped_view_and_not_another_lesion():
+    emb = ClassicalEmbedder()
+    crop, mask = textured(1)
+    rot = cv2.getRotationMatrix2D((80, 80), 25, 1.1)
+    warped = cv2.warpAffine(crop, rot, (160, 160), borderMode=cv2.BORDER_REFLECT)
+    wmask = cv2.warpAffine(mask.astype(np.uint8), rot, (160, 160)).astype(bool)
+    other, omask = textured(3)
+    f0, f1, f2 = emb.features(crop, mask), emb.features(warped, wmask), emb.features(other, omask)
+    assert emb.inliers(f0, f1) >= 15
+    assert emb.inliers(f0, f2) < 8
