@@ -1,18 +1,60 @@
-"""`lesionmap synth`: not available yet (its issue has not landed)."""
+"""`lesionmap synth OUT`: render a synthetic colonoscopy procedure with full ground truth."""
 
 from __future__ import annotations
 
 import argparse
 import sys
+import time
+from pathlib import Path
 
 NAME = "synth"
 HELP = "Render a synthetic colonoscopy procedure with full ground truth"
 
 
+def _size(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"size must look like 640x540, not {text!r}") from exc
+    if w < 32 or h < 32 or w % 2 or h % 2:
+        raise argparse.ArgumentTypeError("width and height must be even and at least 32")
+    return w, h
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("rest", nargs=argparse.REMAINDER, help=argparse.SUPPRESS)
+    parser.add_argument("out", type=Path, help="output directory (created)")
+    parser.add_argument("--frames", type=int, default=200)
+    parser.add_argument("--size", type=_size, default=(256, 256), help="WIDTHxHEIGHT, e.g. 640x540")
+    parser.add_argument("--lesions", type=int, default=3)
+    parser.add_argument("--seed", type=int, default=7)
+    parser.add_argument("--fps", type=float, default=25.0)
+    parser.add_argument("--length-mm", type=float, default=None, help="colon length (default: by frame count)")
+    parser.add_argument("--video-id", default=None, help="video id; lesion ids are <video-id>_<n>")
+    parser.add_argument("--workers", type=int, default=1, help="render processes (output is the same)")
+    parser.add_argument("--preview", action="store_true", help="also write preview.png, a contact sheet")
+    parser.add_argument("--preview-only", action="store_true",
+                        help="only the contact sheet (renders a few frames in memory, no video)")
 
 
 def run(args: argparse.Namespace) -> int:
-    print(f"lesionmap {NAME}: not available yet", file=sys.stderr)
-    return 3
+    from app.synth import SynthConfig, generate
+    from app.synth.preview import contact_sheet
+
+    w, h = args.size
+    cfg = SynthConfig(frames=args.frames, width=w, height=h, lesions=args.lesions, seed=args.seed,
+                      fps=args.fps, colon_length_mm=args.length_mm, video_id=args.video_id,
+                      workers=max(1, args.workers))
+    args.out.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    if not args.preview_only:
+        truth = generate(cfg, args.out)
+        m = truth.manifest
+        dt = time.perf_counter() - t0
+        print(f"wrote {truth.frame_count} frames {w}x{h} to {args.out} in {dt:.1f} s "
+              f"({truth.frame_count / dt:.1f} fps); lesions {len(truth.lesion_ids)}, "
+              f"insertion ends at frame {m['path']['insertion_end_frame']}, "
+              f"places revisited {m['places']['revisited']}/{m['places']['count']}")
+    if args.preview or args.preview_only:
+        png = contact_sheet(cfg, args.out / "preview.png")
+        print(f"preview: {png}", file=sys.stderr)
+    return 0

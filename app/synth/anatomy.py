@@ -134,7 +134,7 @@ def build_colon(cfg: SynthConfig) -> Colon:
         T[i + 1], N[i + 1] = t1, n1
     B = np.cross(T, N)
 
-    K = cfg.ring_sectors
+    K = cfg.sectors
     theta = np.linspace(0, 2 * np.pi, K + 1)
     lobes = _blend_per_segment(LOBES, bounds, s, blend)
     lobe_phase = rng.uniform(0, 2 * np.pi)

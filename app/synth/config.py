@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 from typing import Any
 
 # Insertion order, anus to cecum; the centreline's arc length grows in this order.
@@ -24,7 +24,7 @@ class SynthConfig:
     fov_deg: float = 110.0               # horizontal field of view of the pinhole camera
     far_mm: float = 160.0                # mesh window ahead of the camera; farther wall is not drawn
     ring_spacing_mm: float = 1.0         # axial resolution of the wall mesh
-    ring_sectors: int = 96               # angular resolution of the wall mesh
+    ring_sectors: int | None = None      # angular resolution of the wall mesh; None: by image width
     texel_mm: float = 0.25               # mucosa texture resolution along the wall
     # Camera path: share of frames spent inserting; the rest is withdrawal with re-passes.
     insertion_share: float = 0.4
@@ -42,11 +42,16 @@ class SynthConfig:
     # Encoding.
     crf: int = 18
     workers: int = 1                     # render processes; output does not depend on it
-    extra: dict[str, Any] = field(default_factory=dict)
 
     @property
     def name(self) -> str:
         return self.video_id or f"synth{self.seed}"
+
+    @property
+    def sectors(self) -> int:
+        if self.ring_sectors is not None:
+            return int(self.ring_sectors)
+        return 64 if self.width <= 320 else (96 if self.width <= 720 else 128)
 
     @property
     def length_mm(self) -> float:
@@ -58,6 +63,7 @@ class SynthConfig:
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
         d["length_mm"] = self.length_mm
+        d["sectors"] = self.sectors
         d["name"] = self.name
         return d
 

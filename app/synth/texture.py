@@ -54,7 +54,7 @@ def build_atlas(cfg: SynthConfig, colon: Colon) -> tuple[np.ndarray, float, floa
     grain = _value_noise(rng, (h, w), 1.2 / tex)
     atlas *= (1 + 0.04 * grain)[..., None]
     # Pale patches (lymphoid / mucus tint).
-    pale = np.clip(_value_noise(rng, (h, w), 14 / tex) - 0.55, 0, None)[..., None] * 1.2
+    pale = np.clip(_value_noise(rng, (h, w), 14 / tex) - 0.65, 0, None)[..., None] * 0.6
     atlas = atlas * (1 - pale) + np.array([0.92, 0.78, 0.72], np.float32) * pale
 
     vessels = np.zeros((h, w), np.float32)

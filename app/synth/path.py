@@ -1,0 +1,118 @@
+"""The scope's path: insertion to the cecum with short pull-backs, then a slower withdrawal with
+re-passes (push in again over places already seen), pauses and bursts of fast motion.
+
+The camera always looks deeper (toward the cecum), on insertion and on withdrawal alike, as a real
+colonoscope does; so a revisited place is seen from about the same side."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .anatomy import Colon, _smooth_noise
+from .config import SynthConfig
+
+
+@dataclass
+class CameraPath:
+    s: np.ndarray          # (N,) arc length of the camera's place, mm
+    phase: np.ndarray      # (N,) "insertion" | "withdrawal" | "repass"
+    fast: np.ndarray       # (N,) bool: fast motion
+    poses: np.ndarray      # (N, 4, 4) camera-to-world, OpenCV axes (x right, y down, z forward)
+    insertion_end: int     # first frame at the deepest point
+
+
+def _moves(rng, start: float, end: float, forward: bool, scale: float, withdrawal: bool):
+    """Key positions with relative durations and a kind."""
+    keys = []
+    pos = start
+    sign = 1 if forward else -1
+    while (pos < end) if forward else (pos > end):
+        r = rng.uniform()
+        if r < 0.12:
+            keys.append((pos, rng.uniform(0.6, 2.0) * (2.0 if withdrawal else 1.0), "pause"))
+            continue
+        dist = rng.uniform(15, 70) * scale
+        if r < 0.24:
+            speed, kind = 4.0, "fast"
+        else:
+            speed, kind = 1.0, "normal"
+        nxt = pos + sign * dist
+        nxt = min(nxt, end) if forward else max(nxt, end)
+        keys.append((nxt, abs(nxt - pos) / (speed * 40 * scale), kind))
+        pos = nxt
+        if rng.uniform() < (0.28 if withdrawal else 0.18) and ((pos < end) if forward else (pos > end)):
+            # Back-and-forth: against the main direction, then over the same stretch again.
+            back = rng.uniform(15, 45) * scale if withdrawal else rng.uniform(5, 20) * scale
+            back_to = float(np.clip(pos - sign * back, min(start, end), max(start, end)))
+            back = abs(back_to - pos)
+            keys.append((back_to, back / (40 * scale), "repass" if withdrawal else "pullback"))
+            keys.append((pos, back / (40 * scale), "return"))
+    return keys
+
+
+def build_path(cfg: SynthConfig, colon: Colon) -> CameraPath:
+    rng = np.random.default_rng([cfg.seed, 5])
+    L = colon.length
+    N = cfg.frames
+    scale = float(np.clip(L / 1500.0, 0.15, 1.0))
+    s_start = min(6.0, 0.03 * L)
+    cap_r = float(colon.base_radius[int(0.9 * (len(colon.s) - 1))])
+    s_end = L - 0.9 * cap_r - 4.0
+    ins = _moves(rng, s_start, s_end, True, scale, False)
+    wd = _moves(rng, s_end, s_start, False, scale, True)
+    n_ins = max(2, int(round(N * cfg.insertion_share)))
+    n_wd = max(2, N - n_ins)
+    s_ins, k_ins = _sample(s_start, ins, n_ins)
+    s_wd, k_wd = _sample(s_end, wd, n_wd + 1)
+    s = np.concatenate([s_ins, s_wd[1:]])[:N]
+    kinds = np.concatenate([k_ins, k_wd[1:]])[:N]
+    ins_end = int(np.argmax(s >= s.max() - 1e-6))
+    phase = np.where(np.arange(len(s)) <= ins_end, "insertion", "withdrawal").astype("<U10")
+    phase[(kinds == "repass") & (np.arange(len(s)) > ins_end)] = "repass"
+    speed = np.abs(np.gradient(s))
+    fast = (kinds == "fast") & (speed > np.percentile(speed, 60))
+
+    t = np.arange(len(s), dtype=np.float64)
+    poses = np.zeros((len(s), 4, 4))
+    wander = np.deg2rad(cfg.view_wander_deg)
+    nx = _smooth_noise(rng, t, 90.0) * wander
+    ny = _smooth_noise(rng, t, 110.0) * wander
+    ox = _smooth_noise(rng, t, 140.0)
+    oy = _smooth_noise(rng, t, 170.0)
+    roll = _smooth_noise(rng, t, 400.0) * np.pi * 0.6
+    for f in range(len(s)):
+        p, tan, nrm, bin_ = colon.frame_at(s[f])
+        R = colon.radius_at(s[f])
+        pos = p + cfg.lateral_wander * R * (ox[f] * nrm + oy[f] * bin_) * 0.7
+        # Aim at the lumen a little ahead, then stray.
+        ahead, _, _, _ = colon.frame_at(min(s[f] + 25.0, L - 0.5 * cap_r))
+        z = ahead - pos
+        z /= np.linalg.norm(z)
+        ref = np.cos(roll[f]) * nrm + np.sin(roll[f]) * bin_
+        x = np.cross(ref, z)
+        x /= np.linalg.norm(x)
+        y = np.cross(z, x)
+        z = z + np.tan(nx[f]) * x + np.tan(ny[f]) * y
+        z /= np.linalg.norm(z)
+        x = np.cross(y, z)
+        x /= np.linalg.norm(x)
+        y = np.cross(z, x)
+        poses[f, :3, 0], poses[f, :3, 1], poses[f, :3, 2], poses[f, :3, 3] = x, y, z, pos
+        poses[f, 3, 3] = 1.0
+    return CameraPath(s=s, phase=phase, fast=fast, poses=poses, insertion_end=ins_end)
+
+
+def _sample(start: float, keys, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """n frames along the keyed moves, eased in and out of each key so motion starts and stops smoothly."""
+    durs = np.array([max(k[1], 1e-3) for k in keys])
+    bounds = np.concatenate([[0.0], np.cumsum(durs)])
+    tt = np.linspace(0, bounds[-1], n)
+    seg = np.clip(np.searchsorted(bounds, tt, side="right") - 1, 0, len(keys) - 1)
+    a = (tt - bounds[seg]) / durs[seg]
+    a = a * a * (3 - 2 * a)
+    prev = np.array([start] + [k[0] for k in keys[:-1]])
+    pos = prev[seg] + (np.array([k[0] for k in keys])[seg] - prev[seg]) * a
+    kinds = np.array([k[2] for k in keys])[seg]
+    return pos, kinds
