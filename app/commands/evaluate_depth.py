@@ -1,18 +1,139 @@
-"""`lesionmap evaluate-depth`: not available yet (its issue has not landed)."""
+"""`lesionmap evaluate-depth FOLDER [FOLDER ...] --out DIR`: the paper's depth protocol on C3VD-style
+folders (or synthetic procedures written by `lesionmap synth`, read through the same folder layout).
+
+Each folder is one video: its 32 linearly spaced frames are reconstructed by the depth engine as one
+interval; every evaluated frame's predicted depth is written as `.npy` (float32, frame size) so the
+metrics can be recomputed by anyone; metrics.json and metrics.md hold the engine and, computed in the
+same run, two baselines: a constant depth map and the photometric-only depth."""
 
 from __future__ import annotations
 
 import argparse
+import json
+import platform
 import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
 
 NAME = "evaluate-depth"
 HELP = "Run the depth engine on a C3VD-style folder and score it against its depth maps"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("rest", nargs=argparse.REMAINDER, help=argparse.SUPPRESS)
+    parser.add_argument("folders", nargs="+", type=Path,
+                        help="C3VD-style folders (N_color.png + NNNN_depth.tiff [+ intrinsics.json]), one per video")
+    parser.add_argument("--out", type=Path, required=True, help="output directory (created)")
+    parser.add_argument("--engine", default=None, help="depth engine (default: settings depth_engine)")
+    parser.add_argument("--frames", type=int, default=32, help="evaluated frames per video (paper: 32)")
+    parser.add_argument("--save-baselines", action="store_true",
+                        help="also write the baselines' depth maps as .npy")
+
+
+def _engine(name: str | None) -> Any:
+    from app.config import Settings, get_settings
+    from app.engines.load import load_engine
+
+    settings = get_settings() if name is None else Settings(depth_engine=name)
+    return load_engine("depth", settings)
+
+
+def evaluate_folders(folders: list[Path], out: Path, engine: Any, frames_per_video: int = 32,
+                     save_baselines: bool = False, log=print) -> dict[str, Any]:
+    from app.engines.depth.classical import PhotometricOnlyDepth
+    from app.pipeline.evaluate.depth import (
+        DepthProtocol,
+        constant_depth,
+        eval_indices,
+        frame_metrics,
+        markdown_table,
+        report,
+    )
+    from app.pipeline.evaluate.depth_c3vd import read_c3vd_folder
+    from app.pipeline.geometry.intrinsics import default_intrinsics
+
+    protocol = DepthProtocol(frames_per_video=frames_per_video)
+    out.mkdir(parents=True, exist_ok=True)
+    engine_name = engine.info()["name"]
+    methods = {engine_name: engine, "photometric_only": PhotometricOnlyDepth()}
+    per_method: dict[str, dict[str, list[dict[str, float]]]] = {m: {} for m in [*methods, "constant"]}
+    videos_meta: dict[str, Any] = {}
+    timings: dict[str, float] = {m: 0.0 for m in methods}
+    names_seen: set[str] = set()
+    for folder in folders:
+        video = read_c3vd_folder(folder)
+        name = video.name if video.name not in names_seen else f"{video.name}_{len(names_seen)}"
+        names_seen.add(name)
+        picks = eval_indices(video.n_frames, protocol.frames_per_video)
+        frames = [video.frame(p) for p in picks]
+        H, W = frames[0].shape[:2]
+        K = video.intrinsics if video.intrinsics is not None else default_intrinsics(W, H)
+        gts = [video.depth_mm(p) for p in picks]
+        ref = len(frames) // 2
+        videos_meta[name] = {"folder": str(folder), "frames_total": video.n_frames,
+                             "evaluated_frame_ids": [video.ids[p] for p in picks], "size": [W, H],
+                             "intrinsics": K.tolist(), "intrinsics_source":
+                             "intrinsics.json" if video.intrinsics is not None else "default_intrinsics"}
+        for mname, eng in methods.items():
+            t0 = time.perf_counter()
+            res = eng.reconstruct(frames, None, K, ref=ref)
+            timings[mname] += time.perf_counter() - t0
+            save_dir = out / name / ("depth" if mname == engine_name else f"depth_{mname}")
+            if mname == engine_name or save_baselines:
+                save_dir.mkdir(parents=True, exist_ok=True)
+            rows = []
+            for i, p in enumerate(picks):
+                pred = res.depth_at(i, (W, H))
+                if mname == engine_name or save_baselines:
+                    np.save(save_dir / f"{video.ids[p]:04d}_pred.npy", pred.astype(np.float32))
+                rows.append({"frame": video.ids[p], **frame_metrics(pred, gts[i][0], gts[i][1], protocol)})
+            per_method[mname][name] = rows
+            if mname == engine_name:
+                videos_meta[name]["engine_diagnostics"] = _plain(res.diagnostics)
+        per_method["constant"][name] = [
+            {"frame": video.ids[p], **frame_metrics(constant_depth((H, W)), g, v, protocol)}
+            for p, (g, v) in zip(picks, gts, strict=True)]
+        log(f"{name}: {len(picks)} frames evaluated")
+    rep = report(per_method, protocol)
+    rep.update(engine=engine.info(), engine_params=_plain(getattr(engine, "params", None)),
+               videos=videos_meta, seconds=timings, depth_files="<video>/depth/<frame id>_pred.npy",
+               machine={"python": sys.version.split()[0], "platform": platform.platform()})
+    (out / "metrics.json").write_text(json.dumps(rep, indent=1, default=_plain))
+    md = [f"# Depth evaluation ({engine_name})", "",
+          f"Protocol: {protocol.frames_per_video} linearly spaced frames per video, per-frame median scale "
+          "alignment over valid GT pixels; a video's figure is the median over its frames; overall = mean "
+          "of per-video medians. Baselines computed in the same run: `constant` (one depth everywhere) and "
+          "`photometric_only` (the classical engine without multi-view).", "", markdown_table(rep)]
+    (out / "metrics.md").write_text("\n".join(md))
+    return rep
+
+
+def _plain(x: Any) -> Any:
+    if x is None:
+        return None
+    if hasattr(x, "as_dict"):
+        return _plain(x.as_dict())
+    if isinstance(x, dict):
+        return {str(k): _plain(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [_plain(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    if isinstance(x, np.generic):
+        return x.item()
+    if isinstance(x, float | int | str | bool):
+        return x
+    return str(x)
 
 
 def run(args: argparse.Namespace) -> int:
-    print(f"lesionmap {NAME}: not available yet", file=sys.stderr)
-    return 3
+    engine = _engine(args.engine)
+    rep = evaluate_folders(args.folders, args.out, engine, args.frames, args.save_baselines,
+                           log=lambda m: print(m, file=sys.stderr))
+    for method, body in rep["methods"].items():
+        o = body["overall"]
+        print(f"{method:18s} AbsRel {o['absrel']:.4f}  RMSE {o['rmse_mm']:.2f} mm  delta<1.25 {o['delta125']:.4f}")
+    print(f"wrote {args.out / 'metrics.json'} and {args.out / 'metrics.md'}")
+    return 0

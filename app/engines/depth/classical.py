@@ -54,16 +54,27 @@ def _rho2(K: np.ndarray, uv: np.ndarray) -> np.ndarray:
     return x * x + y * y
 
 
-def _robust_lstsq(A: np.ndarray, y: np.ndarray, scale: float, iters: int = 5) -> np.ndarray:
-    """Huber IRLS: a few triangulated outliers must not bend the correction."""
+def _robust_fit(F: np.ndarray, y: np.ndarray, gid: np.ndarray, ngroups: int, scale: float,
+                iters: int = 5) -> tuple[np.ndarray, np.ndarray]:
+    """y ~ offset[group] + F @ coef by Huber IRLS (a few bad triangulations must not bend it).
+    Offsets are profiled out by weighted demeaning within groups (no dummy columns)."""
     wts = np.ones(len(y))
-    coef = np.zeros(A.shape[1])
+    coef = np.zeros(F.shape[1])
+    off = np.zeros(ngroups)
     for _ in range(iters):
-        sw = np.sqrt(wts)
-        coef = np.linalg.lstsq(A * sw[:, None], y * sw, rcond=None)[0]
-        r = np.abs(y - A @ coef)
+        wsum = np.maximum(np.bincount(gid, wts, ngroups), 1e-12)
+        ym = np.bincount(gid, wts * y, ngroups) / wsum
+        if F.shape[1]:
+            Fm = np.stack([np.bincount(gid, wts * F[:, k], ngroups) / wsum for k in range(F.shape[1])], 1)
+            Fc, yc = F - Fm[gid], y - ym[gid]
+            sw = np.sqrt(wts)
+            coef = np.linalg.lstsq(Fc * sw[:, None], yc * sw, rcond=None)[0]
+            off = ym - Fm @ coef
+        else:
+            off = ym
+        r = np.abs(y - off[gid] - F @ coef)
         wts = np.where(r <= scale, 1.0, scale / np.maximum(r, 1e-12))
-    return coef
+    return coef, off
 
 
 @dataclass
@@ -93,30 +104,28 @@ def fit_correction(samples: list[tuple[np.ndarray, np.ndarray, np.ndarray]], p: 
     r2 = np.concatenate([g[1] for g in groups])
     y = np.concatenate([g[2] for g in groups]) - lz
     gid = np.concatenate([np.full(len(g[0]), k) for k, g in enumerate(groups)])
-    G = np.eye(len(groups))[gid]
-    full = np.hstack([G, lz[:, None], r2[:, None]])
+    ng = len(groups)
+    F = np.stack([lz, r2], 1)
+    none = F[:, :0]
     rng = np.random.default_rng(seed)
     fold = rng.integers(0, p.cv_folds, n)
     err_plain, err_full = [], []
     for f in range(p.cv_folds):
         tr, te = fold != f, fold == f
+        # A group missing from the training split has no offset: leave its test points out.
+        te = te & (np.bincount(gid[tr], minlength=ng) > 0)[gid]
         if te.sum() == 0 or tr.sum() < 10:
             continue
-        # A group missing from the training split has no offset: leave its test points out.
-        seen = G[tr].sum(0) > 0
-        te = te & seen[gid]
-        if te.sum() == 0:
-            continue
-        c0 = _robust_lstsq(G[tr], y[tr], p.huber_log)
-        c1 = _robust_lstsq(full[tr], y[tr], p.huber_log)
-        err_plain.append(np.abs(y[te] - G[te] @ c0))
-        err_full.append(np.abs(y[te] - full[te] @ c1))
+        _, o0 = _robust_fit(none[tr], y[tr], gid[tr], ng, p.huber_log)
+        c1, o1 = _robust_fit(F[tr], y[tr], gid[tr], ng, p.huber_log)
+        err_plain.append(np.abs(y[te] - o0[gid[te]]))
+        err_full.append(np.abs(y[te] - o1[gid[te]] - F[te] @ c1))
     if not err_plain:
         return Correction(points=n)
     e0 = float(np.median(np.concatenate(err_plain)))
     e1 = float(np.median(np.concatenate(err_full)))
-    coef = _robust_lstsq(full, y, p.huber_log)
-    b, c = float(coef[-2]), float(coef[-1])
+    coef, _ = _robust_fit(F, y, gid, ng, p.huber_log)
+    b, c = float(coef[0]), float(coef[1])
     accepted = e1 < (1.0 - p.cv_min_gain) * e0 and abs(b) <= p.max_exponent_change
     return Correction(exponent=1.0 + b, radial=c, accepted=accepted, points=n,
                       cv_error_plain=e0, cv_error_corrected=e1)

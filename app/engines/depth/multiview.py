@@ -22,7 +22,8 @@ class MultiViewParams:
     min_inliers: int = 25
     min_parallax_deg: float = 0.5  # median triangulation angle; below it depth is noise
     max_reproj_px: float = 2.0
-    ba_iterations: int = 30
+    ba_iterations: int = 20
+    ba_max_points: int = 100  # the pose is refined on a subset; the rest are re-triangulated
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -134,7 +135,12 @@ def two_view(K: np.ndarray, fa: Features, fb: Features, params: MultiViewParams)
     if front.sum() < params.min_inliers:
         return None
     ui, uj, X = ui[front], uj[front], X[front]
-    R, t, X = _bundle_adjust(K, R, t, X, ui, uj, params.ba_iterations)
+    if len(X) > params.ba_max_points:
+        sub = np.random.default_rng(0).choice(len(X), params.ba_max_points, replace=False)
+        R, t, _ = _bundle_adjust(K, R, t, X[sub], ui[sub], uj[sub], params.ba_iterations)
+        X = _triangulate(K, R, t, ui, uj)
+    else:
+        R, t, X = _bundle_adjust(K, R, t, X, ui, uj, params.ba_iterations)
     Xj = X @ R.T + t
     err = np.maximum(np.linalg.norm(_project(K, X) - ui, axis=1), np.linalg.norm(_project(K, Xj) - uj, axis=1))
     ok = (err < params.max_reproj_px) & (X[:, 2] > 0) & (Xj[:, 2] > 0)

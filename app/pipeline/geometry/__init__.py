@@ -1,0 +1,24 @@
+"""Layer 3, selective local 3D: reconstruct only track intervals, fuse one cloud per track.
+
+Public API (see docs/local3d-format.md):
+    subsample_interval(first, last, cap=48, keep=()) -> list[int]
+    default_intrinsics(width, height) -> (3, 3) K
+    reconstruct_track(frames, masks, intrinsics, engine, rep_index, frame_indices=None, params=FusionParams())
+        -> LocalCloud
+    LocalCloud.write_ply(path) / LocalCloud.write_viser(path) / LocalCloud.summary()
+    write_ply(path, points, colors, confidence=None); write_viser(path, points, colors)
+    read_viser(path) -> decoded scene dict; point_clouds(decoded) -> {name: (points, colors)}
+"""
+
+from app.pipeline.geometry.intrinsics import default_intrinsics, intrinsics_from, scale_intrinsics
+from app.pipeline.geometry.ply import write_ply
+from app.pipeline.geometry.reconstruct import FusionParams, reconstruct_track, reconstruction_score
+from app.pipeline.geometry.subsample import subsample_interval
+from app.pipeline.geometry.types import DepthResult, LocalCloud
+from app.pipeline.geometry.viser_scene import point_clouds, read_viser, write_viser
+
+__all__ = [
+    "DepthResult", "FusionParams", "LocalCloud", "default_intrinsics", "intrinsics_from", "point_clouds",
+    "read_viser", "reconstruct_track", "reconstruction_score", "scale_intrinsics", "subsample_interval",
+    "write_ply", "write_viser",
+]
