@@ -1,0 +1,74 @@
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from tracker_scene import render_blob
+
+from app.engines.tracker.classical import ClassicalParams, ClassicalTracker
+from app.engines.tracker.common import box_iou
+from app.pipeline.tracking import MaskletFrame
+
+
+def _run(frames, box, **params):
+    return ClassicalTracker(ClassicalParams(**params) if params else None).propagate(frames, box, "forward")
+
+
+def test_follows_a_moving_textured_blob():
+    frames, boxes = render_blob(n=30)
+    out = _run(frames, boxes[0])
+    assert len(out) == 30 and not any(o.lost for o in out)
+    assert all(isinstance(o, MaskletFrame) for o in out)
+    ious = [box_iou(o.box, boxes[i]) for i, o in enumerate(out)]
+    assert np.mean(ious) > 0.8 and min(ious) > 0.6
+    assert all(o.mask is not None and o.mask.shape == frames[0].shape[:2] for o in out)
+    # the mask sits on the blob, not on the wall
+    cx = [(np.nonzero(o.mask)[1].mean()) for o in out]
+    truth = [(boxes[i][0] + boxes[i][2]) / 2 for i in range(30)]
+    assert np.max(np.abs(np.array(cx) - truth)) < 6
+
+
+def test_ends_when_the_lesion_leaves_the_view():
+    frames, boxes = render_blob(n=60, start_x=200, speed=4.0)  # exits the right edge near frame 36
+    out = _run(frames, boxes[0])
+    assert out[-1].lost and out[-1].reason == "out_of_view"
+    tracked = [i for i, o in enumerate(out) if not o.lost]
+    assert all(i in boxes for i in tracked), "no frame tracked after the blob left the view"
+    assert len(tracked) >= 0.8 * len(boxes)
+
+
+def test_ends_on_occlusion_instead_of_sliding_onto_the_wall():
+    frames, boxes = render_blob(n=30, occlude_from=15)
+    out = _run(frames, boxes[0])
+    assert out[-1].lost
+    assert len(out) <= 17  # frames 0..14 tracked, ended at the first occluded frames (patience 2)
+    assert all(not o.lost for o in out[:14])
+
+
+def test_ends_when_washed_out():
+    frames, boxes = render_blob(n=30, wash_from=10)
+    out = _run(frames, boxes[0])
+    assert out[-1].lost and out[-1].reason in {"washed_out", "flow_inconsistent", "appearance"}
+    assert len(out) == 11
+
+
+def test_backward_is_just_reverse_order_and_empty_box_is_lost():
+    frames, boxes = render_blob(n=20)
+    out = ClassicalTracker().propagate(frames[::-1], boxes[19], "backward")
+    assert len(out) == 20 and box_iou(out[-1].box, boxes[0]) > 0.6
+    assert _run(frames, (5, 5, 5.5, 40))[0].lost
+
+
+def test_params_are_reported():
+    info = ClassicalTracker(ClassicalParams(patience=3)).info()
+    assert info["name"] == "classical" and info["params"]["patience"] == 3
+
+
+@pytest.mark.parametrize("patience", [1, 3])
+def test_one_bad_frame_is_tolerated_only_with_patience(patience):
+    frames, boxes = render_blob(n=20)
+    frames[8] = np.full_like(frames[8], 250)  # one flash
+    out = _run(frames, boxes[0], patience=patience)
+    if patience == 1:
+        assert len(out) == 9 and out[-1].lost
+    else:
+        assert len(out) == 20 and not out[-1].lost
