@@ -18,15 +18,16 @@ from app.engines.base import Descriptor
 
 @dataclass(frozen=True)
 class ClassicalParams:
-    sift_width: int = 160            # dense SIFT runs on a frame this wide
-    grid_step: int = 12              # pixels between dense keypoints at sift_width
-    patch_size: float = 16.0         # SIFT support at sift_width
-    clusters: int = 32               # VLAD codebook size (k-means on this procedure)
+    sift_width: int = 128            # dense SIFT runs on a frame this wide
+    grid_step: int = 10              # pixels between dense keypoints at sift_width
+    patch_size: float = 20.0         # SIFT support at sift_width
+    pool_sigma: float = 1.5          # orientation-map pooling, in cells
+    clusters: int = 16               # VLAD codebook size (k-means on this procedure)
     pca_dims: int = 192              # VLAD (clusters*128) projected to this, learnt on this procedure
     thumb_size: tuple[int, int] = (20, 17)   # (w, h) of the flattened thumbnail
     thumb_weight: float = 0.35       # share of the cosine similarity that comes from the thumbnail
     flatten_sigma: float = 0.12      # illumination blur, fraction of the frame width
-    codebook_descriptors: int = 40000
+    codebook_descriptors: int = 20000
     pca_frames: int = 4000
     seed: int = 0
 
@@ -123,9 +124,11 @@ class ClassicalDescriptor(Descriptor):
         for o in range(8):
             # soft orientation binning between the two nearest of 8 bins
             m = np.where(lo == o, mag * (1 - frac), 0) + np.where((lo + 1) % 8 == o, mag * frac, 0)
-            pooled = cv2.boxFilter(m.astype(np.float32), -1, (self._cell, self._cell), normalize=False)
+            # Gaussian pooling wider than a cell: descriptors change smoothly as the wall slides by
+            pooled = cv2.GaussianBlur(m.astype(np.float32), (0, 0), self.params.pool_sigma * self._cell)
             out[:, :, o] = pooled[sy, sx]
-        return out.reshape(n, 128)
+        # separable filters leave tiny negative values; RootSIFT's sqrt needs them at zero
+        return np.maximum(out.reshape(n, 128), 0.0)
 
     def extract(self, frame: np.ndarray, mask: np.ndarray | None = None) -> LocalFeatures:
         p = self.params
@@ -166,7 +169,7 @@ class ClassicalDescriptor(Descriptor):
             data = data[rng.choice(data.shape[0], p.codebook_descriptors, replace=False)]
         cv2.setRNGSeed(p.seed)
         criteria = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 30, 1e-4)
-        _, _, centers = cv2.kmeans(data, p.clusters, None, criteria, 2, cv2.KMEANS_PP_CENTERS)
+        _, _, centers = cv2.kmeans(data, p.clusters, None, criteria, 1, cv2.KMEANS_PP_CENTERS)
         centers = centers.astype(np.float32)
         pick = np.sort(rng.choice(len(features), size=min(p.pca_frames, len(features)), replace=False))
         raw = self._vlad([features[i] for i in pick], centers)

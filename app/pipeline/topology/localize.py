@@ -3,7 +3,7 @@
 State: a probability per node. Prediction spreads mass to nodes within `radius` hops of the chain
 (symmetric, no forward bias: withdrawal runs backwards). Likelihood: the top-K nodes by similarity get
 their (rescaled) similarity or a floor, the rest a constant. A frame is localized at the centre of the
-7-node window holding the most mass, if that mass exceeds the gate; otherwise it is 'N' and the filter
+7-node window holding the most mass (its most probable node), if that mass exceeds the gate; otherwise it is 'N' and the filter
 keeps running."""
 
 from __future__ import annotations
@@ -111,8 +111,12 @@ def localize(descriptors: np.ndarray, views: np.ndarray, owner: np.ndarray, n_no
             total = p.sum()
             p = p / total if total > 0 else np.full(n_nodes, 1.0 / n_nodes)
         a = np.convolve(p, kernel, mode="same")
-        b = int(np.argmax(a))
-        best[q], mass[q] = ids[b], a[b]
-        if a[b] > gate and not diffuse[q]:
+        w = int(np.argmax(a))
+        # the node reported is the most probable one inside the best window: on maps of <= 7 nodes
+        # every window holds all the mass and the window centre alone would say nothing
+        lo_, hi_ = max(0, w - half), min(n_nodes, w + half + 1)
+        b = lo_ + int(np.argmax(p[lo_:hi_]))
+        best[q], mass[q] = ids[b], a[w]
+        if a[w] > gate and not diffuse[q]:
             node[q] = ids[b]
     return Localization(query, node, mass, best, gate)

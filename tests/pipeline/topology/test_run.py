@@ -1,0 +1,96 @@
+"""Layer 1 end to end on a forward-then-back strip procedure (360 frames, 256x224)."""
+
+from __future__ import annotations
+
+import json
+
+import jsonschema
+import numpy as np
+import pytest
+
+import app
+from app.pipeline.evaluate.topology import evaluate_topology, evaluate_variant
+from app.pipeline.topology import (
+    ADOPTED,
+    TopologyCancelled,
+    TopologyParams,
+    load_descriptors,
+    load_node_map,
+    relocalize,
+    run_topology,
+)
+
+TOLERANCE = 60.0   # strip pixels: a quarter of what one frame sees (246 px of strip)
+
+
+def test_mapping_alone_has_zero_revisits(strip_result):
+    doc = strip_result.to_json()
+    assert doc["mapping"]["revisits"] == 0
+    assert len(doc["nodes"]) >= 6
+    growth = np.array(doc["node_growth"]["nodes"])
+    assert (np.diff(growth) >= 0).all()
+
+
+def test_entry_map_localization_finds_the_repasses(strip_result, strip):
+    doc = strip_result.to_json()
+    s = evaluate_variant(doc, ADOPTED, strip.arc_length, TOLERANCE)
+    assert s.true_repasses > 50
+    assert s.event_precision >= 0.9
+    assert s.repass_recall >= 0.7
+    assert s.precision >= 0.9
+    assert doc["variants"][ADOPTED]["summary"]["events"] > 0
+
+
+def test_the_full_map_variant_finds_fewer_events_than_the_entry_map(strip_result):
+    t = {row["variant"]: row for row in strip_result.to_json()["variant_table"]}
+    assert set(t) == {"entry_tp050", "entry_tp033", "full_tp050"}
+    assert t["full_tp050"]["events"] < t["entry_tp050"]["events"]
+
+
+def test_document_matches_its_schema_and_uses_video_frames(strip_result):
+    from pathlib import Path
+
+    schema = json.loads((Path(app.__file__).parent / "schemas" / "topology.schema.json").read_text())
+    doc = json.loads(json.dumps(strip_result.to_json()))
+    jsonschema.validate(doc, schema)
+    a = doc["variants"][ADOPTED]["assignments"]
+    assert len(a["video_frame"]) == len(a["node"]) == len(a["mass"]) == strip_result.registry.size
+    assert doc["params"]["mapping"]["tau_s"] == doc["calibration"]["tau_s"]
+    assert doc["params"]["min_inliers"] == doc["calibration"]["min_inliers"]
+
+
+def test_node_of_frame_gives_mapping_and_localization(strip_result):
+    m = strip_result.mapping_node_of_frame()
+    loc = strip_result.node_of_frame(ADOPTED)
+    assert m.shape == loc.shape == (strip_result.registry.size,)
+    late = np.arange(loc.size) > strip_result.cut + 30
+    # withdrawal frames come back to entry-map nodes: earlier ids than mapping gave them
+    assert (loc[late & (loc >= 0)] < m[late & (loc >= 0)].clip(min=0) + 1).mean() > 0.5
+
+
+def test_relocalize_from_stored_artifacts_with_a_moved_cut(strip_result, tmp_path):
+    paths = strip_result.save(tmp_path)
+    doc = json.loads(paths["topology"].read_text())
+    d = load_descriptors(paths["descriptors"])
+    node_map = load_node_map(doc)
+    same = relocalize(d, node_map, strip_result.cut, strip_result.params.localization,
+                      strip_result.params.revisit_gap)
+    np.testing.assert_array_equal(same[ADOPTED].localization.node,
+                                  strip_result.variants[ADOPTED].localization.node)
+    later = relocalize(d, node_map, strip_result.cut + 60, strip_result.params.localization)
+    assert len(later[ADOPTED].node_ids) > len(same[ADOPTED].node_ids)
+
+
+def test_progress_reported_and_cancel_stops_between_steps(strip):
+    seen: list[float] = []
+    run_topology(strip.video_path, TopologyParams(stride=2, work_width=128),
+                 progress=lambda f, msg: seen.append(f))
+    assert seen and seen[-1] == 1.0 and seen == sorted(seen)
+    with pytest.raises(TopologyCancelled):
+        run_topology(strip.video_path, TopologyParams(stride=2, work_width=128), cancelled=lambda: True)
+
+
+def test_evaluation_report_has_every_variant(strip_result, strip):
+    rep = evaluate_topology(strip_result.to_json(), strip.arc_length, TOLERANCE)
+    assert [r["variant"] for r in rep["variants"]] == ["entry_tp050", "entry_tp033", "full_tp050"]
+    assert rep["mapping_revisits"] == 0
