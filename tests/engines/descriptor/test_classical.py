@@ -1,0 +1,46 @@
+from __future__ import annotations
+
+import numpy as np
+
+from app.engines.descriptor.classical import ClassicalDescriptor, ClassicalParams, flatten_illumination
+from tests.pipeline.topology.strip_video import octagon_mask, strip_texture
+
+
+def views(tex: np.ndarray, xs: list[int], w: int = 160, h: int = 140) -> list[np.ndarray]:
+    return [tex[4:4 + h, x:x + w].copy() for x in xs]
+
+
+def test_same_place_is_closer_than_another_place_and_rows_are_unit():
+    tex = strip_texture(1400, 160, seed=5)
+    mask = octagon_mask(160, 140)
+    xs = list(range(0, 1200, 6))
+    d = ClassicalDescriptor(ClassicalParams(pca_dims=64))
+    out = d.describe(views(tex, xs), mask)
+    assert out.shape[0] == len(xs) and out.dtype == np.float32
+    np.testing.assert_allclose(np.linalg.norm(out, axis=1), 1.0, atol=1e-5)
+    again = d.encode([d.extract(f, mask) for f in views(tex, [x + 3 for x in xs])])
+    same = np.einsum("ij,ij->i", out, again)
+    other = np.einsum("ij,ij->i", out, np.roll(again, 40, axis=0))
+    assert np.median(same) > np.median(other) + 0.3
+    top = np.argmax(again @ out.T, axis=1)
+    assert (np.abs(top - np.arange(len(xs))) <= 1).mean() > 0.95   # neighbours are 6 px apart
+
+
+def test_illumination_flattening_removes_a_global_light_change():
+    tex = strip_texture(400, 160, seed=2)
+    mask = octagon_mask(160, 140)
+    d = ClassicalDescriptor()
+    f = views(tex, [100])[0]
+    dim = (f * 0.55).astype(np.uint8)
+    a, b = d.extract(f, mask).thumb.astype(np.float32), d.extract(dim, mask).thumb.astype(np.float32)
+    assert float(a @ b) > 0.97
+    flat = flatten_illumination(np.full((50, 60), 80, np.uint8), np.ones((50, 60), bool), 5.0)
+    assert np.allclose(flat, flat.mean(), rtol=1e-3)
+
+
+def test_encode_needs_a_codebook_learnt_on_the_procedure():
+    d = ClassicalDescriptor()
+    import pytest
+
+    with pytest.raises(RuntimeError, match="codebook"):
+        d.encode([])
