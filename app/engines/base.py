@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 
 
-class Engine(ABC):
+class Engine(ABC):  # noqa: B024 - the shared part of every role's ABC
     name: str = "engine"
     version: str = "0"
 

@@ -25,9 +25,12 @@ def enqueue(session: Session, procedure_id: int, stage: str, params: dict[str, A
     job = Job(procedure_id=procedure_id, stage=stage, params=params or {},
               max_attempts=get_settings().job_max_attempts)
     session.add(job)
+    session.flush()
+    job_id = job.id
+    # Commit and dispatch with no attribute access in between: a refresh would open a new write
+    # transaction, and in immediate mode the job runs inside dispatch() and needs that lock.
     session.commit()
-    session.refresh(job)
-    dispatch(job.id)
+    dispatch(job_id)
     return job
 
 
@@ -122,8 +125,9 @@ def retry(session: Session, job: Job) -> Job:
     job.progress, job.message, job.finished_at = 0.0, "queued for retry", None
     job.max_attempts = max(job.max_attempts, job.attempts + 1)
     session.add(job)
+    job_id = job.id
     session.commit()
-    dispatch(job.id)
+    dispatch(job_id)
     session.refresh(job)
     return job
 

@@ -1,0 +1,26 @@
+#!/usr/bin/env bash
+# Set up a fresh machine: system packages (when root), a virtual environment in .venv, and the
+# project with its dev extras. Idempotent: a second run only checks.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
+  need=()
+  command -v redis-server >/dev/null || need+=(redis-server)
+  command -v chromium >/dev/null || need+=(chromium fonts-liberation)
+  if [ ${#need[@]} -gt 0 ]; then
+    echo "setup: installing ${need[*]}"
+    apt-get update -qq
+    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends "${need[@]}" >/dev/null
+  fi
+fi
+
+PY=${PYTHON:-python3}
+[ -x .venv/bin/python ] || "$PY" -m venv .venv
+. .venv/bin/activate
+python -m pip install -q --upgrade pip >/dev/null 2>&1 || true
+# The CPU build of torch first: a bare `torch` requirement would otherwise pull a multi-GB CUDA build.
+python -c "import torch" 2>/dev/null || python -m pip install -q "torch==2.13.0" \
+  || python -m pip install -q torch --index-url "${TORCH_CPU_INDEX:?torch 2.13.0 CPU wheel not found; set TORCH_CPU_INDEX to a CPU wheel index}"
+python -m pip install -q -e ".[dev]"
+echo "setup: ready ($(python --version), torch $(python -c 'import torch; print(torch.__version__)'))"

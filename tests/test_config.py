@@ -1,0 +1,43 @@
+"""Bad settings fail at start with a message that says what to change."""
+
+from __future__ import annotations
+
+import pytest
+from pydantic import ValidationError
+
+from app.config import Settings
+
+
+def test_defaults_work_without_configuration(tmp_path, monkeypatch):
+    monkeypatch.delenv("LESIONMAP_QUEUE_BACKEND")
+    settings = Settings(data_dir=tmp_path)
+    assert settings.db_url.endswith("lesionmap.db") and settings.queue_backend == "sqlite"
+    assert settings.identity_merge_threshold == 0.5 and settings.identity_reject_threshold == 0.35
+    assert settings.revisit_gap == 150
+    assert settings.stride_for(45000) == 2 and settings.stride_for(400) == 1
+
+
+@pytest.mark.parametrize("kwargs, words", [
+    ({"tracker_engine": "magic"}, "LESIONMAP_TRACKER_ENGINE='magic' is unknown"),
+    ({"tracker_engine": "sam2"}, "set LESIONMAP_SAM2_CHECKPOINT"),
+    ({"depth_engine": "vggt", "vggt_checkpoint": "/no/such/file.pt"}, "is not a file"),
+    ({"env": "production"}, "LESIONMAP_SECRET_KEY must be set"),
+    ({"identity_merge_threshold": 0.3}, "must not exceed the merge threshold"),
+    ({"queue_backend": "redis", "redis_url": "http://x"}, "redis:// URL"),
+])
+def test_bad_settings_say_what_to_change(kwargs, words):
+    with pytest.raises(ValidationError, match=words):
+        Settings(**kwargs)
+
+
+def test_env_prefix(monkeypatch, tmp_path):
+    monkeypatch.setenv("LESIONMAP_DATA_DIR", str(tmp_path))
+    monkeypatch.setenv("LESIONMAP_REVISIT_GAP", "200")
+    settings = Settings()
+    assert settings.data_dir == tmp_path and settings.revisit_gap == 200
+
+
+def test_snapshot_leaves_out_secrets():
+    snapshot = Settings(secret_key="s3cret-value").snapshot()
+    assert "secret_key" not in snapshot and "s3cret-value" not in str(snapshot)
+    assert snapshot["identity_merge_threshold"] == 0.5
