@@ -24,7 +24,8 @@ HELP = "Run the depth engine on a C3VD-style folder and score it against its dep
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("folders", nargs="+", type=Path,
-                        help="C3VD-style folders (N_color.png + NNNN_depth.tiff [+ intrinsics.json]), one per video")
+                        help="C3VD-style folders (N_color.png + NNNN_depth.tiff [+ intrinsics.json]) or "
+                        "synthetic procedures from `lesionmap synth`, one per video")
     parser.add_argument("--out", type=Path, required=True, help="output directory (created)")
     parser.add_argument("--engine", default=None, help="depth engine (default: settings depth_engine)")
     parser.add_argument("--frames", type=int, default=32, help="evaluated frames per video (paper: 32)")
@@ -51,7 +52,7 @@ def evaluate_folders(folders: list[Path], out: Path, engine: Any, frames_per_vid
         markdown_table,
         report,
     )
-    from app.pipeline.evaluate.depth_c3vd import read_c3vd_folder
+    from app.pipeline.evaluate.depth_c3vd import export_synth, is_synth_dir, read_c3vd_folder
     from app.pipeline.geometry.intrinsics import default_intrinsics
 
     protocol = DepthProtocol(frames_per_video=frames_per_video)
@@ -63,6 +64,11 @@ def evaluate_folders(folders: list[Path], out: Path, engine: Any, frames_per_vid
     timings: dict[str, float] = {m: 0.0 for m in methods}
     names_seen: set[str] = set()
     for folder in folders:
+        source = folder
+        if is_synth_dir(folder):
+            # Synthetic truth goes through the very same folder format and reader as C3VD.
+            folder = export_synth(folder, out / "gt" / Path(folder).name, protocol.frames_per_video)
+            log(f"{source}: synthetic procedure exported to {folder}")
         video = read_c3vd_folder(folder)
         name = video.name if video.name not in names_seen else f"{video.name}_{len(names_seen)}"
         names_seen.add(name)
@@ -72,7 +78,7 @@ def evaluate_folders(folders: list[Path], out: Path, engine: Any, frames_per_vid
         K = video.intrinsics if video.intrinsics is not None else default_intrinsics(W, H)
         gts = [video.depth_mm(p) for p in picks]
         ref = len(frames) // 2
-        videos_meta[name] = {"folder": str(folder), "frames_total": video.n_frames,
+        videos_meta[name] = {"folder": str(source), "evaluated_folder": str(folder), "frames_total": video.n_frames,
                              "evaluated_frame_ids": [video.ids[p] for p in picks], "size": [W, H],
                              "intrinsics": K.tolist(), "intrinsics_source":
                              "intrinsics.json" if video.intrinsics is not None else "default_intrinsics"}

@@ -36,3 +36,21 @@ def test_evaluate_depth_command_writes_depths_and_beats_both_baselines(tmp_path,
 def test_evaluate_depth_on_a_missing_folder_is_a_clean_error(tmp_path, capsys):
     assert main(["evaluate-depth", str(tmp_path / "nope"), "--out", str(tmp_path / "o")]) == 2
     assert "not a folder" in capsys.readouterr().err
+
+
+def test_synthetic_procedure_goes_through_the_c3vd_path(tmp_path):
+    from app.synth import SynthConfig, generate
+
+    truth = generate(SynthConfig(frames=40, width=128, height=112, lesions=1, seed=3), tmp_path / "syn")
+    out = tmp_path / "out"
+    assert main(["evaluate-depth", str(tmp_path / "syn"), "--out", str(out), "--frames", "6"]) == 0
+    gt = read_c3vd_folder(out / "gt" / "syn")
+    assert len(gt.ids) == 6 and gt.ids[0] == 0 and gt.ids[-1] == 39
+    assert np.allclose(gt.intrinsics, truth.intrinsics)
+    mm, valid = gt.depth_mm(2)
+    d = truth.depth(gt.ids[2])
+    ok = valid & (d < 100)
+    assert ok.any() and np.allclose(mm[ok], d[ok], atol=0.01)
+    rep = json.loads((out / "metrics.json").read_text())
+    assert set(rep["methods"]) == {"classical", "photometric_only", "constant"}
+    assert rep["videos"]["syn"]["folder"] == str(tmp_path / "syn")

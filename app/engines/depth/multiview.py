@@ -120,10 +120,13 @@ def two_view(K: np.ndarray, fa: Features, fb: Features, params: MultiViewParams)
     ui, uj = _match(fa, fb, params.ratio)
     if len(ui) < params.min_inliers:
         return None
-    E, inl = cv2.findEssentialMat(ui, uj, K, method=cv2.RANSAC, prob=0.999, threshold=params.ransac_px)
-    if E is None or E.shape != (3, 3):
-        return None
-    n_inl, R, t, inl2 = cv2.recoverPose(E, ui, uj, K, mask=inl.copy())
+    try:
+        E, inl = cv2.findEssentialMat(ui, uj, K, method=cv2.RANSAC, prob=0.999, threshold=params.ransac_px)
+        if E is None or E.shape != (3, 3):
+            return None
+        n_inl, R, t, inl2 = cv2.recoverPose(E, ui, uj, K, mask=inl.copy())
+    except cv2.error:
+        return None  # degenerate configuration (e.g. a static view): no two-view geometry
     keep = inl2.ravel() > 0
     if keep.sum() < params.min_inliers:
         return None

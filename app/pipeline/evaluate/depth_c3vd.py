@@ -96,3 +96,31 @@ def write_c3vd_folder(out: str | Path, frames: list[np.ndarray], depths_mm: list
         (out / "intrinsics.json").write_text(json.dumps(
             {"fx": K[0, 0], "fy": K[1, 1], "cx": K[0, 2], "cy": K[1, 2]}, indent=1))
     return out
+
+
+def is_synth_dir(path: str | Path) -> bool:
+    m = Path(path) / "manifest.json"
+    if not m.is_file():
+        return False
+    try:
+        return json.loads(m.read_text()).get("format") == "lesionmap-synth"
+    except (OSError, json.JSONDecodeError):
+        return False
+
+
+def export_synth(synth_dir: str | Path, out: str | Path, frames: int = 32,
+                 first: int = 0, last: int | None = None) -> Path:
+    """A C3VD-style folder of `frames` linearly spaced frames (video frame index = N) of a synthetic
+    procedure, so synthetic ground truth is scored by exactly the C3VD path (including its 0-100 mm
+    range: farther truth reads back as invalid)."""
+    from app.pipeline.evaluate.depth import eval_indices
+    from app.pipeline.video import read_frames
+    from app.synth import load_truth
+
+    truth = load_truth(synth_dir)
+    last = truth.frame_count - 1 if last is None else min(last, truth.frame_count - 1)
+    picks = [first + i for i in eval_indices(last - first + 1, frames)]
+    got = read_frames(truth.video_path, picks)
+    rgbs = [got[i] for i in picks]
+    depths = [truth.depth(i) for i in picks]
+    return write_c3vd_folder(out, rgbs, depths, truth.intrinsics, ids=picks)
