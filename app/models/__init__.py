@@ -18,3 +18,4 @@ from app.models.core import (  # noqa: F401
     UserPublic,
     utcnow,
 )
+from app.models.topology import NodePublic, RevisitEvent, TopologyPublic, TopologyRun, TopoNode  # noqa: F401,E402

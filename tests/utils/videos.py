@@ -22,3 +22,26 @@ def write_video(path: Path, frames: int = 12, size: tuple[int, int] = (64, 48), 
         for packet in stream.encode():
             container.mux(packet)
     return path
+
+
+def write_panning_video(path: Path, frames: int = 60, size: tuple[int, int] = (128, 96), fps: int = 25,
+                        seed: int = 0) -> Path:
+    """A camera panning over a smooth random texture and back: features to map and places revisited."""
+    import cv2
+
+    width, height = size
+    rng = np.random.default_rng(seed)
+    canvas = cv2.GaussianBlur(rng.integers(0, 255, (height, width * 4, 3), dtype=np.uint8), (0, 0), 2.0)
+    half = frames // 2
+    offsets = [int(i * (3 * width) / max(half - 1, 1)) for i in range(half)]
+    offsets += offsets[::-1][: frames - half]
+    with av.open(str(path), "w") as container:
+        stream = container.add_stream("libx264", rate=fps)
+        stream.width, stream.height, stream.pix_fmt = width, height, "yuv420p"
+        for x in offsets:
+            rgb = np.ascontiguousarray(canvas[:, x:x + width])
+            for packet in stream.encode(av.VideoFrame.from_ndarray(rgb, format="rgb24")):
+                container.mux(packet)
+        for packet in stream.encode():
+            container.mux(packet)
+    return path

@@ -1,0 +1,30 @@
+"""Frames of a procedure as JPEG, by registry index (what the viewer scrubs through)."""
+
+from __future__ import annotations
+
+from fastapi import APIRouter, HTTPException, Query
+from fastapi.concurrency import run_in_threadpool
+from fastapi.responses import FileResponse
+
+from app.api.deps import ProcedureDep, SettingsDep
+from app.frames import frame_jpeg
+from app.pipeline.video import VideoError
+
+router = APIRouter(prefix="/api", tags=["frames"])
+
+
+@router.get("/procedures/{procedure_id}/frames/{registry_index}.jpg", response_class=FileResponse)
+async def read_frame(procedure: ProcedureDep, registry_index: int, settings: SettingsDep,
+                     width: int | None = Query(None, ge=32, le=4096)) -> FileResponse:
+    """The exact decoded frame registry_index * stride (optionally scaled to `width`)."""
+    video_frame = registry_index * procedure.stride
+    if registry_index < 0 or video_frame >= procedure.frame_count:
+        raise HTTPException(status_code=404, detail=f"registry index {registry_index} is outside the procedure")
+    cache = settings.artifacts_dir / str(procedure.id) / "frames"
+    try:
+        path = await run_in_threadpool(frame_jpeg, settings.data_dir / procedure.video_file, cache,
+                                       video_frame, width)
+    except (IndexError, VideoError) as exc:
+        raise HTTPException(status_code=404, detail=str(exc)) from exc
+    return FileResponse(path, media_type="image/jpeg", headers={
+        "Cache-Control": "private, max-age=86400", "X-Video-Frame": str(video_frame)})
