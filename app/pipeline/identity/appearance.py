@@ -29,6 +29,7 @@ class AppearanceIndex:
     view_frames: list[int]
     embeddings: np.ndarray
     features: list[Any] | None
+    pixels: np.ndarray  # mask pixels per view
 
     @classmethod
     def build(cls, tracks: list[TrackInput], embedder: Any, verifier: Verifier | None = None) -> AppearanceIndex:
@@ -44,24 +45,35 @@ class AppearanceIndex:
         if emb.shape[0] != len(crops):
             raise ValueError(f"embedder returned {emb.shape[0]} rows for {len(crops)} crops")
         feats = [verifier.features(c, m) for c, m in zip(crops, masks, strict=True)] if verifier else None
-        return cls([t.track_id for t in tracks], slices, frames, emb, feats)
+        pixels = np.array([int(np.count_nonzero(m)) for m in masks], dtype=np.int64)
+        return cls([t.track_id for t in tracks], slices, frames, emb, feats, pixels)
+
+    def usable(self, track_id: int, min_pixels: int) -> np.ndarray:
+        """Indices (into the index) of a track's views large enough to compare; the largest if none is."""
+        sl = self.view_slices[track_id]
+        idx = np.arange(sl.start, sl.stop)
+        ok = idx[self.pixels[idx] >= min_pixels]
+        return ok if ok.size else idx[[int(np.argmax(self.pixels[idx]))]]
 
 
 def appearance_terms(index: AppearanceIndex, a: int, b: int, params: IdentityParams,
                      verifier: Verifier | None = None) -> dict[str, Any]:
     """hist (ramped similarity of the best view pair), inliers (best over view pairs), match, appearance."""
-    sa, sb = index.view_slices[a], index.view_slices[b]
-    sim = index.embeddings[sa] @ index.embeddings[sb].T
-    ia, ib = np.unravel_index(int(np.argmax(sim)), sim.shape)
-    raw = float(sim[ia, ib])
-    hist = float(np.clip((raw - params.hist_floor) / (params.hist_ceiling - params.hist_floor), 0.0, 1.0))
+    va, vb = index.usable(a, params.min_view_pixels), index.usable(b, params.min_view_pixels)
+    sim = index.embeddings[va] @ index.embeddings[vb].T
+    ka, kb = np.unravel_index(int(np.argmax(sim)), sim.shape)
+    ia, ib = int(va[ka]), int(vb[kb])
+    raw = float(sim[ka, kb])
+    reliability = min(1.0, min(index.pixels[ia], index.pixels[ib]) / max(params.reliable_view_pixels, 1))
+    hist = reliability * float(np.clip((raw - params.hist_floor) / (params.hist_ceiling - params.hist_floor),
+                                       0.0, 1.0))
     best_inliers = 0
     if verifier is not None and index.features is not None:
-        for i in range(sa.start, sa.stop):
-            for j in range(sb.start, sb.stop):
+        for i in va:
+            for j in vb:
                 n = int(verifier.inliers(index.features[i], index.features[j]))
                 if n > best_inliers:
-                    best_inliers, ia, ib = n, i - sa.start, j - sb.start
+                    best_inliers, ia, ib = n, int(i), int(j)
     if best_inliers >= params.match_min_inliers:
         span = max(params.match_saturation - params.match_min_inliers, 1)
         match = float(min(1.0, (best_inliers - params.match_min_inliers + 1) / span))
@@ -74,5 +86,6 @@ def appearance_terms(index: AppearanceIndex, a: int, b: int, params: IdentityPar
         "hist": hist,
         "inliers": best_inliers,
         "match": match,
-        "views": (index.view_frames[sa.start + ia], index.view_frames[sb.start + ib]),
+        "reliability": reliability,
+        "views": (index.view_frames[ia], index.view_frames[ib]),
     }

@@ -53,6 +53,7 @@ def score_pair(cand: Candidate, ta: TrackInput, tb: TrackInput, index: Appearanc
         "temporal": temporal_component(cand.gap_registry, params.temporal_scale),
         "hist": terms["hist"],
         "hist_raw": terms["hist_raw"],
+        "reliability": terms["reliability"],
         "match": terms["match"],
         "inliers": float(terms["inliers"]),
     }

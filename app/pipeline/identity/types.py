@@ -28,6 +28,12 @@ class IdentityParams:
     # most of their colour mass, so the raw coefficient is never near 0 and needs this ramp.
     hist_floor: float = 0.55
     hist_ceiling: float = 0.95
+    # Views whose mask has fewer pixels than `min_view_pixels` are not compared (a lesion glimpsed at the
+    # edge or far away is a few dark pixels that resemble any other), unless a track has no larger view.
+    # The histogram term is scaled by min(1, smaller view's pixels / reliable_view_pixels): little
+    # evidence may not auto-merge on colour alone.
+    min_view_pixels: int = 150
+    reliable_view_pixels: int = 600
     # Feature-match verification: RANSAC inliers between the two tracks' views; `match_saturation`
     # inliers count as full verification. Combined with the histogram term as a probabilistic OR,
     # because many geometric inliers are strong evidence while their absence (viewpoint change) is weak.

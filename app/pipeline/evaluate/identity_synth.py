@@ -1,0 +1,182 @@
+"""Layer 4 on a synthetic procedure with GT-DERIVED tracks (so identity numbers need not wait for Layer 2).
+
+Tracks: one per GT observation of a lesion (a run of frames in which its box exists, gaps <= the
+generator's observation_gap_frames not splitting it); `outside` = the frames of that run without a box.
+Views: first, largest-box and last frame of the run, cropped from the DECODED video (H.264, as the
+pipeline sees it) with the lesion's rendered pixel mask. Nodes: Layer 1 (`run_topology`) on the same
+video, adopted variant, combined with entry-map mapping membership; `--no-topology` drops the node
+component. The GT lesion ids enter only `evaluate_identity`.
+
+    python -m app.pipeline.evaluate.identity_synth --frames 1500 --lesions 5 --seed 7 --out /tmp/l4eval
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import time
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from app.pipeline.evaluate.identity import evaluate_identity, format_table, plot_identity
+from app.pipeline.identity import (
+    IdentityParams,
+    TrackInput,
+    combine_assignments,
+    make_view,
+    nodes_for_frames,
+    score_tracks,
+)
+
+
+def gt_observation_tracks(truth: Any, world: Any, max_views: int = 3, min_visible: int = 3,
+                          min_box_side: float = 16.0) -> tuple[list[TrackInput], dict[int, str]]:
+    """One track per GT observation that a physician could have prompted: at least `min_visible` frames
+    with a box and a largest box at least `min_box_side` px on its short side (glimpses are dropped)."""
+    from app.pipeline.video import read_frames
+    from app.synth import render_frame
+
+    index_of = {les.unique_id: les.index for les in world.lesions}
+    specs = []
+    for les in truth.manifest["lesions"]:
+        for ob in les["observations"]:
+            specs.append((les["unique_id"], int(ob["first"]), int(ob["last"])))
+    specs.sort(key=lambda s: (s[1], s[0]))
+    picks: dict[int, list[tuple[int, tuple[float, ...], str]]] = {}
+    frames_of: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+    gt: dict[int, str] = {}
+    tid = 0
+    for uid, first, last in specs:
+        frames = np.arange(first, last + 1)
+        boxes = {f: dict(truth.boxes(int(f))).get(uid) for f in frames}
+        outside = np.array([boxes[f] is None for f in frames])
+        seen = [f for f in frames if boxes[f] is not None]
+        area = {f: (boxes[f][2] - boxes[f][0]) * (boxes[f][3] - boxes[f][1]) for f in seen}
+        side = max(min(boxes[f][2] - boxes[f][0], boxes[f][3] - boxes[f][1]) for f in seen)
+        if len(seen) < min_visible or side < min_box_side:
+            continue
+        tid += 1
+        chosen = [(int(max(seen, key=lambda f: area[f])), "representative"), (int(seen[0]), "first"),
+                  (int(seen[-1]), "last")][:max_views]
+        uniq = []
+        for f, role in chosen:
+            if f not in [u[0] for u in uniq]:
+                uniq.append((f, boxes[f], role))
+        picks[tid] = uniq
+        frames_of[tid] = (frames, outside)
+        gt[tid] = uid
+    wanted = sorted({f for v in picks.values() for f, _, _ in v})
+    rgb = read_frames(truth.video_path, wanted)
+    objmaps = {f: render_frame(world, f).object_map for f in wanted}
+    tracks = []
+    for tid, views in picks.items():
+        uid = gt[tid]
+        tv = [make_view(rgb[f], f, box, objmaps[f] == index_of[uid], role) for f, box, role in views]
+        frames, outside = frames_of[tid]
+        tracks.append(TrackInput(track_id=tid, frames=frames, outside=outside, views=tv))
+    return tracks, gt
+
+
+def attach_nodes(tracks: list[TrackInput], video_path: Path) -> dict[str, Any]:
+    from app.pipeline.topology.run import run_topology
+    from app.pipeline.topology.variants import ADOPTED, entry_node_ids
+
+    t0 = time.perf_counter()
+    topo = run_topology(video_path)
+    entry = entry_node_ids(topo.node_map, topo.cut)
+    registry_nodes = combine_assignments(topo.mapping_node_of_frame(), topo.node_of_frame(ADOPTED),
+                                         entry_nodes=(max(entry) + 1) if entry else 0)
+    stride = topo.registry.stride
+    for t in tracks:
+        t.nodes = nodes_for_frames(t.frames, registry_nodes, stride)
+    placed = float(np.mean([np.mean(t.nodes[~t.outside] >= 0) for t in tracks])) if tracks else 0.0
+    return {"stride": stride, "nodes": len(topo.node_map.nodes), "entry_nodes": len(entry),
+            "mean_placed_share_of_track_frames": round(placed, 4), "seconds": round(time.perf_counter() - t0, 1)}
+
+
+def evaluate_synth(out_dir: Path, frames: int, lesions: int, seed: int, width: int,
+                   use_topology: bool = True, params: IdentityParams | None = None,
+                   clean: bool = False) -> dict[str, Any]:
+    from app.engines.embedder.classical import ClassicalEmbedder
+    from app.synth import SynthConfig, build_world, generate, load_truth
+
+    cfg = SynthConfig(frames=frames, lesions=lesions, seed=seed, width=width, height=width)
+    if clean:
+        cfg = replace(cfg, blur_share=0.0, fluid_share=0.0, bubbles_share=0.0)
+    proc = Path(out_dir) / f"synth_{seed}_{frames}_{lesions}{'_clean' if clean else ''}"
+    truth = load_truth(proc) if (proc / "manifest.json").exists() else generate(cfg, proc)
+    world = build_world(cfg)
+    tracks, gt = gt_observation_tracks(truth, world)
+    topo = attach_nodes(tracks, truth.video_path) if use_topology else None
+    stride = topo["stride"] if topo else 1
+    params = params or IdentityParams()
+    emb = ClassicalEmbedder()
+    t0 = time.perf_counter()
+    pairs = score_tracks(tracks, emb, params, verifier=emb, stride=stride, fps=truth.fps)
+    scoring_s = time.perf_counter() - t0
+    ev = evaluate_identity(pairs, gt, reject=params.reject_threshold, track_ids=[t.track_id for t in tracks])
+    observations = sum(len(les["observations"]) for les in truth.manifest["lesions"])
+    return {"config": cfg.to_dict(), "tracks": len(tracks), "gt_lesions": len(set(gt.values())),
+            "gt_observations": observations,
+            "track_rule": "one track per GT observation with >= 3 boxed frames and largest box >= 16 px short side",
+            "topology": topo, "params": params.to_dict(), "embedder": emb.info(),
+            "scoring_seconds": round(scoring_s, 2), "evaluation": ev, "pairs": pairs, "gt": gt}
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--frames", type=int, default=1500)
+    ap.add_argument("--lesions", type=int, default=5)
+    ap.add_argument("--seed", type=int, action="append")
+    ap.add_argument("--width", type=int, default=256)
+    ap.add_argument("--no-topology", action="store_true")
+    ap.add_argument("--clean", action="store_true", help="render without blur / fluid / bubbles")
+    ap.add_argument("--out", type=Path, required=True)
+    ap.add_argument("--weights", type=float, nargs=3, metavar=("APP", "NODE", "TEMP"))
+    args = ap.parse_args(argv)
+    params = IdentityParams()
+    if args.weights:
+        params = replace(params, weight_appearance=args.weights[0], weight_node=args.weights[1],
+                         weight_temporal=args.weights[2])
+    args.out.mkdir(parents=True, exist_ok=True)
+    print(f"machine: {platform.machine()} {platform.processor() or ''} python {platform.python_version()}")
+    all_pairs, all_gt = [], {}
+    for seed in args.seed or [7]:
+        res = evaluate_synth(args.out, args.frames, args.lesions, seed, args.width, not args.no_topology, params,
+                             args.clean)
+        ev = res["evaluation"]
+        print(f"\nseed {seed}: {res['tracks']} GT-derived tracks (of {res['gt_observations']} GT observations) "
+              f"of {res['gt_lesions']} lesions, {ev.pairs} pairs "
+              f"({ev.same_pairs} same-lesion); topology {res['topology']}; scoring {res['scoring_seconds']} s")
+        print(format_table(ev.table))
+        bp = ev.best_pure
+        print("best recall at purity 1.0:", None if bp is None else
+              f"threshold {bp.threshold:.2f} recall {bp.recall:.4f} merged {bp.merged}")
+        med = {k: (v["same"]["median"], v["different"]["median"]) for k, v in ev.distributions.items()}
+        print("medians (same, different):", {k: tuple(None if x is None else round(x, 3) for x in v)
+                                            for k, v in med.items()})
+        doc = {k: v for k, v in res.items() if k not in ("evaluation", "pairs")}
+        doc["evaluation"] = ev.to_dict()
+        doc["pairs"] = [p.to_dict() for p in res["pairs"]]
+        (args.out / f"identity_eval_seed{seed}.json").write_text(json.dumps(doc, default=str))
+        plot_identity(ev, args.out / f"identity_seed{seed}.png", params.merge_threshold)
+        # Pool across seeds with track ids made unique per seed.
+        for p in res["pairs"]:
+            all_pairs.append(replace(p, a=p.a + seed * 100000, b=p.b + seed * 100000))
+        all_gt.update({t + seed * 100000: f"{seed}:{u}" for t, u in res["gt"].items()})
+    if len(args.seed or [7]) > 1:
+        pooled = evaluate_identity(all_pairs, all_gt, reject=params.reject_threshold)
+        print(f"\npooled over seeds {args.seed}: {pooled.pairs} pairs ({pooled.same_pairs} same)")
+        print(format_table(pooled.table))
+        bp = pooled.best_pure
+        print("best recall at purity 1.0:", None if bp is None else f"threshold {bp.threshold:.2f} recall {bp.recall:.4f}")
+        (args.out / "identity_eval_pooled.json").write_text(json.dumps(pooled.to_dict()))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
