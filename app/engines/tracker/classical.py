@@ -7,7 +7,7 @@ Guards, each a recorded constant (ClassicalParams):
   largest it has been while touching the border;
 - occluded / lost: forward-backward flow consistency over the mask collapses, or the colour histogram
   of the mask no longer resembles the lesion's (running) reference;
-- washed out: specular / saturated pixels fill the box (water jet, light flare).
+- washed out: specular / saturated pixels suddenly fill the view (water jet, light flare).
 A frame failing a guard is tolerated `patience - 1` times in a row (motion blur of one frame should not
 end a track); on the patience-th failure the first failing frame is reported lost and the masklet ends.
 """
@@ -33,16 +33,24 @@ class ClassicalParams:
     grabcut_iters_step: int = 2
     init_min_fill: float = 0.15  # GrabCut mask below this share of the box -> inscribed ellipse instead
     init_max_fill: float = 0.97
-    refine_max_ratio: float = 1.5  # refined/warped area outside [1/r, r] -> keep the warped mask
-    box_mask_weight: float = 0.5  # box = w * (mask box + prompt padding) + (1 - w) * flow-moved box
+    refine_max_ratio: float = 1.4  # refined/warped area outside [1/r, r] -> keep the warped mask
+    refine_grow: float = 0.1  # re-segmentation may add at most this share of the mask size around it
+    dark_value: int = 40  # V below this (0-255) is lumen or the scope's black surround, never lesion
+    surround_value: int = 15  # grey below this, touching the image edge in every frame: outside the optics
+    box_mask_weight: float = 0.8  # box = w * (mask box + prompt padding) + (1 - w) * flow-moved box
     min_area_px: int = 25
     out_of_view_flow_share: float = 0.6  # share of mask pixels whose flow leaves the frame
     out_of_view_shrink: float = 0.2  # visible area / largest area, when touching the border
     fb_tolerance_px: float = 2.0
+    fb_tolerance_rel: float = 0.15  # fast motion: tolerate this share of the displacement
     min_fb_consistency: float = 0.35
-    min_appearance: float = 0.45  # 1 - Bhattacharyya distance of H-S histograms to the reference
-    reference_update: float = 0.05  # running reference = (1 - u) * ref + u * current on good frames
-    washed_fraction: float = 0.4
+    texture_min_gradient: float = 24.0  # Sobel magnitude (gray 0-255) for a pixel to count in the FB check
+    min_textured_share: float = 0.05  # fewer textured pixels than this share: no FB evidence either way
+    min_appearance: float = 0.35  # 1 - Bhattacharyya distance of H-S histograms to the reference
+    reference_update: float = 0.15  # running reference = (1 - u) * ref + u * current on good frames
+    washed_fraction: float = 0.4  # washed out: specular share of the whole view above this ...
+    washed_jump: float = 0.25  # ... and this far above its running level (a flare, not a slow approach)
+    specular_update: float = 0.2
     specular_value: float = 0.92
     specular_saturation: float = 0.25
     patience: int = 2
@@ -74,14 +82,18 @@ class ClassicalTracker(StreamingTracker):
         if box[2] - box[0] < 2 or box[3] - box[1] < 2:
             yield MaskletFrame(box, None, 0.0, lost=True, reason="empty_box")
             return
-        mask = self._initial_mask(first, box)
+        hsv = cv2.cvtColor(first, cv2.COLOR_RGB2HSV)
+        self._surround = self._dark_at_edge(cv2.cvtColor(first, cv2.COLOR_RGB2GRAY))
+        mask = self._initial_mask(first, box) & (hsv[..., 2] >= p.dark_value)
+        if mask.sum() < p.min_area_px:
+            mask = self._ellipse(box, h, w)
         mbox = mask_box(mask) or box
         # How far the operator's box reaches past the mask's own box, relative to its size: the
         # output box keeps that margin so it stays comparable to the operator's drawing.
         mw, mh = max(1.0, mbox[2] - mbox[0]), max(1.0, mbox[3] - mbox[1])
         pad = ((mbox[0] - box[0]) / mw, (mbox[1] - box[1]) / mh, (box[2] - mbox[2]) / mw, (box[3] - mbox[3]) / mh)
-        hsv = cv2.cvtColor(first, cv2.COLOR_RGB2HSV)
         reference = self._hist(hsv, mask)
+        self._specular = self._washed(hsv)
         max_area = float(mask.sum())
         yield MaskletFrame(box, mask, 1.0)
 
@@ -92,6 +104,7 @@ class ClassicalTracker(StreamingTracker):
         for rgb in it:
             gray = cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY)
             hsv = cv2.cvtColor(rgb, cv2.COLOR_RGB2HSV)
+            self._surround &= gray < p.surround_value
             result, new_mask, new_box, hist = self._step(dis, prev_gray, gray, rgb, hsv, prev_mask, prev_box,
                                                          reference, max_area, pad)
             prev_gray = gray
@@ -111,6 +124,7 @@ class ClassicalTracker(StreamingTracker):
             prev_mask, prev_box = new_mask, new_box
             max_area = max(max_area, float(new_mask.sum()))
             reference = (1 - p.reference_update) * reference + p.reference_update * hist
+            self._specular += p.specular_update * (self._washed(hsv) - self._specular)
 
     def _step(self, dis, prev_gray, gray, rgb, hsv, prev_mask, prev_box, reference, max_area, pad):
         p = self.params
@@ -129,31 +143,27 @@ class ClassicalTracker(StreamingTracker):
         fy = ys + flow_f[ys, xs, 1] + y0
         inside = (fx >= 0) & (fx < w) & (fy >= 0) & (fy < h)
         left = 1.0 - inside.mean()
-        # Forward-backward consistency, measured where the pixels stay within the crop.
-        cx, cy = np.round(fx - x0).astype(int), np.round(fy - y0).astype(int)
-        ok = (cx >= 0) & (cx < x1 - x0) & (cy >= 0) & (cy < y1 - y0)
-        if ok.any():
-            back = flow_b[cy[ok], cx[ok]]
-            err = np.hypot(back[:, 0] + flow_f[ys[ok], xs[ok], 0], back[:, 1] + flow_f[ys[ok], xs[ok], 1])
-            fb = float((err < p.fb_tolerance_px).mean())
-        else:
-            fb = 0.0
+        # Forward-backward consistency over the textured pixels of the mask and its outline (inside a
+        # flat, over-exposed blob DIS has nothing to lock on, and its errors there say nothing).
+        fb = self._fb_consistency(prev_c, pm, flow_f, flow_b)
         # Carry the mask with the backward flow (every current pixel looks up where it came from).
         gx, gy = np.meshgrid(np.arange(x1 - x0, dtype=np.float32), np.arange(y1 - y0, dtype=np.float32))
         warped_crop = cv2.remap(pm.astype(np.uint8), gx + flow_b[..., 0], gy + flow_b[..., 1],
-                                cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT, borderValue=0) > 0
+                                cv2.INTER_NEAREST, borderMode=cv2.BORDER_REPLICATE) > 0
         warped = np.zeros_like(prev_mask)
         warped[y0:y1, x0:x1] = warped_crop
+        lit = hsv[..., 2] >= p.dark_value
+        warped &= lit
         # Box moved by the median flow of consistent pixels, scaled by their spread.
         moved = self._moved_box(prev_box, xs + x0, ys + y0, fx, fy, inside)
         moved = clip_box(moved, w, h)
         if left >= p.out_of_view_flow_share:
             return MaskletFrame(moved, None, 0.0, True, "out_of_view"), None, moved, None
         area_w = float(warped.sum())
-        touching = self._touches_border(warped, w, h)
+        touching = self._touches_border(warped, w, h) or self._touches_surround(warped)
         if area_w < p.min_area_px or (touching and area_w < p.out_of_view_shrink * max_area):
             return MaskletFrame(moved, None, 0.0, True, "out_of_view"), None, moved, None
-        mask = self._refine(rgb, warped)
+        mask = self._refine(rgb, warped) & lit
         area = float(mask.sum())
         if not (1 / p.refine_max_ratio <= area / area_w <= p.refine_max_ratio):
             mask, area = warped, area_w
@@ -168,7 +178,8 @@ class ClassicalTracker(StreamingTracker):
         box = clip_box(tuple(a * m + (1 - a) * v for m, v in zip(from_mask, moved, strict=True)), w, h)
         hist = self._hist(hsv, mask)
         appearance = 1.0 - float(cv2.compareHist(reference, hist, cv2.HISTCMP_BHATTACHARYYA))
-        washed = self._washed(hsv, box)
+        washed = self._washed(hsv)
+        washed = washed if washed - self._specular > p.washed_jump else 0.0
         score = float(np.clip(min(appearance, 1.0) * (0.5 + 0.5 * fb), 0.0, 1.0))
         reason = None
         if washed > p.washed_fraction:
@@ -209,12 +220,29 @@ class ClassicalTracker(StreamingTracker):
         if not (p.init_min_fill <= mask.sum() / box_area <= p.init_max_fill):
             # GrabCut found nothing sensible (flat colour, tiny box): the inscribed ellipse is the
             # least-assuming shape for a lesion drawn as a box.
-            mask = np.zeros((h, w), np.uint8)
-            cx, cy = (box[0] + box[2]) / 2, (box[1] + box[3]) / 2
-            cv2.ellipse(mask, (round(cx), round(cy)), (max(1, round((box[2] - box[0]) / 2)),
-                        max(1, round((box[3] - box[1]) / 2))), 0, 0, 360, 1, -1)
-            mask = mask > 0
+            mask = self._ellipse(box, h, w)
         return mask
+
+    @staticmethod
+    def _ellipse(box: Box, h: int, w: int) -> np.ndarray:
+        mask = np.zeros((h, w), np.uint8)
+        cx, cy = (box[0] + box[2]) / 2, (box[1] + box[3]) / 2
+        cv2.ellipse(mask, (round(cx), round(cy)), (max(1, round((box[2] - box[0]) / 2)),
+                    max(1, round((box[3] - box[1]) / 2))), 0, 0, 360, 1, -1)
+        return mask > 0
+
+    def _dark_at_edge(self, gray: np.ndarray) -> np.ndarray:
+        """Dark regions touching the image edge: the black surround of the optics (octagon, circle)."""
+        dark = (gray < self.params.surround_value).astype(np.uint8)
+        n, labels = cv2.connectedComponents(dark, connectivity=8)
+        edge = set(np.unique(np.concatenate([labels[0], labels[-1], labels[:, 0], labels[:, -1]]))) - {0}
+        return np.isin(labels, list(edge)) if edge else np.zeros(gray.shape, bool)
+
+    def _touches_surround(self, mask: np.ndarray) -> bool:
+        if not self._surround.any():
+            return False
+        near = cv2.dilate(mask.astype(np.uint8), np.ones((5, 5), np.uint8)) > 0
+        return bool((near & self._surround).any())
 
     def _refine(self, rgb: np.ndarray, warped: np.ndarray) -> np.ndarray:
         """GrabCut seeded by the warped mask: its eroded core is lesion, a ring around it is maybe-wall."""
@@ -226,7 +254,8 @@ class ClassicalTracker(StreamingTracker):
         size = max(3, int(0.15 * min(mb[2] - mb[0], mb[3] - mb[1])) | 1)
         kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (size, size))
         core = cv2.erode(wm, kernel)
-        ring = cv2.dilate(wm, kernel, iterations=2)
+        grow = max(1, int(round(p.refine_grow * max(mb[2] - mb[0], mb[3] - mb[1]))))
+        ring = cv2.dilate(wm, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * grow + 1, 2 * grow + 1)))
         gc = np.full(wm.shape, cv2.GC_BGD, np.uint8)
         gc[ring > 0] = cv2.GC_PR_BGD
         gc[wm > 0] = cv2.GC_PR_FGD
@@ -244,6 +273,27 @@ class ClassicalTracker(StreamingTracker):
         out[y0:y1, x0:x1] = self._largest_component(fg)
         return out
 
+    def _fb_consistency(self, prev_c: np.ndarray, pm: np.ndarray, flow_f: np.ndarray,
+                        flow_b: np.ndarray) -> float:
+        p = self.params
+        near = cv2.dilate(pm.astype(np.uint8), np.ones((7, 7), np.uint8)) > 0
+        gx = cv2.Sobel(prev_c, cv2.CV_32F, 1, 0, ksize=3)
+        gy = cv2.Sobel(prev_c, cv2.CV_32F, 0, 1, ksize=3)
+        textured = near & (np.hypot(gx, gy) > p.texture_min_gradient)
+        ys, xs = np.nonzero(textured)
+        if xs.size < max(10, p.min_textured_share * near.sum()):
+            return 1.0
+        hc, wc = pm.shape
+        cx = np.round(xs + flow_f[ys, xs, 0]).astype(int)
+        cy = np.round(ys + flow_f[ys, xs, 1]).astype(int)
+        ok = (cx >= 0) & (cx < wc) & (cy >= 0) & (cy < hc)
+        if not ok.any():
+            return 1.0  # everything flowed out of the crop: the out-of-view guard decides
+        back = flow_b[cy[ok], cx[ok]]
+        err = np.hypot(back[:, 0] + flow_f[ys[ok], xs[ok], 0], back[:, 1] + flow_f[ys[ok], xs[ok], 1])
+        speed = np.hypot(flow_f[ys[ok], xs[ok], 0], flow_f[ys[ok], xs[ok], 1])
+        return float((err < np.maximum(p.fb_tolerance_px, p.fb_tolerance_rel * speed)).mean())
+
     @staticmethod
     def _largest_component(fg: np.ndarray) -> np.ndarray:
         n, labels, stats, _ = cv2.connectedComponentsWithStats(fg.astype(np.uint8), connectivity=8)
@@ -258,14 +308,16 @@ class ClassicalTracker(StreamingTracker):
         total = float(hist.sum())
         return hist / total if total > 0 else hist
 
-    def _washed(self, hsv: np.ndarray, box: Box) -> float:
+    def _washed(self, hsv: np.ndarray) -> float:
+        """Specular share of the lit view. A lesion close to the light turns white by itself and stays
+        trackable by its outline; a water jet or flare whitens the whole view, and that ends a masklet."""
         p = self.params
-        x0, y0, x1, y1 = (int(round(v)) for v in box)
-        crop = hsv[max(0, y0):max(y0 + 1, y1), max(0, x0):max(x0 + 1, x1)]
-        if crop.size == 0:
+        small = hsv[::4, ::4]
+        inside = ~self._surround[::4, ::4]
+        if not inside.any():
             return 0.0
-        spec = (crop[..., 2] >= p.specular_value * 255) & (crop[..., 1] <= p.specular_saturation * 255)
-        return float(spec.mean())
+        spec = (small[..., 2] >= p.specular_value * 255) & (small[..., 1] <= p.specular_saturation * 255)
+        return float(spec[inside].mean())
 
     @staticmethod
     def _touches_border(mask: np.ndarray, w: int, h: int, margin: int = 2) -> bool:
