@@ -7,7 +7,7 @@
 """
 
 from .config import SEGMENTS, SynthConfig
-from .render import RenderedFrame, World, build_world, render, render_frame
+from .renderer import RenderedFrame, World, build_world, render, render_frame
 from .truth import FORMAT_VERSION, Truth, load_truth
 from .writer import generate
 

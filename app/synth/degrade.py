@@ -45,7 +45,8 @@ def degrade(world, i: int, rgb: np.ndarray, kinds: tuple[str, ...]) -> np.ndarra
         amp = 3.0 * sc
         mx = xx + amp * np.sin(yy / (9 * sc) + ph[0])
         my = yy + amp * np.cos(xx / (11 * sc) + ph[1])
-        out = cv2.remap(out, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
+        out = cv2.remap(out, mx.astype(np.float32), my.astype(np.float32), cv2.INTER_LINEAR,
+                        borderMode=cv2.BORDER_REFLECT)
         cx, cy = blk_rng.uniform(0.2, 0.8) * W, blk_rng.uniform(0.2, 0.8) * H
         rr = blk_rng.uniform(0.25, 0.6) * min(W, H)
         alpha = np.exp(-(((xx - cx) ** 2 + (yy - cy) ** 2) / (2 * rr ** 2))) * 0.45

@@ -8,7 +8,7 @@ import cv2
 import numpy as np
 
 from .config import SynthConfig
-from .render import build_world, render_frame
+from .renderer import build_world, render_frame
 
 
 def _depth_colour(depth: np.ndarray, far: float) -> np.ndarray:

@@ -14,14 +14,14 @@ from .config import SynthConfig
 
 # Albedo per segment (RGB, linear 0..1): rectum paler, transverse more orange-pink, cecum yellower.
 SEGMENT_COLOUR = np.array([
-    [0.80, 0.42, 0.38],
-    [0.84, 0.36, 0.34],
-    [0.86, 0.40, 0.36],
-    [0.88, 0.46, 0.38],
-    [0.84, 0.44, 0.36],
-    [0.82, 0.50, 0.40],
+    [0.82, 0.30, 0.27],
+    [0.86, 0.26, 0.24],
+    [0.86, 0.31, 0.27],
+    [0.88, 0.37, 0.29],
+    [0.84, 0.33, 0.26],
+    [0.82, 0.40, 0.30],
 ])
-VESSEL_COLOUR = np.array([0.55, 0.10, 0.14])
+VESSEL_COLOUR = np.array([0.50, 0.06, 0.09])
 
 
 def _value_noise(rng: np.random.Generator, shape: tuple[int, int], cell: float) -> np.ndarray:
@@ -55,7 +55,7 @@ def build_atlas(cfg: SynthConfig, colon: Colon) -> tuple[np.ndarray, float, floa
     atlas *= (1 + 0.04 * grain)[..., None]
     # Pale patches (lymphoid / mucus tint).
     pale = np.clip(_value_noise(rng, (h, w), 14 / tex) - 0.65, 0, None)[..., None] * 0.6
-    atlas = atlas * (1 - pale) + np.array([0.92, 0.78, 0.72], np.float32) * pale
+    atlas = atlas * (1 - pale) + np.array([0.92, 0.66, 0.60], np.float32) * pale
 
     vessels = np.zeros((h, w), np.float32)
     _draw_vessels(rng, vessels, colon, tex, w)

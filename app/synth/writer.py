@@ -16,7 +16,7 @@ import numpy as np
 
 from .config import SEGMENTS, SynthConfig
 from .observations import lesion_observations, place_visits
-from .render import RenderedFrame, build_world, render_frame
+from .renderer import RenderedFrame, build_world, render_frame
 from .truth import FORMAT, FORMAT_VERSION, Truth, load_truth
 
 DEPTH_PATTERN = "{:06d}.png"
@@ -34,6 +34,9 @@ class VideoWriter:
         except (av.error.FFmpegError, ValueError):   # no H.264 in this build: MPEG-4 part 2 instead
             self.codec = "mpeg4"
             self.stream = self.container.add_stream("mpeg4", rate=Fraction(cfg.fps).limit_denominator(1001))
+        self.time_base = 1 / Fraction(cfg.fps).limit_denominator(1001)
+        self.count = 0
+        self.stream.time_base = self.time_base
         self.stream.width, self.stream.height = cfg.width, cfg.height
         self.stream.pix_fmt = "yuv420p"
         if self.codec == "libx264":
@@ -45,7 +48,14 @@ class VideoWriter:
         self.stream.codec_context.flags |= int(av.codec.context.Flags.bitexact)
 
     def write(self, rgb: np.ndarray) -> None:
-        frame = av.VideoFrame.from_ndarray(rgb, format="rgb24")
+        # Convert to 4:2:0 here, in our own copy: handing rgb24 to the encoder left the colour
+        # conversion to swscale, whose output was not reproducible between runs.
+        yuv = cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2YUV_I420)
+        frame = av.VideoFrame.from_ndarray(yuv, format="yuv420p")
+        # Explicit timestamps: rate control reads frame durations, so they must not be guessed.
+        frame.pts = self.count
+        frame.time_base = self.time_base
+        self.count += 1
         for pkt in self.stream.encode(frame):
             self.container.mux(pkt)
 

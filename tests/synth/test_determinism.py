@@ -5,7 +5,7 @@ import hashlib
 import numpy as np
 
 from app.synth import SynthConfig, generate, render
-from app.synth.render import build_world
+from app.synth.renderer import build_world
 
 CFG = SynthConfig(frames=24, width=64, height=64, lesions=2, seed=11)
 
