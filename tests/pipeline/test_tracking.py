@@ -136,3 +136,18 @@ def test_json_shape(video):
 def test_prompt_outside_the_video_is_refused(video):
     with pytest.raises(ValueError, match="outside the video"):
         track_prompt(video, Prompt(frame=60, box=(10, 10, 50, 50)), Scripted())
+
+
+def test_json_matches_the_published_schema(video):
+    import json
+    from pathlib import Path
+
+    import jsonschema
+
+    schema = json.loads((Path(__file__).resolve().parents[2] / "app/schemas/tracks.schema.json").read_text())
+    track = track_prompt(video, Prompt(frame=20, box=(10, 10, 50, 50)), Scripted(lost_at={24, 18}))
+    jsonschema.validate(json.loads(json.dumps(track.to_json(3))), schema)
+    bad = track.to_json(3)
+    bad["frames"][0]["box"] = [1, 2, 3]
+    with pytest.raises(jsonschema.ValidationError):
+        jsonschema.validate(bad, schema)
