@@ -12,7 +12,7 @@ from starlette.middleware.sessions import SessionMiddleware
 
 from app import __version__
 from app.api.deps import LoginRequired, get_current_user
-from app.api.routes import auth, docs, frames, health, jobs, pages, procedures, topology
+from app.api.routes import auth, docs, frames, health, jobs, pages, procedures, prompts, topology, tracks
 from app.config import get_settings
 
 STATIC_DIR = Path(__file__).parent / "static"
@@ -36,6 +36,6 @@ def create_app() -> FastAPI:
     app.include_router(auth.router)
     app.include_router(pages.router)
     app.include_router(docs.router)
-    for router in (procedures.router, jobs.router, frames.router, topology.router):
+    for router in (procedures.router, jobs.router, frames.router, topology.router, prompts.router, tracks.router):
         app.include_router(router, dependencies=[Depends(get_current_user)])
     return app

@@ -28,3 +28,8 @@ ENGINES: dict[str, dict[str, tuple[str, str | None]]] = {
 
 def checkpoint_field(role: str, name: str) -> str | None:
     return ENGINES[role][name][1]
+
+# Further settings fields some engines take, as constructor keyword -> settings field.
+ENGINE_OPTIONS: dict[tuple[str, str], dict[str, str]] = {
+    ("tracker", "sam2"): {"config": "sam2_config"},
+}

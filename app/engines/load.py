@@ -5,7 +5,7 @@ from __future__ import annotations
 import importlib
 from typing import Any
 
-from app.engines.catalog import ENGINES, checkpoint_field
+from app.engines.catalog import ENGINE_OPTIONS, ENGINES, checkpoint_field
 
 
 class EngineUnavailable(RuntimeError):
@@ -29,4 +29,6 @@ def load_engine(role: str, settings: Any, **kwargs: Any) -> Any:
     if field:
         kwargs.setdefault("checkpoint", getattr(settings, field))
         kwargs.setdefault("device", settings.device)
+    for keyword, setting in ENGINE_OPTIONS.get((role, name), {}).items():
+        kwargs.setdefault(keyword, getattr(settings, setting))
     return cls(**kwargs)

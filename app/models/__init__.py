@@ -19,3 +19,4 @@ from app.models.core import (  # noqa: F401
     utcnow,
 )
 from app.models.topology import NodePublic, RevisitEvent, TopologyPublic, TopologyRun, TopoNode  # noqa: F401,E402
+from app.models.tracks import LesionPrompt, PromptPublic, Track, TrackFrameRow, TrackPublic  # noqa: F401,E402

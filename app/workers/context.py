@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -26,11 +27,20 @@ class StageContext:
     stage: str
     params: dict[str, Any]
     settings: Settings
-    _last_progress: float = field(default=-1.0, repr=False)
+    _last_write: float = field(default=0.0, repr=False)
+    _cancel_checked: float = field(default=0.0, repr=False)
+    _cancel_seen: bool = field(default=False, repr=False)
+
+    # Stages may report per frame; the row is written at most this often (final reports always).
+    MIN_INTERVAL_S = 0.5
 
     def progress(self, fraction: float, message: str = "") -> None:
         """Record progress and heartbeat; raise JobCancelled when a cancel was requested."""
         fraction = min(max(float(fraction), 0.0), 1.0)
+        now = time.monotonic()
+        if fraction < 1.0 and now - self._last_write < self.MIN_INTERVAL_S:
+            return
+        self._last_write = now
         with session_scope() as session:
             job = session.get(Job, self.job_id)
             job.progress = fraction
@@ -38,13 +48,17 @@ class StageContext:
                 job.message = message[:500]
             job.heartbeat_at = utcnow()
             cancelled = job.cancel_requested
-        self._last_progress = fraction
         if cancelled:
             raise JobCancelled(f"job {self.job_id} was cancelled")
 
     def cancelled(self) -> bool:
-        with session_scope(write=False) as session:
-            return bool(session.get(Job, self.job_id).cancel_requested)
+        """Whether a cancel was requested (read at most every MIN_INTERVAL_S; pipelines poll per frame)."""
+        now = time.monotonic()
+        if not self._cancel_seen and now - self._cancel_checked >= self.MIN_INTERVAL_S:
+            self._cancel_checked = now
+            with session_scope(write=False) as session:
+                self._cancel_seen = bool(session.get(Job, self.job_id).cancel_requested)
+        return self._cancel_seen
 
     def check_cancel(self) -> None:
         if self.cancelled():

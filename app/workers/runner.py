@@ -81,6 +81,10 @@ def execute_job(job_id: int) -> None:
         _fail(ctx, stage, str(exc), retry=False)
         return
     except Exception as exc:  # noqa: BLE001 - any stage error is recorded on the job, never lost
+        if _cancel_requested(job_id):
+            # Pipelines poll ctx.cancelled and raise their own "cancelled" errors.
+            _finish(job_id, JobStatus.cancelled, message="cancelled")
+            return
         log.exception("job %s (%s) failed", job_id, ctx.stage)
         detail = f"{exc.__class__.__name__}: {exc}\n" + "".join(traceback.format_exc(limit=8))
         _fail(ctx, stage, detail[-4000:], retry=True)
@@ -90,6 +94,11 @@ def execute_job(job_id: int) -> None:
         with session_scope() as session:
             for name, params in stage.then(ctx):
                 enqueue(session, ctx.procedure_id, name, params)
+
+
+def _cancel_requested(job_id: int) -> bool:
+    with session_scope(write=False) as session:
+        return bool(session.get(Job, job_id).cancel_requested)
 
 
 def _fail(ctx: StageContext, stage: Any, error: str, retry: bool) -> None:

@@ -45,3 +45,33 @@ def write_panning_video(path: Path, frames: int = 60, size: tuple[int, int] = (1
         for packet in stream.encode():
             container.mux(packet)
     return path
+
+
+def write_blob_video(path: Path, frames: int = 30, size: tuple[int, int] = (160, 120), fps: int = 25) -> Path:
+    """A red disc gliding over a textured pink background (a lesion-like target to track)."""
+    import cv2
+
+    width, height = size
+    rng = np.random.default_rng(3)
+    base = np.zeros((height, width, 3), np.uint8)
+    base[...] = (190, 90, 95)
+    noise = cv2.GaussianBlur(rng.normal(0, 25, (height, width)).astype(np.float32), (0, 0), 3)
+    base = np.clip(base + noise[..., None], 0, 255).astype(np.uint8)
+    with av.open(str(path), "w") as container:
+        stream = container.add_stream("libx264", rate=fps)
+        stream.width, stream.height, stream.pix_fmt = width, height, "yuv420p"
+        for i in range(frames):
+            rgb = base.copy()
+            cx, cy = 40 + 2 * i, 60
+            cv2.circle(rgb, (cx, cy), 14, (150, 20, 30), -1)
+            cv2.circle(rgb, (cx - 4, cy - 4), 4, (230, 160, 160), -1)
+            for packet in stream.encode(av.VideoFrame.from_ndarray(rgb, format="rgb24")):
+                container.mux(packet)
+        for packet in stream.encode():
+            container.mux(packet)
+    return path
+
+
+def blob_box(i: int) -> list[float]:
+    cx, cy = 40 + 2 * i, 60
+    return [cx - 14.0, cy - 14.0, cx + 14.0, cy + 14.0]

@@ -181,3 +181,18 @@ def test_job_api(client, procedure_id, fake_stage):
 
 def test_job_cancelled_exception_is_not_a_failure():
     assert not issubclass(JobCancelled, RuntimeError)
+
+
+def test_pipeline_cancellation_errors_count_as_cancel(procedure_id, fake_stage):
+    class PipelineCancelled(RuntimeError):
+        pass
+
+    def run(ctx):
+        with session_scope() as session:
+            runner.request_cancel(session, session.get(Job, ctx.job_id))
+        if ctx.cancelled():
+            raise PipelineCancelled("stopped between frames")
+
+    fake_stage("fake_pipeline_cancel", run)
+    job = _enqueue(procedure_id, "fake_pipeline_cancel")
+    assert job.status == "cancelled" and job.attempts == 1 and job.error is None

@@ -1,0 +1,81 @@
+"""Lesion tracks: start tracking, list, per-frame boxes as compact arrays, masks as PNG overlays."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from fastapi import APIRouter, HTTPException, Query, Response, status
+from pydantic import BaseModel, Field
+from sqlmodel import col, func, select
+
+from app.api.deps import CurrentUser, ProcedureDep, SessionDep, WriterUser
+from app.models import AuditEvent, Job, JobPublic, LesionPrompt, Track, TrackFrameRow, TrackPublic
+from app.pipeline.masks import mask_to_png, rle_decode
+from app.workers.runner import enqueue
+
+router = APIRouter(prefix="/api", tags=["tracks"])
+
+
+class TrackingRequest(BaseModel):
+    prompt_ids: list[int] | None = Field(default=None, description="default: every prompt without a track")
+
+
+@router.post("/procedures/{procedure_id}/tracking", response_model=JobPublic, status_code=status.HTTP_202_ACCEPTED)
+def start_tracking(procedure: ProcedureDep, body: TrackingRequest, session: SessionDep, user: WriterUser):
+    busy = session.exec(select(func.count()).select_from(Job).where(
+        Job.procedure_id == procedure.id, Job.stage == "tracking", col(Job.status).in_(["queued", "running"]))).one()
+    if busy:
+        raise HTTPException(status_code=409, detail="a tracking job is already queued or running")
+    if body.prompt_ids:
+        found = session.exec(select(func.count()).select_from(LesionPrompt).where(
+            LesionPrompt.procedure_id == procedure.id, col(LesionPrompt.id).in_(body.prompt_ids))).one()
+        if found != len(set(body.prompt_ids)):
+            raise HTTPException(status_code=422, detail="some prompt ids are not prompts of this procedure")
+    session.add(AuditEvent(user_id=user.id, action="track", target_type="procedure", target_id=procedure.id,
+                           detail={"prompt_ids": body.prompt_ids}))
+    job = enqueue(session, procedure.id, "tracking", {"prompt_ids": body.prompt_ids} if body.prompt_ids else {})
+    session.refresh(job)
+    return job
+
+
+@router.get("/procedures/{procedure_id}/tracks", response_model=list[TrackPublic])
+def read_tracks(procedure: ProcedureDep, session: SessionDep) -> list[Track]:
+    return list(session.exec(select(Track).where(Track.procedure_id == procedure.id)
+                             .order_by(Track.first_frame, Track.id)).all())
+
+
+def _track(session: SessionDep, track_id: int) -> Track:
+    track = session.get(Track, track_id)
+    if track is None:
+        raise HTTPException(status_code=404, detail=f"track {track_id} not found")
+    return track
+
+
+class TrackDetail(TrackPublic):
+    frames: dict[str, list[Any]]
+
+
+@router.get("/tracks/{track_id}", response_model=TrackDetail)
+def read_track(track_id: int, session: SessionDep, user: CurrentUser) -> TrackDetail:
+    """The track with its frames as parallel arrays: frame[i], box[i] (source px), score[i], outside[i]."""
+    track = _track(session, track_id)
+    rows = session.exec(select(TrackFrameRow).where(TrackFrameRow.track_id == track.id)
+                        .order_by(TrackFrameRow.frame)).all()
+    frames = {"frame": [r.frame for r in rows],
+              "box": [[round(r.x0, 2), round(r.y0, 2), round(r.x1, 2), round(r.y1, 2)] for r in rows],
+              "score": [round(r.score, 4) for r in rows], "outside": [r.outside for r in rows],
+              "has_mask": [r.mask_rle is not None for r in rows]}
+    return TrackDetail.model_validate(track, update={"frames": frames})
+
+
+@router.get("/tracks/{track_id}/masks/{frame}.png")
+def read_mask(track_id: int, frame: int, session: SessionDep, user: CurrentUser,
+              size: str = Query("work", pattern="^(work|source)$")) -> Response:
+    """The mask of one frame as an RGBA overlay (filled, with an outline)."""
+    track = _track(session, track_id)
+    row = session.get(TrackFrameRow, (track.id, frame))
+    if row is None or row.mask_rle is None:
+        raise HTTPException(status_code=404, detail=f"track {track_id} has no mask at frame {frame}")
+    target = (track.source_width, track.source_height) if size == "source" else None
+    return Response(mask_to_png(rle_decode(row.mask_rle), target), media_type="image/png",
+                    headers={"Cache-Control": "private, max-age=3600"})
