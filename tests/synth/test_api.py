@@ -69,3 +69,34 @@ def test_in_memory_frames_carry_the_same_truth(truth):
 def test_reloading_gives_the_same_truth(truth):
     again = load_truth(truth.root)
     assert np.array_equal(again.poses, truth.poses) and again.manifest == truth.manifest
+
+
+def test_insertion_and_withdrawal_pass_the_same_places(truth):
+    s, phase = truth.arc_length, truth.phase
+    end = truth.insertion_end
+    assert end == int(np.argmax(s)) and (phase[: end + 1] == "insertion").all()
+    assert (phase[end + 1:] != "insertion").all() and (phase == "repass").any()
+    bin_mm = truth.manifest["places"]["bin_mm"]
+    ins = set(np.floor(s[: end + 1] / bin_mm).astype(int))
+    wd = set(np.floor(s[end + 1:] / bin_mm).astype(int))
+    assert len(ins & wd) >= 0.8 * len(ins)
+    # The manifest's revisit frames are frames where the camera is back at a place seen before.
+    places = truth.manifest["places"]["list"]
+    assert truth.manifest["places"]["revisited"] >= 0.8 * len(places)
+    for p in places:
+        for f in p["revisit_frames"]:
+            assert int(np.floor(s[f] / bin_mm)) == p["place"]
+            earlier = np.floor(s[:f] / bin_mm).astype(int)
+            assert (earlier == p["place"]).any() and earlier[-1] != p["place"]
+
+
+def test_lesions_are_seen_on_insertion_and_again_on_withdrawal(truth):
+    lesions = {les["unique_id"]: les for les in truth.manifest["lesions"]}
+    assert set(lesions) == set(truth.lesion_ids)
+    for uid, les in lesions.items():
+        frames = [i for i in range(truth.frame_count) if any(u == uid for u, _ in truth.boxes(i))]
+        assert les["frames_visible"] == len(frames)
+        assert les["re_observations"] == len(les["observations"]) - 1
+    both = [les for les in lesions.values() if les["seen_on_insertion"] and les["seen_on_withdrawal"]]
+    assert both and all(les["re_observations"] >= 1 for les in both)
+    assert truth.manifest["co_visible_lesions"], "the neighbouring pair is never in one frame"
