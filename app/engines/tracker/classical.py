@@ -33,8 +33,8 @@ class ClassicalParams:
     grabcut_iters_step: int = 2
     init_min_fill: float = 0.15  # GrabCut mask below this share of the box -> inscribed ellipse instead
     init_max_fill: float = 0.97
-    refine_max_ratio: float = 1.4  # refined/warped area outside [1/r, r] -> keep the warped mask
-    refine_grow: float = 0.1  # re-segmentation may add at most this share of the mask size around it
+    refine_max_ratio: float = 1.25  # refined/warped area outside [1/r, r] -> keep the warped mask
+    refine_grow: float = 0.04  # re-segmentation may add at most this share of the mask size around it
     dark_value: int = 40  # V below this (0-255) is lumen or the scope's black surround, never lesion
     surround_value: int = 15  # grey below this, touching the image edge in every frame: outside the optics
     box_mask_weight: float = 0.8  # box = w * (mask box + prompt padding) + (1 - w) * flow-moved box
@@ -149,11 +149,12 @@ class ClassicalTracker(StreamingTracker):
         # Carry the mask with the backward flow (every current pixel looks up where it came from).
         gx, gy = np.meshgrid(np.arange(x1 - x0, dtype=np.float32), np.arange(y1 - y0, dtype=np.float32))
         warped_crop = cv2.remap(pm.astype(np.uint8), gx + flow_b[..., 0], gy + flow_b[..., 1],
-                                cv2.INTER_NEAREST, borderMode=cv2.BORDER_REPLICATE) > 0
+                                cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT, borderValue=0) > 0
         warped = np.zeros_like(prev_mask)
         warped[y0:y1, x0:x1] = warped_crop
         lit = hsv[..., 2] >= p.dark_value
         warped &= lit
+        revealed = self._revealed(gx, gy, flow_b, x0, y0, x1, y1, warped_crop, w, h) & lit & ~warped
         # Box moved by the median flow of consistent pixels, scaled by their spread.
         moved = self._moved_box(prev_box, xs + x0, ys + y0, fx, fy, inside)
         moved = clip_box(moved, w, h)
@@ -163,9 +164,10 @@ class ClassicalTracker(StreamingTracker):
         touching = self._touches_border(warped, w, h) or self._touches_surround(warped)
         if area_w < p.min_area_px or (touching and area_w < p.out_of_view_shrink * max_area):
             return MaskletFrame(moved, None, 0.0, True, "out_of_view"), None, moved, None
-        mask = self._refine(rgb, warped) & lit
+        mask = self._refine(rgb, warped, revealed) & lit
         area = float(mask.sum())
-        if not (1 / p.refine_max_ratio <= area / area_w <= p.refine_max_ratio):
+        upper = p.refine_max_ratio * (area_w + float((revealed & mask).sum()))
+        if not (area_w / p.refine_max_ratio <= area <= upper):
             mask, area = warped, area_w
         mb = mask_box(mask)
         if mb is None:
@@ -244,11 +246,29 @@ class ClassicalTracker(StreamingTracker):
         near = cv2.dilate(mask.astype(np.uint8), np.ones((5, 5), np.uint8)) > 0
         return bool((near & self._surround).any())
 
-    def _refine(self, rgb: np.ndarray, warped: np.ndarray) -> np.ndarray:
+    def _revealed(self, gx, gy, flow_b, x0, y0, x1, y1, warped_crop, w, h) -> np.ndarray:
+        """Pixels next to the warped mask whose source lay outside the view: what the previous frame
+        could not show. A lesion sliding in at the edge grows into them; GrabCut decides which are lesion."""
+        sx = gx + flow_b[..., 0] + x0
+        sy = gy + flow_b[..., 1] + y0
+        outside = (sx < 0) | (sx >= w) | (sy < 0) | (sy >= h)
+        if self._surround.any():
+            cx = np.clip(np.round(sx).astype(int), 0, w - 1)
+            cy = np.clip(np.round(sy).astype(int), 0, h - 1)
+            outside |= self._surround[cy, cx]
+        out = np.zeros((h, w), bool)
+        if not outside.any() or not warped_crop.any():
+            return out
+        reach = int(np.ceil(np.abs(flow_b[warped_crop]).max())) + 3
+        near = cv2.dilate(warped_crop.astype(np.uint8), np.ones((2 * reach + 1, 2 * reach + 1), np.uint8)) > 0
+        out[y0:y1, x0:x1] = outside & near
+        return out
+
+    def _refine(self, rgb: np.ndarray, warped: np.ndarray, maybe: np.ndarray | None = None) -> np.ndarray:
         """GrabCut seeded by the warped mask: its eroded core is lesion, a ring around it is maybe-wall."""
         p = self.params
         h, w = warped.shape
-        mb = mask_box(warped)
+        mb = mask_box(warped | maybe) if maybe is not None else mask_box(warped)
         x0, y0, x1, y1 = self._crop(mb, w, h)
         wm = warped[y0:y1, x0:x1].astype(np.uint8)
         size = max(3, int(0.15 * min(mb[2] - mb[0], mb[3] - mb[1])) | 1)
@@ -260,6 +280,8 @@ class ClassicalTracker(StreamingTracker):
         gc[ring > 0] = cv2.GC_PR_BGD
         gc[wm > 0] = cv2.GC_PR_FGD
         gc[core > 0] = cv2.GC_FGD
+        if maybe is not None:
+            gc[maybe[y0:y1, x0:x1] & (wm == 0)] = cv2.GC_PR_FGD
         if not (gc == cv2.GC_FGD).any() or (gc == cv2.GC_BGD).sum() < 16:
             return warped
         crop = cv2.cvtColor(rgb[y0:y1, x0:x1], cv2.COLOR_RGB2BGR)
