@@ -28,7 +28,7 @@ class ClassicalParams:
     thumb_weight: float = 0.35       # share of the cosine similarity that comes from the thumbnail
     flatten_sigma: float = 0.12      # illumination blur, fraction of the frame width
     codebook_descriptors: int = 20000
-    pca_frames: int = 4000
+    pca_frames: int = 1500
     seed: int = 0
 
 
@@ -87,14 +87,17 @@ class ClassicalDescriptor(Descriptor):
         keep = inner[cy.astype(int), cx.astype(int)]
         if keep.sum() >= 8:   # tiny or odd masks: fall back to the whole small frame
             cy, cx = cy[keep], cx[keep]
-        cell = p.patch_size / 4
+        cell = max(1, int(round(p.patch_size / 4)))
         offs = (np.arange(4) - 1.5) * cell
-        # sample positions of the 4x4 spatial cells of every keypoint: (n, 16)
-        sy = np.clip(np.round(cy[:, None, None] + offs[None, :, None]), 0, sh - 1).astype(np.intp)
-        sx = np.clip(np.round(cx[:, None, None] + offs[None, None, :]), 0, sw - 1).astype(np.intp)
+        # the 4x4 spatial cells of every keypoint, as indices into the grid of pooled cells: (n, 16)
+        sy = np.clip(np.floor((cy[:, None, None] + offs[None, :, None]) / cell), 0, None).astype(np.intp)
+        sx = np.clip(np.floor((cx[:, None, None] + offs[None, None, :]) / cell), 0, None).astype(np.intp)
         self._cells = (np.broadcast_to(sy, (cy.size, 4, 4)).reshape(cy.size, 16),
                        np.broadcast_to(sx, (cy.size, 4, 4)).reshape(cy.size, 16))
-        self._cell = max(1, int(round(cell)))
+        self._cell = cell
+        ch, cw = sh // cell, sw // cell
+        yy, xx = np.mgrid[0:ch * cell, 0:cw * cell]
+        self._cell_id = ((yy // cell) * cw + xx // cell).ravel()
         self._small = (sw, sh)
         fw = max(p.thumb_size[0] * 3, 48)
         fh = max(8, round(h * fw / w))
@@ -114,19 +117,27 @@ class ClassicalDescriptor(Descriptor):
         g = small.astype(np.float32)
         gx = cv2.Sobel(g, cv2.CV_32F, 1, 0, ksize=1)
         gy = cv2.Sobel(g, cv2.CV_32F, 0, 1, ksize=1)
-        mag = np.sqrt(gx * gx + gy * gy)
-        ang = (np.arctan2(gy, gx) % (2 * np.pi)) * (8 / (2 * np.pi))
-        lo = np.floor(ang).astype(np.int32) % 8
+        mag, ang = cv2.cartToPolar(gx, gy)
+        c = self._cell
+        h, w = g.shape
+        ch, cw = h // c, w // c
+        mag, ang = mag[:ch * c, :cw * c].ravel(), ang[:ch * c, :cw * c].ravel()
+        ang = ang * (8 / (2 * np.pi))
+        lo = np.floor(ang).astype(np.intp) % 8
         frac = ang - np.floor(ang)
+        cell_id = self._cell_id
+        # soft orientation binning (two nearest of 8 bins) and cell pooling in two bincounts
+        size = ch * cw * 8
+        hist = np.bincount(cell_id * 8 + lo, weights=mag * (1 - frac), minlength=size)
+        hist += np.bincount(cell_id * 8 + (lo + 1) % 8, weights=mag * frac, minlength=size)
+        cells = hist.reshape(ch, cw, 8).astype(np.float32)
+        # Gaussian pooling over neighbouring cells: descriptors change smoothly as the wall slides by
+        sigma = self.params.pool_sigma
+        pooled = np.dstack([cv2.GaussianBlur(np.ascontiguousarray(cells[:, :, k:k + 4]), (0, 0), sigma)
+                            for k in (0, 4)])
         sy, sx = self._cells
+        out = pooled[np.minimum(sy, ch - 1), np.minimum(sx, cw - 1)]   # (n, 16, 8)
         n = sy.shape[0]
-        out = np.empty((n, 16, 8), np.float32)
-        for o in range(8):
-            # soft orientation binning between the two nearest of 8 bins
-            m = np.where(lo == o, mag * (1 - frac), 0) + np.where((lo + 1) % 8 == o, mag * frac, 0)
-            # Gaussian pooling wider than a cell: descriptors change smoothly as the wall slides by
-            pooled = cv2.GaussianBlur(m.astype(np.float32), (0, 0), self.params.pool_sigma * self._cell)
-            out[:, :, o] = pooled[sy, sx]
         # separable filters leave tiny negative values; RootSIFT's sqrt needs them at zero
         return np.maximum(out.reshape(n, 128), 0.0)
 
@@ -175,8 +186,12 @@ class ClassicalDescriptor(Descriptor):
         raw = self._vlad([features[i] for i in pick], centers)
         mean = raw.mean(axis=0)
         dims = max(1, min(p.pca_dims, raw.shape[0] - 1, raw.shape[1]))
-        _, _, vt = np.linalg.svd(raw - mean, full_matrices=False)
-        self.model = _Model(centers, mean.astype(np.float32), vt[:dims].T.astype(np.float32).copy())
+        # PCA through the (frames x frames) Gram matrix: far cheaper than an SVD of frames x k*128
+        xc = (raw - mean).astype(np.float64)
+        vals, vecs = np.linalg.eigh(xc @ xc.T)
+        order = np.argsort(vals)[::-1][:dims]
+        basis = xc.T @ (vecs[:, order] / np.sqrt(np.maximum(vals[order], 1e-12)))
+        self.model = _Model(centers, mean.astype(np.float32), basis.astype(np.float32))
 
     @staticmethod
     def _vlad(features: list[LocalFeatures], centers: np.ndarray) -> np.ndarray:

@@ -121,7 +121,14 @@ def run_topology(video_path: Path, params: TopologyParams | None = None, descrip
         descriptor = ClassicalDescriptor()
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
-    registry, fov, store, _ = decode_features(video_path, params, descriptor, progress, cancelled)
+    # Per-frame OpenCV calls work on ~300-pixel images, where OpenCV's thread pool costs more than it
+    # gives and competes with the decoder's threads; run them single-threaded for the decode loop.
+    threads = cv2.getNumThreads()
+    cv2.setNumThreads(1)
+    try:
+        registry, fov, store, _ = decode_features(video_path, params, descriptor, progress, cancelled)
+    finally:
+        cv2.setNumThreads(threads)
     timings["decode_and_features"] = time.perf_counter() - t0
     _check(cancelled, "descriptor encoding")
 

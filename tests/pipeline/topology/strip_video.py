@@ -64,8 +64,11 @@ def camera_path(frames: int, travel: float, rng: np.random.Generator) -> np.ndar
 
 
 def make_strip_video(out_dir: Path, frames: int = 360, size: tuple[int, int] = (256, 224),
-                     travel: float = 700.0, seed: int = 3, fps: float = 25.0) -> StripTruth:
-    w, h = size
+                     travel: float = 700.0, seed: int = 3, fps: float = 25.0,
+                     render_size: tuple[int, int] | None = None, name: str = "strip.mp4") -> StripTruth:
+    """render_size: draw at this size and upscale to `size` (benchmarks need big frames fast)."""
+    out_w, out_h = size
+    w, h = render_size or size
     rng = np.random.default_rng(seed)
     view = int(h * 1.1)                       # strip pixels seen across the frame height
     tex = strip_texture(int(travel) + 2 * view + 8, view + 8, seed)
@@ -73,10 +76,10 @@ def make_strip_video(out_dir: Path, frames: int = 360, size: tuple[int, int] = (
     mask = octagon_mask(w, h)
     yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
     r2 = ((xx - w / 2) / (w / 2)) ** 2 + ((yy - h / 2) / (h / 2)) ** 2
-    path = Path(out_dir) / "strip.mp4"
+    path = Path(out_dir) / name
     container = av.open(str(path), "w")
     stream = container.add_stream("libx264", rate=int(fps))
-    stream.width, stream.height, stream.pix_fmt = w, h, "yuv420p"
+    stream.width, stream.height, stream.pix_fmt = out_w, out_h, "yuv420p"
     stream.options = {"preset": "ultrafast", "crf": "20"}
     scale = view / h
     for i in range(frames):
@@ -90,9 +93,13 @@ def make_strip_video(out_dir: Path, frames: int = 360, size: tuple[int, int] = (
         shade = light * (1.05 - 0.55 * r2)[..., None]
         frame = np.clip(img * shade, 0, 255).astype(np.uint8)
         frame[~mask] = 0
+        if (w, h) != (out_w, out_h):
+            frame = cv2.resize(frame, (out_w, out_h), interpolation=cv2.INTER_LINEAR)
         for packet in stream.encode(av.VideoFrame.from_ndarray(frame, format="rgb24")):
             container.mux(packet)
     for packet in stream.encode():
         container.mux(packet)
     container.close()
-    return StripTruth(path, x.astype(np.float64), fps, mask, (w, h))
+    if (w, h) != (out_w, out_h):
+        mask = cv2.resize(mask.astype(np.uint8), (out_w, out_h), interpolation=cv2.INTER_NEAREST).astype(bool)
+    return StripTruth(path, x.astype(np.float64), fps, mask, (out_w, out_h))

@@ -1,0 +1,133 @@
+"""Layer 1 throughput and memory against a decode-only pass over the same video, in the same run.
+
+    python benchmarks/bench_topology.py --frames 45000            # makes (and caches) a 1240x1080 video
+    python benchmarks/bench_topology.py --video some.mp4 [--arc arc.npy]
+
+The test video is the Layer 1 test fixture (a textured strip scanned forward then back through an
+octagonal field of view), drawn at 310x270 and upscaled to 1240x1080 so that a 45,000-frame
+procedure can be made in minutes; app.synth renders far slower than that at this size. It decodes
+somewhat faster than real footage (smooth content, ~20 kB/frame), which makes the ratio stricter.
+
+Decode-only = app.pipeline.video.iter_frames at the same stride and working width (the decode the layer
+itself does; H.264 decodes every frame either way). Peak memory = ru_maxrss of this process after the
+layer ran (the decode-only pass alone stays far below it)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import resource
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from app.pipeline import video  # noqa: E402
+from app.pipeline.registry import choose_stride  # noqa: E402
+from app.pipeline.topology import TopologyParams, run_topology  # noqa: E402
+
+
+def machine() -> str:
+    import av
+    import cv2
+
+    cpu = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return (f"{cpu}; {os.cpu_count()} cores; python {platform.python_version()}, numpy {np.__version__}, "
+            f"opencv {cv2.__version__}, av {av.__version__}")
+
+
+def peak_mb() -> float:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def ensure_video(out_dir: Path, frames: int) -> tuple[Path, Path]:
+    from tests.pipeline.topology.strip_video import make_strip_video
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    path, arc = out_dir / f"strip{frames}.mp4", out_dir / f"strip{frames}_arc.npy"
+    if not path.exists() or not arc.exists():
+        t = time.perf_counter()
+        truth = make_strip_video(out_dir, frames=frames, size=(1240, 1080), render_size=(310, 270),
+                                 travel=frames * 22000.0 / 45000.0, name=path.name)
+        np.save(arc, truth.arc_length)
+        print(f"made {path} in {time.perf_counter() - t:.0f} s", flush=True)
+    return path, arc
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--video", type=Path)
+    ap.add_argument("--arc", type=Path, help="GT arc length per video frame (.npy) for the evaluation table")
+    ap.add_argument("--frames", type=int, default=45000)
+    ap.add_argument("--cache", type=Path, default=Path("/tmp/lesionmap-bench"))
+    ap.add_argument("--work-width", type=int, default=320)
+    ap.add_argument("--tolerance", type=float, default=60.0)
+    ap.add_argument("--json", type=Path, help="write the numbers here too")
+    args = ap.parse_args()
+
+    if args.video is None:
+        args.video, args.arc = ensure_video(args.cache, args.frames)
+    info = video.probe(args.video)
+    stride = choose_stride(info.frame_count)
+    params = TopologyParams(work_width=args.work_width)
+
+    t = time.perf_counter()
+    n = sum(1 for _ in video.iter_frames(args.video, stride=stride, width=args.work_width))
+    decode_s = time.perf_counter() - t
+    decode_peak = peak_mb()
+
+    t = time.perf_counter()
+    result = run_topology(args.video, params)
+    layer_s = time.perf_counter() - t
+    layer_peak = peak_mb()
+
+    doc = result.to_json()
+    decode_fps = info.frame_count / decode_s
+    layer_fps = info.frame_count / layer_s
+    rows = {
+        "video": str(args.video), "source": f"{info.width}x{info.height}", "video_frames": info.frame_count,
+        "stride": stride, "registry_frames": n, "work_width": args.work_width,
+        "decode_only_s": round(decode_s, 1), "decode_only_fps": round(decode_fps, 1),
+        "layer_s": round(layer_s, 1), "layer_fps": round(layer_fps, 1),
+        "layer_vs_decode": round(layer_fps / decode_fps, 3),
+        "peak_rss_mb_after_decode_only": round(decode_peak, 0), "peak_rss_mb_after_layer": round(layer_peak, 0),
+        "stages_s": doc["timings_s"], "nodes": len(doc["nodes"]), "rejected": len(doc["rejected"]),
+        "mapping_revisits": doc["mapping"]["revisits"], "calibration": doc["calibration"],
+        "variant_table": doc["variant_table"],
+    }
+    print(f"machine: {machine()}")
+    print(f"{'what':34s} {'value':>12s}")
+    for k in ("source", "video_frames", "stride", "registry_frames", "decode_only_s", "decode_only_fps",
+              "layer_s", "layer_fps", "layer_vs_decode", "peak_rss_mb_after_decode_only",
+              "peak_rss_mb_after_layer", "nodes", "rejected", "mapping_revisits"):
+        print(f"{k:34s} {rows[k]!s:>12s}")
+    print("stages (s):", json.dumps(doc["timings_s"]))
+    print("calibration:", json.dumps(doc["calibration"]))
+    for r in doc["variant_table"]:
+        print("variant", json.dumps(r))
+    if args.arc is not None and Path(args.arc).exists():
+        from app.pipeline.evaluate.topology import evaluate_topology, format_table
+
+        rep = evaluate_topology(doc, np.load(args.arc), args.tolerance)
+        rows["evaluation"] = rep
+        print(f"evaluation (tolerance {args.tolerance} strip px):")
+        print(format_table(rep))
+    if args.json:
+        args.json.write_text(json.dumps(rows, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
