@@ -72,3 +72,11 @@ def test_one_bad_frame_is_tolerated_only_with_patience(patience):
         assert len(out) == 9 and out[-1].lost
     else:
         assert len(out) == 20 and not out[-1].lost
+
+
+def test_a_lesion_sliding_in_at_the_edge_is_followed_as_it_grows():
+    frames, boxes = render_blob(n=30, start_x=-16, speed=3.0)  # 9 px of the blob visible at first
+    out = _run(frames, boxes[0])
+    assert len(out) == 30 and not out[-1].lost
+    ious = [box_iou(o.box, boxes[i]) for i, o in enumerate(out)]
+    assert np.mean(ious) > 0.8 and ious[10] > 0.7
