@@ -12,7 +12,19 @@ from starlette.middleware.sessions import SessionMiddleware
 
 from app import __version__
 from app.api.deps import LoginRequired, get_current_user
-from app.api.routes import auth, docs, frames, health, jobs, pages, procedures, prompts, topology, tracks
+from app.api.routes import (
+    auth,
+    docs,
+    frames,
+    health,
+    jobs,
+    local3d,
+    pages,
+    procedures,
+    prompts,
+    topology,
+    tracks,
+)
 from app.config import get_settings
 
 STATIC_DIR = Path(__file__).parent / "static"
@@ -30,12 +42,16 @@ def create_app() -> FastAPI:
 
     app.mount("/static/swagger", StaticFiles(directory=swagger_ui_bundle.swagger_ui_path), name="swagger")
     app.mount("/static", StaticFiles(directory=STATIC_DIR), name="static")
+    # viser's self-contained client, same origin, no websocket: it plays back a .viser file given as
+    # ?playbackPath=/api/tracks/N/local3d/cloud.viser (which is behind login).
+    app.mount("/viser-client", StaticFiles(directory=local3d.VISER_CLIENT, html=True), name="viser-client")
 
     # Public: health, login. Everything else requires a user (enforced per router, tested by route walk).
     app.include_router(health.router)
     app.include_router(auth.router)
     app.include_router(pages.router)
     app.include_router(docs.router)
-    for router in (procedures.router, jobs.router, frames.router, topology.router, prompts.router, tracks.router):
+    for router in (procedures.router, jobs.router, frames.router, topology.router, prompts.router, tracks.router,
+                   local3d.router):
         app.include_router(router, dependencies=[Depends(get_current_user)])
     return app

@@ -95,3 +95,29 @@ def test_track_a_prompt(client, procedure):
     replaced = client.get(f"/api/procedures/{pid}/tracks").json()
     assert len(replaced) == 1 and replaced[0]["created_at"] > tracks[0]["created_at"]
     assert client.post(f"/api/procedures/{pid}/tracking", json={"prompt_ids": [999999]}).status_code == 422
+
+
+def test_tracking_is_followed_by_local3d(client, procedure):
+    from plyfile import PlyData
+
+    from app.pipeline.geometry import point_clouds, read_viser
+
+    pid = procedure["id"]
+    client.post(f"/api/procedures/{pid}/prompts", json={"frame": 10, "box": blob_box(10)})
+    client.post(f"/api/procedures/{pid}/tracking", json={})
+    jobs = {j["stage"]: j for j in client.get(f"/api/procedures/{pid}/jobs").json()["data"]}
+    assert jobs["local3d"]["status"] == "done", jobs["local3d"]["error"]
+    track = client.get(f"/api/procedures/{pid}/tracks").json()[0]
+    cloud = client.get(f"/api/tracks/{track['id']}/local3d").json()
+    assert cloud["scale"] == "relative" and cloud["point_count"] > 0
+    assert track["quality"]["local3d"]["point_count"] == cloud["point_count"]
+    ply = client.get(f"/api/tracks/{track['id']}/local3d/cloud.ply")
+    assert ply.status_code == 200
+    import io
+
+    assert PlyData.read(io.BytesIO(ply.content))["vertex"].count == cloud["point_count"]
+    scene = client.get(f"/api/tracks/{track['id']}/local3d/cloud.viser").content
+    clouds = point_clouds(read_viser(scene))
+    assert sum(len(p) for p, _ in clouds.values()) == cloud["point_count"]
+    assert client.get(f"/api/tracks/{track['id']}/local3d/cloud.obj").status_code == 404
+    assert client.get("/viser-client/").status_code == 200
