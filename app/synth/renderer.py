@@ -235,43 +235,45 @@ def _zbuffer(world: World, Po: np.ndarray, u: np.ndarray, v: np.ndarray, front: 
     ti = np.concatenate(pieces_t)
     U = np.concatenate(pieces_u)
     V = np.concatenate(pieces_v)
-    x0 = np.clip(np.ceil(U.min(1)), 0, W).astype(np.int64)
-    x1 = np.clip(np.floor(U.max(1)), -1, W - 1).astype(np.int64)
+    # Scanline spans: for each (triangle, pixel row) the covered x range, then its pixel centres.
     y0 = np.clip(np.ceil(V.min(1)), 0, H).astype(np.int64)
     y1 = np.clip(np.floor(V.max(1)), -1, H - 1).astype(np.int64)
-    bw, bh = x1 - x0 + 1, y1 - y0 + 1
-    has = (bw > 0) & (bh > 0)
-    ti, U, V, x0, y0, bw, bh = ti[has], U[has], V[has], x0[has], y0[has], bw[has], bh[has]
-    n = bw * bh
-    start = np.cumsum(n) - n
-    total = int(n.sum())
-    rep = np.repeat(np.arange(len(ti)), n)
-    k = np.arange(total, dtype=np.int64) - start[rep]
-    bwr = bw[rep]
-    px = x0[rep] + k % bwr
-    py = y0[rep] + k // bwr
-    del k, bwr
-    # Edge functions, sign-normalised by the triangle's signed area; inclusive so shared edges leave no crack.
-    ua, ub, uc = U[:, 0], U[:, 1], U[:, 2]
-    va, vb, vc = V[:, 0], V[:, 1], V[:, 2]
-    area = (ub - ua) * (vc - va) - (uc - ua) * (vb - va)
-    sgn = np.sign(area)
-    fx_, fy_ = px.astype(np.float64), py.astype(np.float64)
-    inside = np.ones(total, bool)
-    for (ax, ay, bx, by) in ((ua, va, ub, vb), (ub, vb, uc, vc), (uc, vc, ua, va)):
-        e = ((bx - ax)[rep] * (fy_ - ay[rep]) - (by - ay)[rep] * (fx_ - ax[rep])) * sgn[rep]
-        inside &= e >= -1e-9 * np.abs(area)[rep]
-    rep, px, py = rep[inside], px[inside], py[inside]
-    t = ti[rep]
-    # Depth of each candidate from its triangle's plane: det / (sum_i c_i) . r
-    Pt = Po
-    S = np.cross(Pt[:, 1], Pt[:, 2]) + np.cross(Pt[:, 2], Pt[:, 0]) + np.cross(Pt[:, 0], Pt[:, 1])
-    det = np.einsum("ij,ij->i", Pt[:, 0], np.cross(Pt[:, 1], Pt[:, 2]))
-    rx = (px - K[0, 2]) / K[0, 0]
-    ry = (py - K[1, 2]) / K[1, 1]
-    z = det[t] / (S[t, 0] * rx + S[t, 1] * ry + S[t, 2])
-    ok = z > NEAR_MM * 0.5
-    z, t, pix = z[ok], t[ok], (py * W + px)[ok]
+    nrow = np.maximum(y1 - y0 + 1, 0)
+    rows_tri = np.repeat(np.arange(len(ti)), nrow)
+    yy = (y0[rows_tri] + np.arange(len(rows_tri)) - np.repeat(np.cumsum(nrow) - nrow, nrow)).astype(np.float64)
+    xl = np.full(len(yy), np.inf)
+    xr = np.full(len(yy), -np.inf)
+    Ur, Vr = U[rows_tri], V[rows_tri]
+    for e0, e1 in ((0, 1), (1, 2), (2, 0)):
+        ua, va, ub, vb = Ur[:, e0], Vr[:, e0], Ur[:, e1], Vr[:, e1]
+        lo, hi = np.minimum(va, vb), np.maximum(va, vb)
+        cross = (yy >= lo) & (yy <= hi) & (hi > lo)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            x = ua + (yy - va) * (ub - ua) / (vb - va)
+        xl = np.where(cross, np.minimum(xl, x), xl)
+        xr = np.where(cross, np.maximum(xr, x), xr)
+    del Ur, Vr
+    good = np.isfinite(xl)
+    # Inclusive edges (a hair of tolerance) so that neighbouring triangles leave no crack.
+    xs = np.clip(np.ceil(np.where(good, xl, 0) - 1e-7), 0, W).astype(np.int64)
+    xe = np.clip(np.floor(np.where(good, xr, -1) + 1e-7), -1, W - 1).astype(np.int64)
+    npx = np.where(good, np.maximum(xe - xs + 1, 0), 0)
+    span = np.repeat(np.arange(len(yy)), npx)
+    px = xs[span] + np.arange(len(span)) - np.repeat(np.cumsum(npx) - npx, npx)
+    py = yy.astype(np.int64)[span]
+    t = ti[rows_tri[span]]
+    del span
+    # Inverse depth is affine in pixel coordinates on a plane: 1/z = A x + B y + C per triangle.
+    S = np.cross(Po[:, 1], Po[:, 2]) + np.cross(Po[:, 2], Po[:, 0]) + np.cross(Po[:, 0], Po[:, 1])
+    det = np.einsum("ij,ij->i", Po[:, 0], np.cross(Po[:, 1], Po[:, 2]))
+    fx, fy, cx, cy = K[0, 0], K[1, 1], K[0, 2], K[1, 2]
+    A = S[:, 0] / (fx * det)
+    B = S[:, 1] / (fy * det)
+    C = (S[:, 2] - S[:, 0] * cx / fx - S[:, 1] * cy / fy) / det
+    w = A[t] * px + B[t] * py + C[t]
+    ok = w > 0
+    z = 1.0 / w[ok]
+    t, pix = t[ok], (py * W + px)[ok]
     key = (z.astype(np.float32).view(np.int32).astype(np.int64) << 32) | t.astype(np.int64)
     best = np.full(H * W, np.iinfo(np.int64).max, np.int64)
     np.minimum.at(best, pix, key)
@@ -302,7 +304,7 @@ def _attribute_planes(sc: _Scene, order: np.ndarray, Po: np.ndarray) -> tuple[np
 
 def _fix_edge_pixels(world: World, out: np.ndarray, tri: np.ndarray, G: np.ndarray, det: np.ndarray,
                      vattr: np.ndarray, a: np.ndarray, depth: np.ndarray) -> None:
-    """Re-solve the pixels flagged in `out` in place (tri, a[..., 3:], depth)."""
+    """Re-solve the pixels flagged in `out` in place (tri, attribute planes a[3:], depth)."""
     H, W = tri.shape
     ys, xs = np.nonzero(out)
     pad = np.pad(tri, 1, mode="edge")
@@ -324,7 +326,8 @@ def _fix_edge_pixels(world: World, out: np.ndarray, tri: np.ndarray, G: np.ndarr
     bb /= bb.sum(-1, keepdims=True)
     vals = np.einsum("nv,nva->na", bb.astype(np.float32), vattr[chosen])
     tri[ys, xs] = chosen
-    a[ys, xs, 3:] = vals[:, :8]
+    for k in range(8):
+        a[3 + k][ys, xs] = vals[:, k]
     depth[ys, xs] = vals[:, 8]
 
 
@@ -351,48 +354,64 @@ def render_pose(world: World, pose: np.ndarray, s_cam: float) -> dict:
     buf[~world.fov_mask] = -1
     G, det, vattr = _attribute_planes(sc, order, Po)
     tri = np.where(buf >= 0, buf, len(order))
-    obj = np.concatenate([sc.obj[order], [-1]]).astype(np.int16)[tri]
-    Gp = G[tri]                                           # (H, W, 11, 3)
+    obj_t = np.concatenate([sc.obj[order], [-1]]).astype(np.int16)
+    obj = obj_t[tri]
     rx, ry = world.rays32
-    a = Gp[..., 0] * rx[..., None] + Gp[..., 1] * ry[..., None] + Gp[..., 2]
-    del Gp
-    inv = np.float32(1.0) / (a[..., 0] + a[..., 1] + a[..., 2])
-    depth = det[tri] * inv
-    a[..., 3:] *= inv[..., None]
-    # The fill rule also paints pixels whose centre lies just outside a triangle (its drawn edge).
-    # Such a pixel is given the nearest triangle of its 3x3 neighbourhood that really contains its
-    # centre; where none does (a sub-pixel sliver), the nearest edge point of the painted one.
-    bary = a[..., :3] * inv[..., None]
-    out = (bary.min(-1) < -1e-5) & (obj >= 0)
+    # Planar layout: one contiguous (H, W) array per quantity; gathers from small per-triangle tables.
+    Gt = np.ascontiguousarray(G.transpose(1, 2, 0))       # (11, 3, T+1)
+
+    def plane(k: int) -> np.ndarray:
+        g = Gt[k]
+        return np.take(g[0], tri) * rx + np.take(g[1], tri) * ry + np.take(g[2], tri)
+
+    q0, q1, q2 = plane(0), plane(1), plane(2)
+    inv = np.float32(1.0) / (q0 + q1 + q2)
+    depth = np.take(det, tri) * inv
+    a = np.zeros((11,) + tri.shape, np.float32)
+    for k in (3, 4, 5, 6, 7):
+        a[k] = plane(k) * inv
+    lesion_px = obj > 0
+    if lesion_px.any():
+        tl = tri[lesion_px]
+        for k in (8, 9, 10):
+            g = Gt[k]
+            a[k][lesion_px] = (g[0][tl] * rx[lesion_px] + g[1][tl] * ry[lesion_px] + g[2][tl]) * inv[lesion_px]
+    # Coverage is by pixel centre, so barycentrics are >= 0 up to rounding; a pixel off its triangle
+    # by more (float32 cancellation on a sliver) is re-solved from its neighbourhood.
+    bmin = np.minimum(np.minimum(q0, q1), q2) * inv
+    out = (bmin < -1e-5) & (obj >= 0)
     if out.any():
         _fix_edge_pixels(world, out, tri, G, det, vattr, a, depth)
-        obj = np.concatenate([sc.obj[order], [-1]]).astype(np.int16)[tri]
+        obj = obj_t[tri]
     depth[obj < 0] = 0.0
-    nrm = a[..., 3:6]
-    nrm /= np.maximum(np.linalg.norm(nrm, axis=-1, keepdims=True), 1e-6)
-    s_pix = a[..., 6]
+    nx, ny, nz = a[3], a[4], a[5]
+    nlen = np.sqrt(nx * nx + ny * ny + nz * nz)
+    np.maximum(nlen, np.float32(1e-6), out=nlen)
+    s_pix = a[6]
     # Light at the eye: the cosine of incidence is the cosine of view; distance, not z, for fall-off.
     rlen = world.ray_len32
     dist = depth * rlen
-    cosi = np.abs(nrm[..., 0] * rx + nrm[..., 1] * ry + nrm[..., 2]) / rlen
-    cosi = np.clip(cosi, 0.0, 1.0)
+    cosi = np.abs(nx * rx + ny * ry + nz) / (rlen * nlen)
+    np.clip(cosi, 0.0, 1.0, out=cosi)
     wall = obj == 0
-    albedo = np.clip(a[..., 8:11], 0, 1)
     f = np.float32(world.intrinsics[0, 0])
-    foot = dist * rlen / f / np.maximum(cosi, 0.25) / np.float32(world.tex_mm)
-    tex = _sample_atlas(world, s_pix, a[..., 7], foot)
-    albedo = np.where(wall[..., None], tex, albedo)
+    foot = dist * rlen / f / np.maximum(cosi, np.float32(0.25)) / np.float32(world.tex_mm)
+    tex = _sample_atlas(world, s_pix, a[7], foot)         # (H, W, 3)
     sh = world.shading
-    light = np.float32(sh.gain) / np.maximum(dist, 1.0) ** 2
-    fade = np.clip((s_cam + world.cfg.far_mm - s_pix) / FADE_MM, 0, 1)
+    light = np.float32(sh.gain) / np.maximum(dist, np.float32(1.0)) ** 2
+    fade = np.clip((s_cam + world.cfg.far_mm - s_pix) / np.float32(FADE_MM), 0, 1)
     fade[~wall] = 1.0
     c2 = cosi * cosi
     c8 = c2 * c2
     c8 *= c8
-    spec = sh.spec_broad * c8 + sh.spec_sharp * np.power(cosi, np.float32(sh.spec_sharp_exp))
-    rad = (albedo * cosi[..., None] + spec[..., None]) * (light * fade)[..., None]
-    rad[obj < 0] = 0.0
-    return {"rgb": rad.astype(np.float32), "depth": depth.astype(np.float32), "object_map": obj}
+    spec = np.float32(sh.spec_broad) * c8 + np.float32(sh.spec_sharp) * np.power(cosi, np.float32(sh.spec_sharp_exp))
+    lf = light * fade
+    lf[obj < 0] = 0.0
+    rad = np.empty(tri.shape + (3,), np.float32)
+    for c in range(3):
+        alb = np.where(wall, tex[..., c], np.clip(a[8 + c], 0, 1))
+        rad[..., c] = (alb * cosi + spec) * lf
+    return {"rgb": rad, "depth": depth.astype(np.float32), "object_map": obj}
 
 
 def tone(world: World, rad: np.ndarray) -> np.ndarray:
@@ -400,7 +419,7 @@ def tone(world: World, rad: np.ndarray) -> np.ndarray:
     sh = world.shading
     x = rad * world.vignette[..., None]
     # Compress on the brightest channel, keeping hue: near mucosa stays red instead of washing pink.
-    peak = np.maximum(x.max(-1, keepdims=True), np.float32(1e-6))
+    peak = np.maximum(np.maximum(np.maximum(x[..., 0], x[..., 1]), x[..., 2]), np.float32(1e-6))[..., None]
     x = x * ((1 - np.exp(np.float32(-1.4) * peak)) / peak)
     x = np.power(np.clip(x, 0, 1), np.float32(1 / sh.gamma))
     x[~world.fov_mask] = 0
