@@ -14,6 +14,7 @@ class GeometryParams:
     orb_features: int = 300
     orb_scale: float = 1.2
     orb_levels: int = 4
+    fast_threshold: int = 8        # mucosa is low-contrast: lower finds corners where 20 finds few
     ratio: float = 0.8
     ransac_px: float = 2.0          # at working resolution
     ransac_confidence: float = 0.99
@@ -33,7 +34,8 @@ class OrbExtractor:
     def __init__(self, params: GeometryParams = GeometryParams()):
         self.params = params
         self._orb = cv2.ORB_create(nfeatures=params.orb_features, scaleFactor=params.orb_scale,
-                                   nlevels=params.orb_levels, edgeThreshold=15, patchSize=15)
+                                   nlevels=params.orb_levels, edgeThreshold=15, patchSize=15,
+                                   fastThreshold=params.fast_threshold)
         self._mask_for: int | None = None
         self._mask_u8: np.ndarray | None = None
 

@@ -41,10 +41,20 @@ def test_entry_map_localization_finds_the_repasses(strip_result, strip):
     assert doc["variants"][ADOPTED]["summary"]["events"] > 0
 
 
-def test_the_full_map_variant_finds_fewer_events_than_the_entry_map(strip_result):
-    t = {row["variant"]: row for row in strip_result.to_json()["variant_table"]}
-    assert set(t) == {"entry_tp050", "entry_tp033", "full_tp050"}
-    assert t["full_tp050"]["events"] < t["entry_tp050"]["events"]
+def test_variants_differ_in_map_and_gate_only(strip_result, strip):
+    doc = strip_result.to_json()
+    v = doc["variants"]
+    assert set(v) == {"entry_tp050", "entry_tp033", "full_tp050"}
+    assert v["full_tp050"]["map_nodes"] == len(doc["nodes"]) > v["entry_tp050"]["map_nodes"]
+    assert v["entry_tp033"]["map_nodes"] == v["entry_tp050"]["map_nodes"]
+    # a laxer gate localizes at least as many frames on the same map
+    assert (v["entry_tp033"]["summary"]["localized_fraction"]
+            >= v["entry_tp050"]["summary"]["localized_fraction"])
+    # on the full map a re-passing frame mostly finds its own recent withdrawal node: fewer true re-passes
+    # are reported as events than on the entry map
+    full = evaluate_variant(doc, "full_tp050", strip.arc_length, TOLERANCE)
+    entry = evaluate_variant(doc, "entry_tp050", strip.arc_length, TOLERANCE)
+    assert full.repass_recall < entry.repass_recall
 
 
 def test_document_matches_its_schema_and_uses_video_frames(strip_result):
