@@ -1,5 +1,5 @@
 """Two-view structure between frames of one track: SIFT matches, essential matrix (RANSAC),
-triangulation and a small bundle adjustment (scipy least_squares, Huber loss) of the relative pose
+triangulation and a small bundle adjustment (Levenberg-Marquardt with Schur complement, Huber) of the relative pose
 and the points. The baseline has unit length: metric scale is unobservable in monocular video."""
 
 from __future__ import annotations
@@ -8,8 +8,6 @@ from dataclasses import asdict, dataclass
 
 import cv2
 import numpy as np
-from scipy.optimize import least_squares
-from scipy.sparse import lil_matrix
 
 
 @dataclass(frozen=True)
@@ -23,7 +21,7 @@ class MultiViewParams:
     min_parallax_deg: float = 0.5  # median triangulation angle; below it depth is noise
     max_reproj_px: float = 2.0
     ba_iterations: int = 20
-    ba_max_points: int = 100  # the pose is refined on a subset; the rest are re-triangulated
+    ba_max_points: int = 400  # the pose is refined on a subset; the rest are re-triangulated
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -82,36 +80,104 @@ def _triangulate(K: np.ndarray, R: np.ndarray, t: np.ndarray, ui: np.ndarray, uj
     return (Xh[:3] / Xh[3]).T
 
 
-def _bundle_adjust(K, R, t, X, ui, uj, iterations):
-    """Refine (R, t, X) on reprojection error in both views; t renormalised to unit length after."""
-    n = len(X)
-    rvec0 = cv2.Rodrigues(R)[0].ravel()
-    x0 = np.concatenate([rvec0, t.ravel(), X.ravel()])
+def _proj_jac(K: np.ndarray, Xc: np.ndarray) -> np.ndarray:
+    """(n, 2, 3) derivative of pixel coordinates with respect to camera coordinates."""
+    x, y, z = Xc[:, 0], Xc[:, 1], Xc[:, 2]
+    J = np.zeros((len(Xc), 2, 3))
+    J[:, 0, 0] = K[0, 0] / z
+    J[:, 0, 2] = -K[0, 0] * x / z ** 2
+    J[:, 1, 1] = K[1, 1] / z
+    J[:, 1, 2] = -K[1, 1] * y / z ** 2
+    return J
 
-    def residuals(p):
-        Rj = cv2.Rodrigues(p[:3])[0]
-        Xs = p[6:].reshape(n, 3)
-        ri = _project(K, Xs) - ui
-        rj = _project(K, Xs @ Rj.T + p[3:6]) - uj
-        # Gauge: keep the baseline at unit length (a soft constraint is enough for least_squares).
-        return np.concatenate([ri.ravel(), rj.ravel(), [10.0 * (np.linalg.norm(p[3:6]) - 1.0)]])
 
-    S = lil_matrix((4 * n + 1, 6 + 3 * n), dtype=int)
-    idx = np.arange(n)
-    for k in range(3):
-        S[2 * idx, 6 + 3 * idx + k] = 1
-        S[2 * idx + 1, 6 + 3 * idx + k] = 1
-        S[2 * n + 2 * idx, 6 + 3 * idx + k] = 1
-        S[2 * n + 2 * idx + 1, 6 + 3 * idx + k] = 1
-    S[2 * n:4 * n, :6] = 1
-    S[4 * n, 3:6] = 1
-    sol = least_squares(residuals, x0, jac_sparsity=S, loss="huber", f_scale=1.0, max_nfev=iterations,
-                        x_scale="jac", method="trf")
-    p = sol.x
-    Rj = cv2.Rodrigues(p[:3])[0]
-    tj = p[3:6]
-    s = np.linalg.norm(tj)
-    return Rj, tj / s, p[6:].reshape(n, 3) / s
+def _skew(v: np.ndarray) -> np.ndarray:
+    S = np.zeros((len(v), 3, 3))
+    S[:, 0, 1], S[:, 0, 2] = -v[:, 2], v[:, 1]
+    S[:, 1, 0], S[:, 1, 2] = v[:, 2], -v[:, 0]
+    S[:, 2, 0], S[:, 2, 1] = -v[:, 1], v[:, 0]
+    return S
+
+
+def _huber_weights(r: np.ndarray, delta: float) -> np.ndarray:
+    """IRLS weights per point-view from the 2-vector residual norm."""
+    e = np.linalg.norm(r, axis=1)
+    return np.where(e <= delta, 1.0, delta / np.maximum(e, 1e-12))
+
+
+def _robust_cost(ri: np.ndarray, rj: np.ndarray, gauge: float, delta: float) -> float:
+    def rho(e):
+        return np.where(e <= delta, 0.5 * e * e, delta * (e - 0.5 * delta))
+
+    return float(rho(np.linalg.norm(ri, axis=1)).sum() + rho(np.linalg.norm(rj, axis=1)).sum() + 0.5 * gauge ** 2)
+
+
+def _bundle_adjust(K, R, t, X, ui, uj, iterations, delta: float = 1.0, gauge_weight: float = 10.0):
+    """Refine (R, t, X) on reprojection error in both views, Huber-robust, by Levenberg-Marquardt
+    with the points eliminated through the Schur complement (a 6x6 pose system per iteration).
+
+    Written out rather than scipy.optimize.least_squares: its dense solver does an SVD of the whole
+    Jacobian per step and its sparse one iterates in Python, both seconds per pair on 2 busy cores,
+    while this is milliseconds. The gauge (unit baseline) is a soft constraint on |t|."""
+    R = np.asarray(R, float).copy()
+    t = np.asarray(t, float).ravel().copy()
+    X = np.asarray(X, float).copy()
+    lam = 1e-3
+
+    def evaluate(R, t, X):
+        ri = _project(K, X) - ui
+        Xj = X @ R.T + t
+        rj = _project(K, Xj) - uj
+        g = gauge_weight * (np.linalg.norm(t) - 1.0)
+        return ri, rj, Xj, g
+
+    ri, rj, Xj, g = evaluate(R, t, X)
+    cost = _robust_cost(ri, rj, g, delta)
+    for _ in range(iterations):
+        wi, wj = _huber_weights(ri, delta), _huber_weights(rj, delta)
+        Ji = _proj_jac(K, X)  # d ri / dX
+        Jc = _proj_jac(K, Xj)  # d rj / dXj
+        JXj = Jc @ R  # d rj / dX
+        Jp = np.concatenate([-np.einsum("nkc,ncd->nkd", Jc, _skew(Xj - t)), Jc], axis=2)  # d rj / (w, t)
+        Hxx = (np.einsum("nkc,n,nkd->ncd", Ji, wi, Ji) + np.einsum("nkc,n,nkd->ncd", JXj, wj, JXj))
+        Hpx = np.einsum("nkc,n,nkd->ncd", Jp, wj, JXj)  # (n, 6, 3)
+        Hpp = np.einsum("nkc,n,nkd->cd", Jp, wj, Jp)
+        bx = np.einsum("nkc,n,nk->nc", Ji, wi, ri) + np.einsum("nkc,n,nk->nc", JXj, wj, rj)
+        bp = np.einsum("nkc,n,nk->c", Jp, wj, rj)
+        gt = np.zeros(6)
+        gt[3:] = gauge_weight * t / max(np.linalg.norm(t), 1e-12)
+        Hpp = Hpp + np.outer(gt, gt)
+        bp = bp + gt * g
+        improved = False
+        for _ in range(6):
+            Hxx_d = Hxx + lam * (np.einsum("nii->ni", Hxx)[:, :, None] * np.eye(3) + 1e-9 * np.eye(3))
+            Hpp_d = Hpp + lam * (np.diag(np.diag(Hpp)) + 1e-9 * np.eye(6))
+            Hxx_inv = np.linalg.inv(Hxx_d)
+            HpxHinv = np.einsum("ncd,nde->nce", Hpx, Hxx_inv)
+            S = Hpp_d - np.einsum("nce,nfe->cf", HpxHinv, Hpx)
+            rhs = bp - np.einsum("nce,ne->c", HpxHinv, bx)
+            try:
+                dp = -np.linalg.solve(S, rhs)
+            except np.linalg.LinAlgError:
+                lam *= 10
+                continue
+            dX = -np.einsum("ncd,nd->nc", Hxx_inv, bx + np.einsum("ncd,c->nd", Hpx, dp))
+            R_new = cv2.Rodrigues(dp[:3])[0] @ R
+            t_new, X_new = t + dp[3:], X + dX
+            ri_n, rj_n, Xj_n, g_n = evaluate(R_new, t_new, X_new)
+            if np.all(X_new[:, 2] > 0) and np.all(Xj_n[:, 2] > 0):
+                c_new = _robust_cost(ri_n, rj_n, g_n, delta)
+                if c_new < cost:
+                    R, t, X, ri, rj, Xj, g = R_new, t_new, X_new, ri_n, rj_n, Xj_n, g_n
+                    improved = cost - c_new > 1e-6 * cost
+                    cost = c_new
+                    lam = max(lam / 3.0, 1e-7)
+                    break
+            lam *= 5.0
+        if not improved:
+            break
+    s = np.linalg.norm(t)
+    return R, t / s, X / s
 
 
 def two_view(K: np.ndarray, fa: Features, fb: Features, params: MultiViewParams) -> PairGeometry | None:

@@ -58,15 +58,17 @@ def field_of_view(rgb: np.ndarray) -> np.ndarray:
     return cv2.erode(inside, np.ones((5, 5), np.uint8)).astype(bool)
 
 
-def _normals_cos(z: np.ndarray, x: np.ndarray, y: np.ndarray, norm: np.ndarray) -> np.ndarray:
-    """|cos| of the angle between surface normal and the line of sight at each pixel."""
-    P = np.stack([x * z, y * z, z], axis=-1)
-    du = np.gradient(P, axis=1)
-    dv = np.gradient(P, axis=0)
-    n = np.cross(du, dv)
-    n /= np.maximum(np.linalg.norm(n, axis=-1, keepdims=True), 1e-12)
-    d = np.stack([x, y, np.ones_like(x)], axis=-1) / norm[..., None]
-    return np.abs((n * d).sum(-1))
+def _normals_cos(z: np.ndarray, x: np.ndarray, y: np.ndarray, norm: np.ndarray, K: np.ndarray) -> np.ndarray:
+    """|cos| of the angle between surface normal and line of sight, from the depth gradient.
+
+    For P = z (x, y, 1): dP/du x dP/dv is parallel to n = (-fx z_u, -fy z_v, fx x z_u + fy y z_v + z),
+    and n . (x, y, 1) = z, so cos = z / (|n| |(x, y, 1)|) without building 3-vectors per pixel."""
+    zv, zu = np.gradient(z)
+    fx, fy = K[0, 0], K[1, 1]
+    n0 = -fx * zu
+    n1 = -fy * zv
+    n2 = fx * x * zu + fy * y * zv + z
+    return np.abs(z) / (np.sqrt(n0 * n0 + n1 * n1 + n2 * n2) * norm + 1e-12)
 
 
 def photometric_depth(rgb: np.ndarray, K: np.ndarray, params: PhotometricParams = PhotometricParams(),
@@ -91,7 +93,7 @@ def photometric_depth(rgb: np.ndarray, K: np.ndarray, params: PhotometricParams 
     r = 1.0 / np.sqrt(E)
     for _ in range(params.shading_iterations):
         z = r / norm
-        cos = _normals_cos(cv2.GaussianBlur(z, (0, 0), 2.0), x, y, norm)
+        cos = _normals_cos(cv2.GaussianBlur(z, (0, 0), 2.0), x, y, norm, K)
         cos = cv2.GaussianBlur(np.clip(cos, params.min_cos, 1.0), (0, 0), 2.0)
         r_new = np.sqrt(cos / E)
         r = np.sqrt(r * r_new)  # damped: the fixed point oscillates without it

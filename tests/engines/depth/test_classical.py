@@ -79,3 +79,23 @@ def test_work_resolution_and_upsampling():
     r = ClassicalDepth(ClassicalDepthParams(work_width=200)).reconstruct(frames, None, K)
     assert r.depths[0].shape == (160, 200) and r.work_scale == pytest.approx(0.5)
     assert r.depth_at(0, (400, 320)).shape == (320, 400)
+
+
+def test_bundle_adjustment_recovers_pose_from_a_perturbed_start():
+    from app.engines.depth.multiview import _bundle_adjust, _project
+
+    rng = np.random.default_rng(0)
+    K = np.array([[150.0, 0, 160], [0, 150.0, 120], [0, 0, 1]])
+    X = rng.uniform([-15, -12, 15], [15, 12, 30], (200, 3))
+    R = cv2.Rodrigues(np.array([0.05, -0.02, 0.03]))[0]
+    t = np.array([0.8, 0.2, -0.5])
+    t /= np.linalg.norm(t)
+    ui = _project(K, X) + rng.normal(0, 0.3, (200, 2))
+    uj = _project(K, X @ R.T + t) + rng.normal(0, 0.3, (200, 2))
+    # (Gross mismatches never reach it: RANSAC and the reprojection check remove them.)
+    R0 = cv2.Rodrigues(np.array([0.07, -0.01, 0.01]))[0]
+    R2, t2, X2 = _bundle_adjust(K, R0, t + np.array([0.05, -0.05, 0.05]), X * 1.03, ui, uj, 30)
+    assert np.linalg.norm(cv2.Rodrigues(R2 @ R.T)[0]) < 0.01
+    assert float(t2 @ t) > 0.999 and abs(np.linalg.norm(t2) - 1) < 1e-9
+    err = np.linalg.norm(_project(K, X2 @ R2.T + t2) - uj, axis=1)
+    assert np.median(err) < 0.4
