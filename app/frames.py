@@ -10,6 +10,7 @@ from collections import OrderedDict
 from pathlib import Path
 
 import cv2
+import numpy as np
 
 from app.pipeline.tracking import VideoFrames
 
@@ -32,6 +33,16 @@ def _reader(video: Path, width: int | None) -> tuple[VideoFrames, threading.Lock
             with old_lock:
                 old.close()
         return entry
+
+
+def decode_frame(video: Path, video_frame: int) -> np.ndarray:
+    """One exact frame at source size (RGB)."""
+    reader, lock = _reader(video, None)
+    with lock:
+        frames = list(reader.frames(video_frame, video_frame + 1))
+    if not frames:
+        raise IndexError(f"frame {video_frame} is beyond the end of the video")
+    return frames[0][1]
 
 
 def frame_jpeg(video: Path, cache_dir: Path, video_frame: int, width: int | None = None) -> Path:

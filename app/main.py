@@ -17,6 +17,7 @@ from app.api.routes import (
     docs,
     frames,
     health,
+    identity,
     jobs,
     local3d,
     pages,
@@ -52,6 +53,6 @@ def create_app() -> FastAPI:
     app.include_router(pages.router)
     app.include_router(docs.router)
     for router in (procedures.router, jobs.router, frames.router, topology.router, prompts.router, tracks.router,
-                   local3d.router):
+                   local3d.router, identity.router):
         app.include_router(router, dependencies=[Depends(get_current_user)])
     return app

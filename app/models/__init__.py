@@ -18,6 +18,7 @@ from app.models.core import (  # noqa: F401
     UserPublic,
     utcnow,
 )
+from app.models.identity import Decision, DecisionPublic, IdentityPair, IdentityRun  # noqa: F401,E402
 from app.models.local3d import LocalCloudPublic, LocalCloudRow  # noqa: F401,E402
 from app.models.topology import NodePublic, RevisitEvent, TopologyPublic, TopologyRun, TopoNode  # noqa: F401,E402
 from app.models.tracks import LesionPrompt, PromptPublic, Track, TrackFrameRow, TrackPublic  # noqa: F401,E402

@@ -47,8 +47,10 @@ def write_panning_video(path: Path, frames: int = 60, size: tuple[int, int] = (1
     return path
 
 
-def write_blob_video(path: Path, frames: int = 30, size: tuple[int, int] = (160, 120), fps: int = 25) -> Path:
-    """A red disc gliding over a textured pink background (a lesion-like target to track)."""
+def write_blob_video(path: Path, frames: int = 30, size: tuple[int, int] = (160, 120), fps: int = 25,
+                     hidden: range = range(0)) -> Path:
+    """A red disc gliding over a textured pink background (a lesion-like target to track); it is
+    out of view during the frames in `hidden`."""
     import cv2
 
     width, height = size
@@ -62,6 +64,10 @@ def write_blob_video(path: Path, frames: int = 30, size: tuple[int, int] = (160,
         stream.width, stream.height, stream.pix_fmt = width, height, "yuv420p"
         for i in range(frames):
             rgb = base.copy()
+            if i in hidden:
+                for packet in stream.encode(av.VideoFrame.from_ndarray(rgb, format="rgb24")):
+                    container.mux(packet)
+                continue
             cx, cy = 40 + 2 * i, 60
             cv2.circle(rgb, (cx, cy), 14, (150, 20, 30), -1)
             cv2.circle(rgb, (cx - 4, cy - 4), 4, (230, 160, 160), -1)

@@ -5,12 +5,15 @@ from __future__ import annotations
 from typing import Any
 
 from fastapi import APIRouter, HTTPException, Query, Response, status
+from fastapi.concurrency import run_in_threadpool
 from pydantic import BaseModel, Field
 from sqlmodel import col, func, select
 
-from app.api.deps import CurrentUser, ProcedureDep, SessionDep, WriterUser
-from app.models import AuditEvent, Job, JobPublic, LesionPrompt, Track, TrackFrameRow, TrackPublic
+from app.api.deps import CurrentUser, ProcedureDep, SessionDep, SettingsDep, WriterUser
+from app.frames import decode_frame
+from app.models import AuditEvent, Job, JobPublic, LesionPrompt, Procedure, Track, TrackFrameRow, TrackPublic
 from app.pipeline.masks import mask_to_png, rle_decode
+from app.thumbnails import outline_jpeg
 from app.workers.runner import enqueue
 
 router = APIRouter(prefix="/api", tags=["tracks"])
@@ -79,3 +82,18 @@ def read_mask(track_id: int, frame: int, session: SessionDep, user: CurrentUser,
     target = (track.source_width, track.source_height) if size == "source" else None
     return Response(mask_to_png(rle_decode(row.mask_rle), target), media_type="image/png",
                     headers={"Cache-Control": "private, max-age=3600"})
+
+
+@router.get("/tracks/{track_id}/outline/{frame}.jpg")
+async def read_outline(track_id: int, frame: int, session: SessionDep, settings: SettingsDep,
+                       user: CurrentUser) -> Response:
+    """The frame around the track's box with its mask outline (review evidence, record thumbnails)."""
+    track = _track(session, track_id)
+    row = session.get(TrackFrameRow, (track.id, frame))
+    if row is None or row.outside:
+        raise HTTPException(status_code=404, detail=f"track {track_id} is not visible at frame {frame}")
+    video = settings.data_dir / session.get(Procedure, track.procedure_id).video_file
+    rgb = await run_in_threadpool(decode_frame, video, frame)
+    mask = None if row.mask_rle is None else rle_decode(row.mask_rle)
+    data = await run_in_threadpool(outline_jpeg, rgb, (row.x0, row.y0, row.x1, row.y1), mask)
+    return Response(data, media_type="image/jpeg", headers={"Cache-Control": "private, max-age=3600"})

@@ -31,7 +31,7 @@ def register(stage: Stage) -> Stage:
 
 
 def _load_all() -> None:
-    from app.workers.stages import ingest, local3d, topology, tracking  # noqa: F401
+    from app.workers.stages import identity, ingest, local3d, topology, tracking  # noqa: F401
 
 
 _load_all()

@@ -9,15 +9,16 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-from sqlmodel import Session, delete
+from sqlmodel import Session, delete, select
 
 from app.db import session_scope
 from app.engines.load import load_engine
-from app.models import RevisitEvent, TopologyRun, TopoNode
+from app.models import RevisitEvent, TopologyRun, TopoNode, Track, TrackFrameRow
+from app.pipeline.linking import FrameNodes, node_context
 from app.pipeline.topology import TopologyParams, load_descriptors, run_topology
 from app.pipeline.topology.recut import recut
 from app.workers.context import StageContext
-from app.workers.stages import Stage, register
+from app.workers.stages import Followups, Stage, register
 
 DOC = "topology.json"
 
@@ -77,6 +78,7 @@ def run(ctx: StageContext) -> None:
     staging.rename(final)
     with session_scope() as session:
         write_rows(session, ctx.procedure_id, ctx.job_id, doc, _relative(ctx, final))
+        refresh_node_context(session, ctx.procedure_id, doc)
 
 
 def run_localize(ctx: StageContext) -> None:
@@ -93,8 +95,26 @@ def run_localize(ctx: StageContext) -> None:
     tmp.replace(path / DOC)
     with session_scope() as session:
         write_rows(session, ctx.procedure_id, ctx.job_id, doc, _relative(ctx, path))
+        refresh_node_context(session, ctx.procedure_id, doc)
     ctx.progress(1.0, f"entry cut at frame {doc['entry_cut']['video_frame']}")
 
 
-register(Stage("topology", run))
-register(Stage("localize", run_localize))
+def refresh_node_context(session: Session, procedure_id: int, doc: dict[str, Any]) -> None:
+    """Tracks keep their node context in step with the topology they were linked to."""
+    frame_nodes = FrameNodes.from_topology(doc)
+    for track in session.exec(select(Track).where(Track.procedure_id == procedure_id)).all():
+        frames = session.exec(select(TrackFrameRow.frame).where(TrackFrameRow.track_id == track.id,
+                                                                TrackFrameRow.outside == False)).all()  # noqa: E712
+        track.nodes = node_context(frame_nodes, list(frames))
+        session.add(track)
+
+
+def then_identity(ctx: StageContext) -> Followups:
+    """The node component of every pair score depends on the topology: score again."""
+    with session_scope(write=False) as session:
+        has_tracks = session.exec(select(Track.id).where(Track.procedure_id == ctx.procedure_id)).first()
+    return [("identity", {})] if has_tracks is not None else []
+
+
+register(Stage("topology", run, then_identity))
+register(Stage("localize", run_localize, then_identity))

@@ -1,0 +1,107 @@
+"""Layer 4 API: pair proposals, the review queue with evidence, lesions, and physician decisions
+(confirm / reject / undo, append-only, with who and when)."""
+
+from __future__ import annotations
+
+from typing import Any, Literal
+
+from fastapi import APIRouter, HTTPException, Query, status
+from pydantic import BaseModel, Field
+from sqlmodel import select
+
+from app.api.deps import ProcedureDep, SessionDep, SettingsDep, WriterUser
+from app.identity_store import current, decision_rows
+from app.models import AuditEvent, Decision, DecisionPublic, IdentityPair, IdentityRun
+from app.pipeline.identity import pair_key
+
+router = APIRouter(prefix="/api/procedures/{procedure_id}", tags=["identity"])
+
+
+def _evidence(procedure_id: int, item: dict[str, Any]) -> dict[str, Any]:
+    """Image URLs of the two compared views: the frame and the mask outline of each track there."""
+    views = item.get("views") or [None, None]
+    out = {}
+    for side, track, frame in (("a", item["a"], views[0]), ("b", item["b"], views[1])):
+        out[side] = None if frame is None else {
+            "track": track, "frame": frame, "outline": f"/api/tracks/{track}/outline/{frame}.jpg",
+            "mask": f"/api/tracks/{track}/masks/{frame}.png"}
+    return out
+
+
+def _summary(session: SessionDep, procedure_id: int, settings: SettingsDep) -> dict[str, Any]:
+    pairs, clustering, queue, params, state = current(session, procedure_id, settings)
+    run = session.exec(select(IdentityRun).where(IdentityRun.procedure_id == procedure_id)).first()
+    counts = {k: sum(p.proposal == k for p in pairs) for k in ("auto-merge", "review", "reject")}
+    counts.update(pairs=len(pairs), queued=len(queue), decided=len(state.in_force), lesions=len(clustering.lesions))
+    return {
+        "scored": run is not None,
+        "params": params.to_dict(),
+        "engine": run.engine if run else None,
+        "counts": counts,
+        "lesions": [lesion.to_dict() for lesion in clustering.lesions],
+        "blocked": clustering.blocked,
+    }
+
+
+@router.get("/identity")
+def read_identity(procedure: ProcedureDep, session: SessionDep, settings: SettingsDep) -> dict[str, Any]:
+    """Counts of auto-merged / queued / rejected pairs, and the lesions as they stand now."""
+    return _summary(session, procedure.id, settings)
+
+
+@router.get("/lesions")
+def read_lesions(procedure: ProcedureDep, session: SessionDep, settings: SettingsDep) -> list[dict[str, Any]]:
+    return _summary(session, procedure.id, settings)["lesions"]
+
+
+@router.get("/identity/pairs")
+def read_pairs(procedure: ProcedureDep, session: SessionDep, settings: SettingsDep,
+               proposal: Literal["auto-merge", "review", "reject"] | None = None) -> list[dict[str, Any]]:
+    pairs, clustering, _, _, _ = current(session, procedure.id, settings)
+    lesion_of = clustering.track_lesion
+    return [{**p.to_dict(), "lesion_a": lesion_of.get(p.a), "lesion_b": lesion_of.get(p.b),
+             "evidence": _evidence(procedure.id, p.to_dict())}
+            for p in pairs if proposal is None or p.proposal == proposal]
+
+
+@router.get("/identity/queue")
+def read_queue(procedure: ProcedureDep, session: SessionDep, settings: SettingsDep,
+               limit: int = Query(50, ge=1, le=1000)) -> dict[str, Any]:
+    """Undecided review pairs, most uncertain first, each with its evidence."""
+    queue = current(session, procedure.id, settings)[2]
+    items = [{**it.to_dict(), "evidence": _evidence(procedure.id, it.to_dict())} for it in queue[:limit]]
+    return {"count": len(queue), "data": items}
+
+
+class DecisionCreate(BaseModel):
+    a: int
+    b: int
+    action: Literal["confirm", "reject", "undo"]
+    note: str = Field(default="", max_length=2000)
+
+
+@router.post("/identity/decisions", status_code=status.HTTP_201_CREATED)
+def create_decision(procedure: ProcedureDep, body: DecisionCreate, session: SessionDep, user: WriterUser,
+                    settings: SettingsDep) -> dict[str, Any]:
+    """Append a decision on a pair of this procedure; answers with the decision and the new lesions."""
+    if body.a == body.b:
+        raise HTTPException(status_code=422, detail="a pair needs two different tracks")
+    a, b = pair_key(body.a, body.b)
+    pair = session.exec(select(IdentityPair).where(IdentityPair.procedure_id == procedure.id,
+                                                   IdentityPair.a == a, IdentityPair.b == b)).first()
+    if pair is None:
+        raise HTTPException(status_code=404, detail=f"tracks {a} and {b} are not a scored pair of this procedure")
+    decision = Decision(procedure_id=procedure.id, a=a, b=b, action=body.action, user_id=user.id, note=body.note)
+    session.add(decision)
+    session.add(AuditEvent(user_id=user.id, action=f"identity_{body.action}", target_type="procedure",
+                           target_id=procedure.id, detail={"a": a, "b": b, "note": body.note}))
+    session.commit()
+    session.refresh(decision)
+    public = DecisionPublic.model_validate(decision, update={"user": user.email})
+    return {"decision": public.model_dump(mode="json"), **_summary(session, procedure.id, settings)}
+
+
+@router.get("/identity/decisions", response_model=list[DecisionPublic])
+def read_decisions(procedure: ProcedureDep, session: SessionDep) -> list[DecisionPublic]:
+    return [DecisionPublic.model_validate(d, update={"user": email})
+            for d, email in decision_rows(session, procedure.id)]

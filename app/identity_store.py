@@ -1,0 +1,58 @@
+"""Layer 4 state from the database: stored pair scores + the decision log -> lesions and queue.
+
+Lesions are derived here on every read (the pure `apply_decisions`), never stored."""
+
+from __future__ import annotations
+
+from sqlmodel import Session, select
+
+from app.config import Settings
+from app.models import Decision, IdentityPair, IdentityRun, Track, User
+from app.pipeline.identity import (
+    DecisionEvent,
+    DecisionState,
+    IdentityParams,
+    PairScore,
+    apply_decisions,
+    resolve,
+)
+from app.pipeline.identity.lesions import Clustering
+from app.pipeline.identity.queue import QueueItem
+
+
+def pair_scores(session: Session, procedure_id: int) -> list[PairScore]:
+    rows = session.exec(select(IdentityPair).where(IdentityPair.procedure_id == procedure_id)
+                        .order_by(IdentityPair.a, IdentityPair.b)).all()
+    return [PairScore(a=r.a, b=r.b, score=r.score, components=r.components, proposal=r.proposal, reason=r.reason,
+                      cannot_link_frame=r.cannot_link_frame, gap_registry=r.gap_registry, gap_frames=r.gap_frames,
+                      gap_seconds=r.gap_seconds, shared_nodes=list(r.shared_nodes),
+                      views=tuple(r.views) if r.views else None) for r in rows]
+
+
+def decision_rows(session: Session, procedure_id: int) -> list[tuple[Decision, str]]:
+    return list(session.exec(select(Decision, User.email).join(User, User.id == Decision.user_id)
+                             .where(Decision.procedure_id == procedure_id).order_by(Decision.id)).all())
+
+
+def decision_events(session: Session, procedure_id: int) -> list[DecisionEvent]:
+    return [DecisionEvent(a=d.a, b=d.b, action=d.action, user=email, time=d.at.isoformat(), note=d.note)
+            for d, email in decision_rows(session, procedure_id)]
+
+
+def params_of(session: Session, procedure_id: int, settings: Settings) -> IdentityParams:
+    run = session.exec(select(IdentityRun).where(IdentityRun.procedure_id == procedure_id)).first()
+    if run is not None and run.params:
+        return IdentityParams(**run.params)
+    return IdentityParams.from_settings(settings)
+
+
+def current(session: Session, procedure_id: int, settings: Settings
+            ) -> tuple[list[PairScore], Clustering, list[QueueItem], IdentityParams, DecisionState]:
+    """Pairs, lesions (tracks without pairs are singletons), the review queue and the decisions in force."""
+    track_ids = list(session.exec(select(Track.id).where(Track.procedure_id == procedure_id,
+                                                         Track.tracked_frames > 0).order_by(Track.id)).all())
+    pairs = pair_scores(session, procedure_id)
+    params = params_of(session, procedure_id, settings)
+    events = decision_events(session, procedure_id)
+    clustering, queue = apply_decisions(track_ids, pairs, params, events)
+    return pairs, clustering, queue, params, resolve(events)

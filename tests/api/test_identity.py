@@ -1,0 +1,72 @@
+"""Layer 4 through the API: a lesion seen twice gives two tracks, their pair is scored, and the
+physician's confirm / reject / undo move the lesions, with who and when kept."""
+
+from __future__ import annotations
+
+import pytest
+
+from tests.utils.users import login, new_user
+from tests.utils.videos import blob_box, write_blob_video
+
+
+@pytest.fixture
+def procedure(client, tmp_path):
+    video = write_blob_video(tmp_path / "twice.mp4", frames=36, hidden=range(14, 22))
+    pid = client.post("/api/procedures", params={"filename": "twice.mp4"}, content=video.read_bytes()
+                      ).json()["procedure"]["id"]
+    for frame in (6, 28):
+        assert client.post(f"/api/procedures/{pid}/prompts", json={"frame": frame, "box": blob_box(frame)}
+                           ).status_code == 201
+    job = client.post(f"/api/procedures/{pid}/tracking", json={}).json()
+    assert job["status"] == "done", job["error"]
+    jobs = {j["stage"]: j for j in client.get(f"/api/procedures/{pid}/jobs").json()["data"]}
+    assert jobs["identity"]["status"] == "done", jobs["identity"]["error"]
+    return pid
+
+
+def test_pair_is_scored_with_components(client, procedure):
+    tracks = client.get(f"/api/procedures/{procedure}/tracks").json()
+    assert len(tracks) == 2
+    assert max(t["last_frame"] for t in tracks if t["first_frame"] < 14) < 22  # the masklet ended
+    pairs = client.get(f"/api/procedures/{procedure}/identity/pairs").json()
+    assert len(pairs) == 1
+    pair = pairs[0]
+    assert 0 <= pair["score"] <= 1 and pair["proposal"] in ("auto-merge", "review", "reject")
+    assert set(pair["components"]) >= {"appearance", "node", "temporal"}
+    assert pair["gap_frames"] > 0 and pair["evidence"]["a"]["outline"].endswith(".jpg")
+    outline = client.get(pair["evidence"]["a"]["outline"])
+    assert outline.status_code == 200 and outline.headers["content-type"] == "image/jpeg"
+    summary = client.get(f"/api/procedures/{procedure}/identity").json()
+    assert summary["scored"] and summary["counts"]["pairs"] == 1
+    assert summary["params"]["merge_threshold"] == 0.5
+
+
+def test_confirm_reject_undo(client, procedure):
+    a, b = sorted(t["id"] for t in client.get(f"/api/procedures/{procedure}/tracks").json())
+    url = f"/api/procedures/{procedure}/identity/decisions"
+    confirmed = client.post(url, json={"a": b, "b": a, "action": "confirm", "note": "same stalk"})
+    assert confirmed.status_code == 201
+    assert [sorted(les["tracks"]) for les in confirmed.json()["lesions"]] == [[a, b]]
+    assert confirmed.json()["lesions"][0]["lesion_id"] == a
+    undone = client.post(url, json={"a": a, "b": b, "action": "undo"}).json()
+    rejected = client.post(url, json={"a": a, "b": b, "action": "reject"}).json()
+    assert sorted(len(les["tracks"]) for les in rejected["lesions"]) == [1, 1]
+    assert rejected["counts"]["decided"] == 1
+    log = client.get(url).json()
+    assert [d["action"] for d in log] == ["confirm", "undo", "reject"]
+    assert log[0]["note"] == "same stalk" and log[0]["user"].startswith("physician-")
+    assert undone["counts"]["decided"] == 0
+    assert client.post(url, json={"a": a, "b": 999999, "action": "confirm"}).status_code == 404
+    assert client.post(url, json={"a": a, "b": a, "action": "confirm"}).status_code == 422
+
+
+def test_reviewer_cannot_decide(app, client, procedure):
+    from fastapi.testclient import TestClient
+
+    a, b = sorted(t["id"] for t in client.get(f"/api/procedures/{procedure}/tracks").json())
+    with TestClient(app) as reviewer:
+        login(reviewer, new_user("reviewer"))
+        response = reviewer.post(f"/api/procedures/{procedure}/identity/decisions",
+                                 json={"a": a, "b": b, "action": "confirm"})
+        assert response.status_code == 403
+        assert reviewer.get(f"/api/procedures/{procedure}/lesions").status_code == 200
