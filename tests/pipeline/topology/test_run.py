@@ -104,3 +104,8 @@ def test_evaluation_report_has_every_variant(strip_result, strip):
     rep = evaluate_topology(strip_result.to_json(), strip.arc_length, TOLERANCE)
     assert [r["variant"] for r in rep["variants"]] == ["entry_tp050", "entry_tp033", "full_tp050"]
     assert rep["mapping_revisits"] == 0
+
+
+def test_params_round_trip_through_the_document(strip_result):
+    doc = json.loads(json.dumps(strip_result.to_json()))
+    assert TopologyParams.from_json(doc["params"]) == strip_result.params
