@@ -62,6 +62,17 @@ class Colon:
         n /= np.linalg.norm(n)
         return p, t, n, np.cross(t, n)
 
+    def frames_at(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Vectorised frame_at for an array of arc lengths: (n, 3) each."""
+        f = np.clip(np.asarray(s, np.float64) / self.ds, 0, len(self.s) - 1.000001)
+        i = f.astype(np.int64)
+        a = (f - i)[:, None]
+        p, tt, nn = ((1 - a) * arr[i] + a * arr[i + 1] for arr in (self.points, self.tangent, self.normal))
+        tt = tt / np.linalg.norm(tt, axis=1, keepdims=True)
+        nn = nn - tt * np.sum(nn * tt, axis=1, keepdims=True)
+        nn = nn / np.linalg.norm(nn, axis=1, keepdims=True)
+        return p, tt, nn, np.cross(tt, nn)
+
     def radius_at(self, s: float) -> float:
         f = np.clip(s / self.ds, 0, len(self.s) - 1)
         return float(np.interp(f, np.arange(len(self.s)), self.radius.min(axis=1)))

@@ -82,26 +82,26 @@ def build_path(cfg: SynthConfig, colon: Colon) -> CameraPath:
     ox = _smooth_noise(rng, t, 140.0)
     oy = _smooth_noise(rng, t, 170.0)
     roll = _smooth_noise(rng, t, 400.0) * np.pi * 0.6
-    for f in range(len(s)):
-        p, tan, nrm, bin_ = colon.frame_at(s[f])
-        R = colon.radius_at(s[f])
-        pos = p + cfg.lateral_wander * R * (ox[f] * nrm + oy[f] * bin_) * 0.7
-        # Aim at the lumen a little ahead, then stray.
-        ahead, _, _, _ = colon.frame_at(min(s[f] + 25.0, L - 0.5 * cap_r))
-        z = ahead - pos
-        z /= np.linalg.norm(z)
-        ref = np.cos(roll[f]) * nrm + np.sin(roll[f]) * bin_
-        x = np.cross(ref, z)
-        x /= np.linalg.norm(x)
-        y = np.cross(z, x)
-        z = z + np.tan(nx[f]) * x + np.tan(ny[f]) * y
-        z /= np.linalg.norm(z)
-        x = np.cross(y, z)
-        x /= np.linalg.norm(x)
-        y = np.cross(z, x)
-        poses[f, :3, 0], poses[f, :3, 1], poses[f, :3, 2], poses[f, :3, 3] = x, y, z, pos
-        poses[f, 3, 3] = 1.0
+    p, tan, nrm, bin_ = colon.frames_at(s)
+    rmin = colon.radius.min(axis=1)
+    R = np.interp(np.clip(s / colon.ds, 0, len(colon.s) - 1), np.arange(len(colon.s)), rmin)[:, None]
+    pos = p + cfg.lateral_wander * R * (ox[:, None] * nrm + oy[:, None] * bin_) * 0.7
+    # Aim at the lumen a little ahead, then stray.
+    ahead, _, _, _ = colon.frames_at(np.minimum(s + 25.0, L - 0.5 * cap_r))
+    z = _unit(ahead - pos)
+    ref = np.cos(roll)[:, None] * nrm + np.sin(roll)[:, None] * bin_
+    x = _unit(np.cross(ref, z))
+    y = np.cross(z, x)
+    z = _unit(z + np.tan(nx)[:, None] * x + np.tan(ny)[:, None] * y)
+    x = _unit(np.cross(y, z))
+    y = np.cross(z, x)
+    poses[:, :3, 0], poses[:, :3, 1], poses[:, :3, 2], poses[:, :3, 3] = x, y, z, pos
+    poses[:, 3, 3] = 1.0
     return CameraPath(s=s, phase=phase, fast=fast, poses=poses, insertion_end=ins_end)
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    return v / np.linalg.norm(v, axis=-1, keepdims=True)
 
 
 def _sample(start: float, keys, n: int) -> tuple[np.ndarray, np.ndarray]:

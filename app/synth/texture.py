@@ -27,6 +27,9 @@ VESSEL_COLOUR = np.array([0.50, 0.06, 0.09])
 def _value_noise(rng: np.random.Generator, shape: tuple[int, int], cell: float) -> np.ndarray:
     """Smooth noise in about [-1, 1]: a random grid upsampled with cubic interpolation; wraps in x."""
     h, w = shape
+    if w == 1:   # a 1D profile along s: no need to upsample a whole plane
+        g = rng.standard_normal((max(2, int(np.ceil(h / cell)) + 3), 1)).astype(np.float32)
+        return cv2.resize(g, (1, int(round(len(g) * cell))), interpolation=cv2.INTER_CUBIC)[:h, :1]
     gh, gw = max(2, int(np.ceil(h / cell)) + 3), max(2, int(np.ceil(w / cell)))
     g = rng.standard_normal((gh, gw)).astype(np.float32)
     g = np.concatenate([g, g[:, :3]], axis=1)   # wrap so the seam at theta = 2 pi is invisible
@@ -82,21 +85,20 @@ def _draw_vessels(rng, img, colon: Colon, tex: float, w: int) -> None:
 
 
 def _walk(rng, img, x, y, ang, thick, length, depth, w) -> None:
-    step = 1.5 / 0.25 * 0.5
-    pts = [(x, y)]
-    n = int(length / step)
-    for _ in range(n):
-        ang += rng.normal(0, 0.35)
-        x += step * np.cos(ang)
-        y += step * np.sin(ang)
-        pts.append((x, y))
-        if depth < 3 and rng.uniform() < 0.04:
-            _walk(rng, img, x, y, ang + rng.choice([-1, 1]) * rng.uniform(0.4, 1.2), thick * 0.7,
-                  length * 0.5, depth + 1, w)
-    arr = np.array(pts)
+    """One vessel: a smooth random walk (curvature noise integrated), drawn anti-aliased, with branches."""
+    step = 3.0
+    n = max(2, int(length / step))
+    angs = ang + np.cumsum(rng.normal(0, 0.35, n))
+    xs = x + np.concatenate([[0.0], np.cumsum(step * np.cos(angs))])
+    ys = y + np.concatenate([[0.0], np.cumsum(step * np.sin(angs))])
+    arr = np.stack([xs, ys], 1)
     t = max(1, int(round(thick)))
     inten = 0.5 + 0.5 * rng.uniform()
     for shift in (0, -w, w):  # wrap across the seam
         p = arr.copy()
         p[:, 0] += shift
         cv2.polylines(img, [np.round(p * 4).astype(np.int32)], False, inten, t, cv2.LINE_AA, 2)
+    if depth < 3:
+        for k in np.nonzero(rng.uniform(size=n) < 0.04)[0]:
+            _walk(rng, img, xs[k + 1], ys[k + 1], angs[k] + rng.choice([-1, 1]) * rng.uniform(0.4, 1.2),
+                  thick * 0.7, length * 0.5, depth + 1, w)
