@@ -5,8 +5,8 @@ Embedding: four histogram blocks over the masked lesion pixels (specular highlig
 hue-saturation (HSV), a*b* chroma (Lab), and uniform LBP at radius 1 and 2 on the grey image rescaled so
 the lesion is about `texture_size` px across. Brightness (V, L*) is left out on purpose: it follows the
 distance to the light, not the lesion. Each block is a probability histogram stored as its square root;
-the blocks are concatenated and divided by sqrt(#blocks), so the dot product of two embeddings is the
-mean Bhattacharyya coefficient of the blocks, in [0, 1].
+the blocks are scaled by sqrt(block weight) and concatenated, so the dot product of two embeddings is
+the weighted mean Bhattacharyya coefficient of the blocks, in [0, 1].
 
 Verification: SIFT keypoints inside the (dilated) mask of each crop, Lowe ratio test, then a RANSAC
 homography (a lesion is a small, roughly planar patch); the number of inliers is the evidence."""
@@ -26,7 +26,11 @@ _LBP_UNIFORM_BINS = 10  # 9 uniform patterns of 8 neighbours (by number of set b
 @dataclass(frozen=True)
 class ClassicalEmbedderParams:
     hs_bins: tuple[int, int] = (16, 8)
-    ab_bins: tuple[int, int] = (12, 12)
+    ab_bins: tuple[int, int] = (16, 16)
+    # Share of each block (hue-sat, a*b*, LBP r1, LBP r2) in the similarity. Hue-saturation carries most:
+    # on smooth lesion surfaces LBP is near-constant and a*b* saturates, and uniform weights let those
+    # blocks lift every pair towards 1 (measured on synthetic procedures, seed 7).
+    block_weights: tuple[float, float, float, float] = (0.55, 0.25, 0.1, 0.1)
     texture_size: int = 96  # px across the lesion before LBP
     specular_value: float = 0.92  # V above this with S below `specular_saturation` = highlight
     specular_saturation: float = 0.25
@@ -130,7 +134,9 @@ class ClassicalEmbedder(Embedder):
             m_s = np.ones_like(m_s)
         for radius in (1, 2):
             blocks.append(_block(_uniform_lbp(gray_s, radius)[m_s], _LBP_UNIFORM_BINS))
-        return np.concatenate(blocks) / np.sqrt(len(blocks))
+        w = np.asarray(p.block_weights, dtype=np.float64)
+        w = w / w.sum()
+        return np.concatenate([np.sqrt(wk) * b for wk, b in zip(w, blocks, strict=True)])
 
     # --- verification ----------------------------------------------------------------------------
     def features(self, crop: np.ndarray, mask: np.ndarray | None) -> tuple[np.ndarray, np.ndarray | None]:

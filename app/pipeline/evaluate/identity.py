@@ -41,6 +41,11 @@ class GridRow:
     merged_same: int
     same_pairs: int
     clusters_per_lesion: dict[str, int] = field(default_factory=dict)
+    # Auto-merge proposals the clustering accepted (a proposal that would join across a cannot-link or
+    # rejection, checked over the whole cluster, is refused and goes to the physician as a conflict).
+    accepted: int = 0
+    accepted_purity: float | None = None
+    accepted_recall: float = 0.0
 
 
 @dataclass
@@ -53,6 +58,7 @@ class IdentityEvaluation:
     sweep: list[GridRow]
     best_pure: GridRow | None  # highest recall with purity 1.0 over the sweep (lowest such threshold on ties)
     distributions: dict[str, Any]
+    best_pure_accepted: GridRow | None = None  # the same over accepted merges (no GT-mixed cluster)
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -60,6 +66,7 @@ class IdentityEvaluation:
             "reject_threshold": self.reject_threshold,
             "table": [asdict(r) for r in self.table], "sweep": [asdict(r) for r in self.sweep],
             "best_pure": asdict(self.best_pure) if self.best_pure else None,
+            "best_pure_accepted": asdict(self.best_pure_accepted) if self.best_pure_accepted else None,
             "distributions": self.distributions,
         }
 
@@ -86,6 +93,8 @@ def grid_row(pairs: list[PairScore], gt: Mapping[int, Any], threshold: float, re
         mixed += len(labels) > 1
         for lab in labels:
             per_lesion[str(lab)] += 1
+    accepted = [e for les in clustering.lesions for e in les.edges if e["source"] == "auto-merge"]
+    accepted_same = sum(gt.get(e["a"]) is not None and gt.get(e["a"]) == gt.get(e["b"]) for e in accepted)
     co_clustered = sum(_same(p, gt) and clustering.track_lesion[p.a] == clustering.track_lesion[p.b]
                        for p in classified)
     return GridRow(
@@ -100,6 +109,9 @@ def grid_row(pairs: list[PairScore], gt: Mapping[int, Any], threshold: float, re
         merged_same=merged_same,
         same_pairs=same_pairs,
         clusters_per_lesion=dict(sorted(per_lesion.items())),
+        accepted=len(accepted),
+        accepted_purity=(accepted_same / len(accepted)) if accepted else None,
+        accepted_recall=(accepted_same / same_pairs) if same_pairs else 0.0,
     )
 
 
@@ -129,18 +141,23 @@ def evaluate_identity(pairs: list[PairScore], gt: Mapping[int, Any], reject: flo
     sweep = [grid_row(pairs, gt, float(t), reject, ids) for t in grid]
     pure = [r for r in sweep if r.merged and r.purity == 1.0]
     best = max(pure, key=lambda r: (r.recall, -r.threshold)) if pure else None
+    pure_acc = [r for r in sweep if r.accepted and r.accepted_purity == 1.0 and r.gt_mixed_clusters == 0]
+    best_acc = max(pure_acc, key=lambda r: (r.accepted_recall, -r.threshold)) if pure_acc else None
     same = sum(_same(p, gt) for p in pairs)
     return IdentityEvaluation(len(pairs), same, len(pairs) - same, reject, table, sweep, best,
-                              score_distributions(pairs, gt))
+                              score_distributions(pairs, gt), best_acc)
 
 
 def format_table(rows: list[GridRow]) -> str:
-    lines = ["auto-merge  merged  queue  rejected  gt-mixed  purity  recall  cluster-recall  clusters/lesion"]
+    lines = ["auto-merge  merged  queue  rejected  gt-mixed  purity  recall  | accepted  acc-purity  acc-recall"
+             "  cluster-recall  clusters/lesion"]
     for r in rows:
         purity = "-" if r.purity is None else f"{r.purity:.4f}"
+        acc_p = "-" if r.accepted_purity is None else f"{r.accepted_purity:.4f}"
         per = "/".join(str(v) for v in r.clusters_per_lesion.values())
         lines.append(f"{r.threshold:<10.2f}  {r.merged:>6}  {r.queue:>5}  {r.rejected:>8}  {r.gt_mixed_clusters:>8}"
-                     f"  {purity:>6}  {r.recall:.4f}  {r.cluster_recall:>14.4f}  {per}")
+                     f"  {purity:>6}  {r.recall:.4f}  | {r.accepted:>8}  {acc_p:>10}  {r.accepted_recall:>10.4f}"
+                     f"  {r.cluster_recall:>14.4f}  {per}")
     return "\n".join(lines)
 
 

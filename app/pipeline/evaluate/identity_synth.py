@@ -81,20 +81,28 @@ def gt_observation_tracks(truth: Any, world: Any, max_views: int = 3, min_visibl
     return tracks, gt
 
 
-def attach_nodes(tracks: list[TrackInput], video_path: Path) -> dict[str, Any]:
-    from app.pipeline.topology.run import run_topology
-    from app.pipeline.topology.variants import ADOPTED, entry_node_ids
-
+def attach_nodes(tracks: list[TrackInput], video_path: Path, cache: Path | None = None) -> dict[str, Any]:
+    """Layer 1 nodes per track frame; the per-registry-frame nodes are cached beside the video."""
     t0 = time.perf_counter()
-    topo = run_topology(video_path)
-    entry = entry_node_ids(topo.node_map, topo.cut)
-    registry_nodes = combine_assignments(topo.mapping_node_of_frame(), topo.node_of_frame(ADOPTED),
-                                         entry_nodes=(max(entry) + 1) if entry else 0)
-    stride = topo.registry.stride
+    if cache is not None and cache.exists():
+        with np.load(cache) as z:
+            registry_nodes, stride = z["nodes"], int(z["stride"])
+            n_nodes, n_entry = int(z["n_nodes"]), int(z["n_entry"])
+    else:
+        from app.pipeline.topology.run import run_topology
+        from app.pipeline.topology.variants import ADOPTED, entry_node_ids
+
+        topo = run_topology(video_path)
+        entry = entry_node_ids(topo.node_map, topo.cut)
+        registry_nodes = combine_assignments(topo.mapping_node_of_frame(), topo.node_of_frame(ADOPTED),
+                                             entry_nodes=(max(entry) + 1) if entry else 0)
+        stride, n_nodes, n_entry = topo.registry.stride, len(topo.node_map.nodes), len(entry)
+        if cache is not None:
+            np.savez(cache, nodes=registry_nodes, stride=stride, n_nodes=n_nodes, n_entry=n_entry)
     for t in tracks:
         t.nodes = nodes_for_frames(t.frames, registry_nodes, stride)
     placed = float(np.mean([np.mean(t.nodes[~t.outside] >= 0) for t in tracks])) if tracks else 0.0
-    return {"stride": stride, "nodes": len(topo.node_map.nodes), "entry_nodes": len(entry),
+    return {"stride": stride, "nodes": n_nodes, "entry_nodes": n_entry,
             "mean_placed_share_of_track_frames": round(placed, 4), "seconds": round(time.perf_counter() - t0, 1)}
 
 
@@ -111,7 +119,7 @@ def evaluate_synth(out_dir: Path, frames: int, lesions: int, seed: int, width: i
     truth = load_truth(proc) if (proc / "manifest.json").exists() else generate(cfg, proc)
     world = build_world(cfg)
     tracks, gt = gt_observation_tracks(truth, world)
-    topo = attach_nodes(tracks, truth.video_path) if use_topology else None
+    topo = attach_nodes(tracks, truth.video_path, proc / "l1_nodes.npz") if use_topology else None
     stride = topo["stride"] if topo else 1
     params = params or IdentityParams()
     emb = ClassicalEmbedder()

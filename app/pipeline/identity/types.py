@@ -23,25 +23,29 @@ class IdentityParams:
     weight_temporal: float = 0.15
     merge_threshold: float = 0.5
     reject_threshold: float = 0.35
-    # Appearance: the mean Bhattacharyya coefficient of the colour/texture histograms is mapped linearly
-    # from [hist_floor, hist_ceiling] onto [0, 1]; two mucosa crops of different lesions already share
-    # most of their colour mass, so the raw coefficient is never near 0 and needs this ramp.
-    hist_floor: float = 0.55
-    hist_ceiling: float = 0.95
+    # Appearance: the (weighted mean) Bhattacharyya coefficient of the colour/texture histograms is mapped
+    # linearly from [hist_floor, hist_ceiling] onto [0, 1]; lesion crops of different lesions share most
+    # of their colour mass, so the raw coefficient is rarely below 0.6 and needs this ramp. Calibrated
+    # for the classical embedder on synthetic procedures (seeds 7 and 11, GT-derived tracks): different
+    # lesions reached 0.981 (two same-colour neighbours), the same lesion 0.91-0.996. Recalibrate with
+    # app/pipeline/evaluate/identity.py on real footage or for another embedder.
+    hist_floor: float = 0.95
+    hist_ceiling: float = 1.0
     # Views whose mask has fewer pixels than `min_view_pixels` are not compared (a lesion glimpsed at the
     # edge or far away is a few dark pixels that resemble any other), unless a track has no larger view.
     # The histogram term is scaled by min(1, smaller view's pixels / reliable_view_pixels): little
     # evidence may not auto-merge on colour alone.
     min_view_pixels: int = 150
-    reliable_view_pixels: int = 600
+    reliable_view_pixels: int = 300
     # Feature-match verification: RANSAC inliers between the two tracks' views; `match_saturation`
     # inliers count as full verification. Combined with the histogram term as a probabilistic OR,
     # because many geometric inliers are strong evidence while their absence (viewpoint change) is weak.
-    match_min_inliers: int = 8
-    match_saturation: int = 30
+    match_min_inliers: int = 12
+    match_saturation: int = 40
     # Node co-assignment: a node of one track counts in full if the other track has a node within
-    # `node_hops` hops, linearly less up to node_hops + 1 hops.
-    node_hops: int = 2
+    # `node_hops` hops, half at one hop more, not at all beyond. 1, not the filter's 2: the classical
+    # Layer 1 map is coarse (about a dozen nodes per procedure), and 2 hops would cover most of it.
+    node_hops: int = 1
     # Temporal separation: exp(-gap / temporal_scale), gap in registry frames between the two tracks'
     # visible intervals. Short gaps are track fragmentation (the masklet was lost and restarted).
     temporal_scale: float = 150.0

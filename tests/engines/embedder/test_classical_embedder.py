@@ -36,7 +36,8 @@ def test_colour_comes_from_inside_the_mask_and_highlights_are_ignored():
     ys, xs = np.nonzero(mask)
     spec[ys[::7], xs[::7]] = 255  # white specular dots on the lesion
     e2 = emb.embed([spec], [mask])[0]
-    assert float(e0[:colour_dims] @ e2[:colour_dims]) * 2 > 0.98  # the two colour blocks barely move
+    colour_share = sum(emb.params.block_weights[:2]) / sum(emb.params.block_weights)
+    assert float(e0[:colour_dims] @ e2[:colour_dims]) / colour_share > 0.98  # the colour blocks barely move
 
 
 def textured(lesion, size=160):
