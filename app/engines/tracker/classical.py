@@ -33,9 +33,11 @@ class ClassicalParams:
     grabcut_iters_step: int = 2
     init_min_fill: float = 0.15  # GrabCut mask below this share of the box -> inscribed ellipse instead
     init_max_fill: float = 0.97
-    refine_max_ratio: float = 1.25  # refined/warped area outside [1/r, r] -> keep the warped mask
+    refine_max_ratio: float = 1.25  # refined/warped area outside [min, max] -> keep the warped mask
+    refine_min_ratio: float = 0.8
     refine_grow: float = 0.04  # re-segmentation may add at most this share of the mask size around it
-    dark_value: int = 40  # V below this (0-255) is lumen or the scope's black surround, never lesion
+    dark_value: int = 40  # V below this (0-255) is lumen or the scope's black surround, never lesion ...
+    dark_relative: float = 0.5  # ... nor below this share of the 75th percentile of V in the prompt box
     surround_value: int = 15  # grey below this, touching the image edge in every frame: outside the optics
     box_mask_weight: float = 0.8  # box = w * (mask box + prompt padding) + (1 - w) * flow-moved box
     min_area_px: int = 25
@@ -84,7 +86,11 @@ class ClassicalTracker(StreamingTracker):
             return
         hsv = cv2.cvtColor(first, cv2.COLOR_RGB2HSV)
         self._surround = self._dark_at_edge(cv2.cvtColor(first, cv2.COLOR_RGB2GRAY))
-        mask = self._initial_mask(first, box) & (hsv[..., 2] >= p.dark_value)
+        # A lesion far down the lumen is itself dim: "dark" is relative to the lesion's own brightness.
+        bx0, by0, bx1, by1 = (int(round(v)) for v in box)
+        lesion_v = float(np.percentile(hsv[by0:max(by0 + 1, by1), bx0:max(bx0 + 1, bx1), 2], 75))
+        self._dark = min(float(p.dark_value), p.dark_relative * lesion_v)
+        mask = self._initial_mask(first, box) & (hsv[..., 2] >= self._dark)
         if mask.sum() < p.min_area_px:
             mask = self._ellipse(box, h, w)
         mbox = mask_box(mask) or box
@@ -110,7 +116,7 @@ class ClassicalTracker(StreamingTracker):
             prev_gray = gray
             if result.lost:
                 failed.append(result)
-                if len(failed) >= p.patience or result.reason == "out_of_view":
+                if len(failed) >= p.patience or result.reason in ("out_of_view", "too_small"):
                     yield failed[0]
                     return
                 # carry the prediction through the tolerated frame, without learning from it
@@ -152,7 +158,7 @@ class ClassicalTracker(StreamingTracker):
                                 cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT, borderValue=0) > 0
         warped = np.zeros_like(prev_mask)
         warped[y0:y1, x0:x1] = warped_crop
-        lit = hsv[..., 2] >= p.dark_value
+        lit = hsv[..., 2] >= self._dark
         warped &= lit
         revealed = self._revealed(gx, gy, flow_b, x0, y0, x1, y1, warped_crop, w, h) & lit & ~warped
         # Box moved by the median flow of consistent pixels, scaled by their spread.
@@ -162,12 +168,14 @@ class ClassicalTracker(StreamingTracker):
             return MaskletFrame(moved, None, 0.0, True, "out_of_view"), None, moved, None
         area_w = float(warped.sum())
         touching = self._touches_border(warped, w, h) or self._touches_surround(warped)
-        if area_w < p.min_area_px or (touching and area_w < p.out_of_view_shrink * max_area):
+        if area_w < p.min_area_px:
+            return MaskletFrame(moved, None, 0.0, True, "too_small"), None, moved, None
+        if touching and area_w < p.out_of_view_shrink * max_area:
             return MaskletFrame(moved, None, 0.0, True, "out_of_view"), None, moved, None
         mask = self._refine(rgb, warped, revealed) & lit
         area = float(mask.sum())
         upper = p.refine_max_ratio * (area_w + float((revealed & mask).sum()))
-        if not (area_w / p.refine_max_ratio <= area <= upper):
+        if not (p.refine_min_ratio * area_w <= area <= upper):
             mask, area = warped, area_w
         mb = mask_box(mask)
         if mb is None:
