@@ -6,36 +6,19 @@ from __future__ import annotations
 import shutil
 from pathlib import Path
 
-import cv2
-import numpy as np
 from sqlmodel import col, delete, select
 
 from app.db import session_scope
 from app.engines.load import load_engine
 from app.models import LocalCloudRow, Track, TrackFrameRow
-from app.pipeline.geometry import LocalCloud, default_intrinsics, reconstruct_track, subsample_interval
-from app.pipeline.masks import rle_decode
-from app.pipeline.tracking import VideoFrames
+from app.pipeline.assemble import FrameBox, local3d_inputs
+from app.pipeline.geometry import LocalCloud, default_intrinsics, reconstruct_track
 from app.workers.context import StageContext
 from app.workers.stages import Stage, register
 
 
-def _inputs(ctx: StageContext, track: Track, rows: list[TrackFrameRow]):
-    """The subsampled frames (source size), their masks (upsampled) and the representative's position."""
-    tracked = [r for r in rows if not r.outside]
-    positions = list(range(len(tracked)))
-    rep = next((i for i, r in enumerate(tracked) if r.frame == track.representative_frame), len(tracked) // 2)
-    picks = subsample_interval(0, len(positions) - 1, ctx.settings.local3d_max_frames, keep=(rep,))
-    chosen = [tracked[i] for i in picks]
-    wanted = {r.frame for r in chosen}
-    size = (track.source_width, track.source_height)
-    with VideoFrames(ctx.video_path()) as video:
-        decoded = {i: rgb for i, rgb in video.frames(chosen[0].frame, chosen[-1].frame + 1) if i in wanted}
-    frames = [decoded[r.frame] for r in chosen]
-    masks = [None if r.mask_rle is None else
-             cv2.resize(rle_decode(r.mask_rle).astype(np.uint8), size, interpolation=cv2.INTER_NEAREST) > 0
-             for r in chosen]
-    return frames, masks, picks.index(rep), [r.frame for r in chosen]
+def frame_boxes(rows: list[TrackFrameRow]) -> list[FrameBox]:
+    return [FrameBox(r.frame, (r.x0, r.y0, r.x1, r.y1), r.outside, r.mask_rle) for r in rows]
 
 
 def _write(cloud: LocalCloud, out: Path) -> tuple[Path, Path]:
@@ -66,7 +49,8 @@ def run(ctx: StageContext) -> None:
         with session_scope(write=False) as session:
             rows = list(session.exec(select(TrackFrameRow).where(TrackFrameRow.track_id == track.id)
                                      .order_by(TrackFrameRow.frame)).all())
-        frames, masks, rep, indices = _inputs(ctx, track, rows)
+        frames, masks, rep, indices = local3d_inputs(ctx.video_path(), frame_boxes(rows), track.representative_frame,
+                                                     ctx.settings.local3d_max_frames)
         ctx.progress((i + 0.3) / len(tracks), f"track {track.id}: reconstructing {len(frames)} frames")
         K = default_intrinsics(track.source_width, track.source_height)
         cloud = reconstruct_track(frames, masks, K, engine, rep, indices)

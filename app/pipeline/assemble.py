@@ -1,0 +1,95 @@
+"""Linking one layer's outputs to the next layer's inputs, shared by the worker stages (rows from the
+database) and the headless `analyze` (dataclasses in memory): the frames Layer 3 reconstructs and
+the views Layer 4 compares, both cut from a track's per-frame boxes and masks."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from app.pipeline.geometry import subsample_interval
+from app.pipeline.identity import TrackInput, TrackView, make_view, nodes_for_frames
+from app.pipeline.masks import rle_decode
+from app.pipeline.tracking import VideoFrames
+
+Box = tuple[float, float, float, float]
+
+
+@dataclass(frozen=True)
+class FrameBox:
+    """One frame of a track: video frame index, source-pixel box, visibility, mask (RLE, work size)."""
+
+    frame: int
+    box: Box
+    outside: bool
+    mask_rle: dict | None
+
+
+def _mask(fb: FrameBox, size: tuple[int, int]) -> np.ndarray | None:
+    if fb.mask_rle is None:
+        return None
+    return cv2.resize(rle_decode(fb.mask_rle).astype(np.uint8), size, interpolation=cv2.INTER_NEAREST) > 0
+
+
+def _decode(video: VideoFrames, wanted: Sequence[int]) -> dict[int, np.ndarray]:
+    """The wanted frames, decoded in one pass over their span (tracks are contiguous intervals)."""
+    keep = set(wanted)
+    return {i: rgb for i, rgb in video.frames(min(keep), max(keep) + 1) if i in keep}
+
+
+def local3d_inputs(video_path: Path, frames: Sequence[FrameBox], representative: int | None, cap: int
+                   ) -> tuple[list[np.ndarray], list[np.ndarray | None], int, list[int]]:
+    """The track's visible frames subsampled to `cap` (always keeping the representative), at source
+    size, with their masks; returns (frames, masks, position of the representative, video frames)."""
+    tracked = [f for f in frames if not f.outside]
+    if not tracked:
+        raise ValueError("the track has no visible frame to reconstruct")
+    rep = next((i for i, f in enumerate(tracked) if f.frame == representative), len(tracked) // 2)
+    picks = subsample_interval(0, len(tracked) - 1, cap, keep=(rep,))
+    chosen = [tracked[i] for i in picks]
+    with VideoFrames(video_path) as video:
+        decoded = _decode(video, [f.frame for f in chosen])
+        size = video.source_size
+    return ([decoded[f.frame] for f in chosen], [_mask(f, size) for f in chosen], picks.index(rep),
+            [f.frame for f in chosen])
+
+
+def view_frames(frames: Sequence[FrameBox], representative: int | None) -> list[tuple[FrameBox, str]]:
+    """Representative, first and last visible frames (distinct), with their roles."""
+    tracked = [f for f in frames if not f.outside]
+    rep = next((f for f in tracked if f.frame == representative), tracked[len(tracked) // 2])
+    out, seen = [], set()
+    for fb, role in ((rep, "representative"), (tracked[0], "first"), (tracked[-1], "last")):
+        if fb.frame not in seen:
+            seen.add(fb.frame)
+            out.append((fb, role))
+    return out
+
+
+def identity_input(video: VideoFrames, track_id: int, frames: Sequence[FrameBox], representative: int | None,
+                   registry_nodes: np.ndarray | None, stride: int) -> TrackInput:
+    """What Layer 4 needs of one track: frame list, visibility, node per frame, and its views."""
+    views: list[TrackView] = []
+    for fb, role in view_frames(frames, representative):
+        rgb = _decode(video, [fb.frame])[fb.frame]
+        views.append(make_view(rgb, fb.frame, fb.box, _mask(fb, video.source_size), role))
+    index = np.array([f.frame for f in frames], np.int64)
+    return TrackInput(track_id=track_id, frames=index, outside=np.array([f.outside for f in frames], bool),
+                      views=views,
+                      nodes=None if registry_nodes is None else nodes_for_frames(index, registry_nodes, stride),
+                      boxes=np.array([f.box for f in frames], np.float64))
+
+
+def registry_nodes(doc: dict) -> np.ndarray:
+    """One Layer 1 node per registry frame: the localization where localized, else entry-map membership."""
+    from app.pipeline.identity import combine_assignments
+    from app.pipeline.linking import FrameNodes
+
+    fn = FrameNodes.from_topology(doc)
+    cut = doc["entry_cut"]["registry_index"]
+    entry = [n["id"] for n in doc["nodes"] if n["first_registry"] < cut]
+    return combine_assignments(fn.mapping, fn.localized, (max(entry) + 1) if entry else 0)
