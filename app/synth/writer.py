@@ -40,8 +40,10 @@ class VideoWriter:
         self.stream.width, self.stream.height = cfg.width, cfg.height
         self.stream.pix_fmt = "yuv420p"
         if self.codec == "libx264":
+            # mbtree off: with it, x264 read uninitialised look-ahead memory on small frames (64x64)
+            # and the bytes changed from run to run.
             self.stream.options = {"crf": str(cfg.crf), "preset": "medium", "threads": "1",
-                                   "x264-params": "threads=1:lookahead-threads=1:sliced-threads=0"}
+                                   "x264-params": "threads=1:lookahead-threads=1:sliced-threads=0:mbtree=0"}
         else:
             self.stream.options = {"qscale": "3"}
         self.stream.codec_context.thread_count = 1
