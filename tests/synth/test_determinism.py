@@ -38,3 +38,12 @@ def test_written_files_are_byte_identical_for_one_seed(tmp_path):
     assert any(str(f) == "video.mp4" for f in files) and len(files) > 2 * CFG.frames
     for f in files:
         assert _digest(tmp_path / "a" / f) == _digest(tmp_path / "b" / f), f
+
+
+def test_a_process_pool_writes_the_same_bytes(tmp_path):
+    from dataclasses import replace
+
+    generate(CFG, tmp_path / "one")
+    generate(replace(CFG, workers=2), tmp_path / "two")
+    for f in ("video.mp4", "boxes.json", "truth.npz", "depth/000013.png", "voc/000013.xml"):
+        assert _digest(tmp_path / "one" / f) == _digest(tmp_path / "two" / f), f
