@@ -23,6 +23,7 @@ from app.api.routes import (
     pages,
     procedures,
     prompts,
+    record,
     topology,
     tracks,
 )
@@ -53,6 +54,6 @@ def create_app() -> FastAPI:
     app.include_router(pages.router)
     app.include_router(docs.router)
     for router in (procedures.router, jobs.router, frames.router, topology.router, prompts.router, tracks.router,
-                   local3d.router, identity.router):
+                   local3d.router, identity.router, record.router):
         app.include_router(router, dependencies=[Depends(get_current_user)])
     return app

@@ -1,18 +1,44 @@
-"""`lesionmap export`: not available yet (its issue has not landed)."""
+"""`lesionmap export PROCEDURE_ID`: write a procedure's lesion record JSON (schema lesionmap.record/1)."""
 
 from __future__ import annotations
 
 import argparse
+import json
 import sys
+from pathlib import Path
 
 NAME = "export"
-HELP = "Export a procedure's lesion record JSON"
+HELP = "Export a procedure's lesion record JSON from the database"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("rest", nargs=argparse.REMAINDER, help=argparse.SUPPRESS)
+    parser.add_argument("procedure_id", type=int)
+    parser.add_argument("--out", type=Path, help="file to write (default: standard output)")
+    parser.add_argument("--images", choices=["none", "url", "datauri"], default="datauri",
+                        help="representative frames as embedded data URIs (default), API URLs, or none")
 
 
 def run(args: argparse.Namespace) -> int:
-    print(f"lesionmap {NAME}: not available yet", file=sys.stderr)
-    return 3
+    from app.config import get_settings
+    from app.db import session_scope
+    from app.migrate import upgrade
+    from app.models import Procedure
+    from app.pipeline.record import validate_record
+    from app.record_export import record_for
+
+    upgrade()
+    with session_scope(write=False) as session:
+        procedure = session.get(Procedure, args.procedure_id)
+        if procedure is None:
+            raise ValueError(f"no procedure {args.procedure_id}")
+        record = record_for(session, procedure, get_settings(), args.images)
+    problems = validate_record(record)
+    if problems:
+        raise ValueError("the record does not match its schema:\n  " + "\n  ".join(problems))
+    text = json.dumps(record, indent=2)
+    if args.out:
+        args.out.write_text(text)
+        print(f"wrote {args.out} ({len(record['lesions'])} lesions)", file=sys.stderr)
+    else:
+        print(text)
+    return 0

@@ -70,3 +70,32 @@ def test_reviewer_cannot_decide(app, client, procedure):
                                  json={"a": a, "b": b, "action": "confirm"})
         assert response.status_code == 403
         assert reviewer.get(f"/api/procedures/{procedure}/lesions").status_code == 200
+
+
+def test_record_export_validates_and_keeps_decisions(client, procedure, tmp_path):
+    import json
+
+    from app.cli import main
+    from app.pipeline.record import validate_record
+
+    a, b = sorted(t["id"] for t in client.get(f"/api/procedures/{procedure}/tracks").json())
+    client.post(f"/api/procedures/{procedure}/identity/decisions", json={"a": a, "b": b, "action": "confirm"})
+    record = client.get(f"/api/procedures/{procedure}/record").json()
+    assert validate_record(record) == []
+    assert record["schema"] == "lesionmap.record/1"
+    assert [sorted(t["track_id"] for t in les["tracks"]) for les in record["lesions"]] == [[a, b]]
+    lesion = record["lesions"][0]
+    assert [d["action"] for d in lesion["decisions"]] == ["confirm"] and lesion["decisions"][0]["user"]
+    assert lesion["tracks"][0]["local3d"]["scale"] == "relative"
+    assert lesion["tracks"][0]["representative_image"].endswith(".jpg")
+    assert record["topology"]["variant_table"][0]["variant"] == "entry_tp050"
+    assert record["provenance"]["engines"]["tracker"]["name"] == "classical"
+    download = client.get(f"/api/procedures/{procedure}/record", params={"download": True, "images": "none"})
+    assert "attachment" in download.headers["content-disposition"]
+    out = tmp_path / "record.json"
+    assert main(["export", str(procedure), "--out", str(out)]) == 0
+    exported = json.loads(out.read_text())
+    assert exported["lesions"][0]["tracks"][0]["representative_image"].startswith("data:image/jpeg;base64,")
+    assert validate_record(exported) == []
+    broken = dict(record, schema="other")
+    assert validate_record(broken)

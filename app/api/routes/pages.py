@@ -52,6 +52,27 @@ def procedures_page(request: Request, user: CurrentUser) -> HTMLResponse:
     return templates.TemplateResponse(request, "procedures.html", {"user": user})
 
 
+def _procedure_page(request: Request, template: str, page: str, procedure, user) -> HTMLResponse:
+    return templates.TemplateResponse(request, template, {"user": user, "procedure": procedure, "page": page,
+                                                          "writable": user.role != "reviewer"})
+
+
 @router.get("/procedures/{procedure_id}", response_class=HTMLResponse)
 def procedure_page(request: Request, procedure: ProcedureDep, user: CurrentUser) -> HTMLResponse:
-    return templates.TemplateResponse(request, "procedure.html", {"user": user, "procedure": procedure})
+    """The viewer: frame, boxes, node timeline, track lanes, 3D panel."""
+    return _procedure_page(request, "procedure.html", "viewer", procedure, user)
+
+
+@router.get("/procedures/{procedure_id}/review", response_class=HTMLResponse)
+def review_page(request: Request, procedure: ProcedureDep, user: CurrentUser) -> HTMLResponse:
+    return _procedure_page(request, "review.html", "review", procedure, user)
+
+
+@router.get("/procedures/{procedure_id}/lesions", response_class=HTMLResponse)
+def lesions_page(request: Request, procedure: ProcedureDep, user: CurrentUser) -> HTMLResponse:
+    return _procedure_page(request, "lesions.html", "lesions", procedure, user)
+
+
+@router.get("/procedures/{procedure_id}/reports", response_class=HTMLResponse)
+def reports_page(request: Request, procedure: ProcedureDep, user: CurrentUser) -> HTMLResponse:
+    return _procedure_page(request, "reports.html", "reports", procedure, user)

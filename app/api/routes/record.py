@@ -1,0 +1,24 @@
+"""The lesion record JSON of a procedure (what the "Export JSON" button downloads)."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from fastapi import APIRouter
+from fastapi.concurrency import run_in_threadpool
+from fastapi.responses import JSONResponse
+
+from app.api.deps import ProcedureDep, SessionDep, SettingsDep
+from app.record_export import record_for
+
+router = APIRouter(prefix="/api", tags=["record"])
+
+
+@router.get("/procedures/{procedure_id}/record")
+async def read_record(procedure: ProcedureDep, session: SessionDep, settings: SettingsDep,
+                      images: Literal["none", "url", "datauri"] = "url", download: bool = False) -> JSONResponse:
+    """The lesion record (schema lesionmap.record/1, app/schemas/record.schema.json). `images` chooses
+    how representative frames appear: API URLs, embedded data URIs, or not at all."""
+    record = await run_in_threadpool(record_for, session, procedure, settings, images)
+    headers = {"Content-Disposition": f'attachment; filename="lesion-record-{procedure.id}.json"'} if download else {}
+    return JSONResponse(record, headers=headers)
