@@ -1,18 +1,30 @@
-"""`lesionmap analyze`: not available yet (its issue has not landed)."""
+"""`lesionmap analyze VIDEO --out DIR`: every stage headless; writes each layer's JSON and record.json."""
 
 from __future__ import annotations
 
 import argparse
-import sys
+from pathlib import Path
 
 NAME = "analyze"
-HELP = "Run ingest and the pipeline layers headless on a video and write JSON results"
+HELP = "Run ingest and every pipeline layer headless on a video and write a run directory (JSON)"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("rest", nargs=argparse.REMAINDER, help=argparse.SUPPRESS)
+    parser.add_argument("video", type=Path)
+    parser.add_argument("--out", type=Path, required=True, help="run directory to write")
+    source = parser.add_mutually_exclusive_group()
+    source.add_argument("--prompts", type=Path, help='JSON prompt file: [{"frame": int, "box": [x0,y0,x1,y1], "label": str?}]')
+    source.add_argument("--voc", type=Path, help="directory of PASCAL VOC XML files (REAL-Colon style)")
+    parser.add_argument("--config", type=Path, help="JSON object of settings fields (overrides LESIONMAP_ variables)")
 
 
 def run(args: argparse.Namespace) -> int:
-    print(f"lesionmap {NAME}: not available yet", file=sys.stderr)
-    return 3
+    from app.config import Settings, load_config_file
+    from app.headless import analyze
+
+    if not args.video.is_file():
+        raise FileNotFoundError(f"no video at {args.video}")
+    settings = Settings(**(load_config_file(args.config) if args.config else {}))
+    record = analyze(args.video, args.out, settings, prompts=args.prompts, voc=args.voc)
+    print(f"wrote {args.out}: {len(record['lesions'])} lesion(s), record.json valid")
+    return 0

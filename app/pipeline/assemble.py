@@ -4,6 +4,7 @@ the views Layer 4 compares, both cut from a track's per-frame boxes and masks.""
 
 from __future__ import annotations
 
+import shutil
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -11,7 +12,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from app.pipeline.geometry import subsample_interval
+from app.pipeline.geometry import LocalCloud, subsample_interval
 from app.pipeline.identity import TrackInput, TrackView, make_view, nodes_for_frames
 from app.pipeline.masks import rle_decode
 from app.pipeline.tracking import VideoFrames
@@ -93,3 +94,24 @@ def registry_nodes(doc: dict) -> np.ndarray:
     cut = doc["entry_cut"]["registry_index"]
     entry = [n["id"] for n in doc["nodes"] if n["first_registry"] < cut]
     return combine_assignments(fn.mapping, fn.localized, (max(entry) + 1) if entry else 0)
+
+
+def quality_with_local3d(quality: dict, cloud_summary: dict) -> dict:
+    """The track's quality flags with Layer 3's feasibility filled in (flag `local3d` when infeasible)."""
+    out = dict(quality)
+    out["local3d"] = {k: cloud_summary[k] for k in ("feasible", "score", "extent", "point_count")}
+    out["flags"] = [f for f in quality.get("flags", []) if f != "local3d"] + (
+        [] if cloud_summary["feasible"] else ["local3d"])
+    return out
+
+
+def write_cloud_dir(cloud: LocalCloud, out: Path) -> tuple[Path, Path]:
+    """cloud.ply and cloud.viser in `out`, replaced as a whole (a re-run never leaves a mix)."""
+    staging = out.with_name(out.name + ".partial")
+    shutil.rmtree(staging, ignore_errors=True)
+    staging.mkdir(parents=True)
+    cloud.write_ply(staging / "cloud.ply")
+    cloud.write_viser(staging / "cloud.viser")
+    shutil.rmtree(out, ignore_errors=True)
+    staging.rename(out)
+    return out / "cloud.ply", out / "cloud.viser"

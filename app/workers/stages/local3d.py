@@ -3,33 +3,19 @@ point cloud in the representative camera; write PLY + .viser, and fill the track
 
 from __future__ import annotations
 
-import shutil
-from pathlib import Path
-
 from sqlmodel import col, delete, select
 
 from app.db import session_scope
 from app.engines.load import load_engine
 from app.models import LocalCloudRow, Track, TrackFrameRow
-from app.pipeline.assemble import FrameBox, local3d_inputs
-from app.pipeline.geometry import LocalCloud, default_intrinsics, reconstruct_track
+from app.pipeline.assemble import FrameBox, local3d_inputs, quality_with_local3d, write_cloud_dir
+from app.pipeline.geometry import default_intrinsics, reconstruct_track
 from app.workers.context import StageContext
 from app.workers.stages import Stage, register
 
 
 def frame_boxes(rows: list[TrackFrameRow]) -> list[FrameBox]:
     return [FrameBox(r.frame, (r.x0, r.y0, r.x1, r.y1), r.outside, r.mask_rle) for r in rows]
-
-
-def _write(cloud: LocalCloud, out: Path) -> tuple[Path, Path]:
-    staging = out.with_name(out.name + ".partial")
-    shutil.rmtree(staging, ignore_errors=True)
-    staging.mkdir(parents=True)
-    cloud.write_ply(staging / "cloud.ply")
-    cloud.write_viser(staging / "cloud.viser")
-    shutil.rmtree(out, ignore_errors=True)
-    staging.rename(out)
-    return out / "cloud.ply", out / "cloud.viser"
 
 
 def run(ctx: StageContext) -> None:
@@ -55,7 +41,7 @@ def run(ctx: StageContext) -> None:
         K = default_intrinsics(track.source_width, track.source_height)
         cloud = reconstruct_track(frames, masks, K, engine, rep, indices)
         ctx.check_cancel()
-        ply, viser = _write(cloud, root / f"track_{track.id}")
+        ply, viser = write_cloud_dir(cloud, root / f"track_{track.id}")
         summary = cloud.summary()
         with session_scope() as session:
             session.exec(delete(LocalCloudRow).where(LocalCloudRow.track_id == track.id))
@@ -67,11 +53,7 @@ def run(ctx: StageContext) -> None:
                 scale=cloud.scale, summary=summary, engine_name=str(cloud.engine.get("name", engine.name)),
                 engine_version=str(cloud.engine.get("version", engine.version))))
             row = session.get(Track, track.id)
-            quality = dict(row.quality)
-            quality["local3d"] = {k: summary[k] for k in ("feasible", "score", "extent", "point_count")}
-            flags = [f for f in quality.get("flags", []) if f != "local3d"]
-            quality["flags"] = flags + ([] if cloud.feasible else ["local3d"])
-            row.quality = quality
+            row.quality = quality_with_local3d(row.quality, summary)
             session.add(row)
     ctx.progress(1.0, f"{len(tracks)} local cloud(s)")
 
