@@ -1,6 +1,7 @@
 """Layer 1 throughput and memory against a decode-only pass over the same video, in the same run.
 
     python benchmarks/bench_topology.py --frames 45000            # makes (and caches) a 1240x1080 video
+    python benchmarks/bench_topology.py --frames 9000 --repeat 5   # 45,000 frames by remuxing 9000 x 5
     python benchmarks/bench_topology.py --video some.mp4 [--arc arc.npy]
 
 The test video is the Layer 1 test fixture (a textured strip scanned forward then back through an
@@ -66,6 +67,32 @@ def ensure_video(out_dir: Path, frames: int) -> tuple[Path, Path]:
     return path, arc
 
 
+def repeat_video(path: Path, times: int) -> Path:
+    """The same H.264 stream remuxed `times` times back to back (packet copy, shifted timestamps): a
+    long procedure in seconds where rendering one would take an hour on 2 cores."""
+    import av
+
+    out_path = path.with_name(f"{path.stem}_x{times}.mp4")
+    if out_path.exists():
+        return out_path
+    src = av.open(str(path))
+    stream = src.streams.video[0]
+    packets = [p for p in src.demux(stream) if p.size > 0]
+    span = len(packets) * int(round(1 / float(stream.time_base * stream.average_rate)))
+    dst = av.open(str(out_path), "w")
+    copy = dst.add_stream_from_template(stream)
+    for rep in range(times):
+        for p in packets:
+            p.pts += span if rep else 0
+            if p.dts is not None:
+                p.dts += span if rep else 0
+            p.stream = copy
+            dst.mux(p)
+    src.close()
+    dst.close()
+    return out_path
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--video", type=Path)
@@ -74,11 +101,19 @@ def main() -> int:
     ap.add_argument("--cache", type=Path, default=Path("/tmp/lesionmap-bench"))
     ap.add_argument("--work-width", type=int, default=320)
     ap.add_argument("--tolerance", type=float, default=60.0)
+    ap.add_argument("--repeat", type=int, default=1,
+                    help="remux the (cached) video this many times back to back, e.g. 9000 frames x 5")
     ap.add_argument("--json", type=Path, help="write the numbers here too")
     args = ap.parse_args()
 
     if args.video is None:
         args.video, args.arc = ensure_video(args.cache, args.frames)
+    if args.repeat > 1:
+        args.video = repeat_video(args.video, args.repeat)
+        if args.arc is not None:
+            tiled = args.arc.with_name(f"{args.arc.stem}_x{args.repeat}.npy")
+            np.save(tiled, np.tile(np.load(args.arc), args.repeat))
+            args.arc = tiled
     info = video.probe(args.video)
     stride = choose_stride(info.frame_count)
     params = TopologyParams(work_width=args.work_width)
