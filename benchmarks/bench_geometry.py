@@ -42,14 +42,8 @@ def _workload(n: int, seed: int):
         masks.append(cv2.resize(m, (1240, 1080), interpolation=cv2.INTER_NEAREST).astype(bool))
     from app.pipeline.geometry.intrinsics import scale_intrinsics
 
-    K = scale_intrinsics(np.asarray(_intrinsics(big), float), 2.0)
+    K = scale_intrinsics(np.asarray(big.intrinsics, float), 2.0)
     return frames, masks, K, start
-
-
-def _intrinsics(world):
-    from app.synth.render import intrinsics_for
-
-    return intrinsics_for(world.cfg)
 
 
 def _decode_only(frames: list[np.ndarray]) -> float:

@@ -34,7 +34,9 @@ class ClassicalDepthParams:
     min_correction_points: int = 60
     cv_folds: int = 5
     cv_min_gain: float = 0.03  # correction kept only if held-out median error drops by >= 3 %
-    max_exponent_change: float = 0.6
+    # Camera gamma alone spans 1.0-2.4 (a depth exponent of 0.45-2.2 against the assumed 2.2), so
+    # allow a wide range; beyond it a fit is more likely degenerate than a real mismatch.
+    max_exponent_change: float = 0.75
     huber_log: float = 0.1  # robust scale of log-depth residuals
 
     def as_dict(self) -> dict[str, Any]:
