@@ -164,3 +164,18 @@ class ResumableUploads:
     def discard(self, upload: PendingUpload) -> None:
         (self.root / f"{upload.id}.part").unlink(missing_ok=True)
         self._meta(upload.id).unlink(missing_ok=True)
+
+
+def store_file(settings: Settings, source: Path) -> StoredVideo:
+    """Copy a local video into the data directory the way an upload is stored (hash, validate, rename)."""
+    suffix = _suffix(source.name)
+    tmp_dir = settings.data_dir / "uploads"
+    tmp_dir.mkdir(parents=True, exist_ok=True)
+    part = tmp_dir / f"{secrets.token_hex(12)}.part"
+    digest, size = hashlib.sha256(), 0
+    with source.open("rb") as src, part.open("wb") as out:
+        for block in iter(lambda: src.read(1 << 20), b""):
+            digest.update(block)
+            size += len(block)
+            out.write(block)
+    return _finalise(settings, part, suffix, digest.hexdigest(), size)

@@ -16,8 +16,8 @@ from app.models import (
     ProceduresPublic,
     RegistryFrame,
 )
-from app.uploads import ResumableUploads, StoredVideo, UploadError, safe_name, store_stream
-from app.workers.runner import enqueue
+from app.procedures import register_video
+from app.uploads import ResumableUploads, StoredVideo, UploadError, store_stream
 
 router = APIRouter(prefix="/api", tags=["procedures"])
 
@@ -46,20 +46,7 @@ def _upload_error(exc: UploadError) -> HTTPException:
 
 def _register(session: SessionDep, user: WriterUser, stored: StoredVideo, filename: str,
               name: str | None) -> UploadResult:
-    info = stored.info
-    procedure = Procedure(
-        name=(name or filename).strip()[:255] or filename, owner_id=user.id, video_file=stored.relative_path,
-        original_filename=safe_name(filename), sha256=stored.sha256, size_bytes=stored.size_bytes,
-        fps=info.fps, frame_count=info.frame_count, width=info.width, height=info.height, codec=info.codec,
-    )
-    session.add(procedure)
-    session.flush()
-    session.add(AuditEvent(user_id=user.id, action="upload", target_type="procedure", target_id=procedure.id,
-                           detail={"sha256": stored.sha256, "size": stored.size_bytes}))
-    session.commit()
-    job = enqueue(session, procedure.id, "ingest")
-    session.refresh(procedure)
-    session.refresh(job)
+    procedure, job = register_video(session, user.id, stored, filename, name)
     return UploadResult(procedure=ProcedurePublic.model_validate(procedure), job=JobPublic.model_validate(job))
 
 
