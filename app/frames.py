@@ -12,7 +12,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from app.pipeline.tracking import VideoFrames
+from app.pipeline.video import VideoFrames
 
 JPEG_QUALITY = 88
 _OPEN_MAX = 4
@@ -35,9 +35,9 @@ def _reader(video: Path, width: int | None) -> tuple[VideoFrames, threading.Lock
         return entry
 
 
-def decode_frame(video: Path, video_frame: int) -> np.ndarray:
-    """One exact frame at source size (RGB)."""
-    reader, lock = _reader(video, None)
+def decode_frame(video: Path, video_frame: int, width: int | None = None) -> np.ndarray:
+    """One exact frame (RGB), at source size or scaled to `width`."""
+    reader, lock = _reader(video, width)
     with lock:
         frames = list(reader.frames(video_frame, video_frame + 1))
     if not frames:
@@ -50,17 +50,13 @@ def frame_jpeg(video: Path, cache_dir: Path, video_frame: int, width: int | None
     path = cache_dir / f"w{width or 0}" / f"{video_frame}.jpg"
     if path.is_file():
         return path
-    reader, lock = _reader(video, width)
-    with lock:
-        frames = list(reader.frames(video_frame, video_frame + 1))
-    if not frames:
-        raise IndexError(f"frame {video_frame} is beyond the end of the video")
-    ok, data = cv2.imencode(".jpg", cv2.cvtColor(frames[0][1], cv2.COLOR_RGB2BGR),
+    rgb = decode_frame(video, video_frame, width)
+    ok, data = cv2.imencode(".jpg", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR),
                             [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])
     if not ok:
         raise RuntimeError("JPEG encoding failed")
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".part")
+    tmp = path.with_name(f"{path.stem}.{threading.get_ident()}.part")  # concurrent requests for one frame
     tmp.write_bytes(data.tobytes())
     tmp.replace(path)
     return path

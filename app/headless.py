@@ -33,8 +33,8 @@ from app.pipeline.linking import FrameNodes, node_context
 from app.pipeline.prompts import Prompt, load_prompt_file, load_voc_dir, seed_prompts
 from app.pipeline.record import build_record, config_hash, validate_record
 from app.pipeline.topology import TopologyParams, run_topology
-from app.pipeline.tracking import VideoFrames, track_prompt
-from app.pipeline.video import scan
+from app.pipeline.tracking import track_prompt
+from app.pipeline.video import VideoFrames, scan
 from app.thumbnails import outline_jpeg
 
 Log = Callable[[str], None]

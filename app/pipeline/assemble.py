@@ -15,7 +15,7 @@ import numpy as np
 from app.pipeline.geometry import LocalCloud, subsample_interval
 from app.pipeline.identity import TrackInput, TrackView, make_view, nodes_for_frames
 from app.pipeline.masks import rle_decode
-from app.pipeline.tracking import VideoFrames
+from app.pipeline.video import VideoFrames
 
 Box = tuple[float, float, float, float]
 

@@ -170,3 +170,78 @@ def read_frames(path: Path, indices: Iterable[int], width: int | None = None) ->
     if missing:
         raise VideoError(f"frames {sorted(missing)[:5]} are beyond the end of the video")
     return out
+
+
+class VideoFrames:
+    """Random-access windows of a video, decoded at `width`, using keyframe seeks.
+
+    Frame numbers are ranks of presentation timestamps (the same numbering as video.iter_frames);
+    if the stream lacks usable timestamps it falls back to sequential decoding from frame 0."""
+
+    def __init__(self, path: Path, width: int | None = None):
+        self.path = Path(path)
+        self.width = width
+        self._container = _open(self.path)
+        stream = self._container.streams.video[0]
+        self.source_size = (stream.codec_context.width, stream.codec_context.height)
+        pts, keys = [], []
+        for packet in self._container.demux(stream):
+            if packet.size == 0:
+                continue
+            if packet.pts is None:
+                pts = None
+                break
+            pts.append(packet.pts)
+            if packet.is_keyframe:
+                keys.append(packet.pts)
+        self.seekable = bool(pts) and len(set(pts)) == len(pts)
+        if self.seekable:
+            self._pts = sorted(pts)
+            self._index = {p: i for i, p in enumerate(self._pts)}
+            self._keys = sorted(keys) or [self._pts[0]]
+            self.frame_count = len(self._pts)
+        else:
+            self.frame_count = sum(1 for _ in iter_frames(self.path))
+
+    def close(self) -> None:
+        self._container.close()
+
+    def __enter__(self) -> VideoFrames:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def frames(self, start: int, stop: int, stride: int = 1) -> Iterator[tuple[int, np.ndarray]]:
+        """(index, rgb) for start, start+stride, ... < stop, in order, decoded lazily."""
+        start, stop = max(0, start), min(stop, self.frame_count)
+        if start >= stop:
+            return
+        if not self.seekable:
+            yield from iter_frames(self.path, stride, self.width, start=start, stop=stop)
+            return
+        target = self._pts[start]
+        key = max((k for k in self._keys if k <= target), default=self._keys[0])
+        stream = self._container.streams.video[0]
+        self._container.seek(key, stream=stream, backward=True, any_frame=False)
+        try:
+            for frame in self._container.decode(stream):
+                index = self._index.get(frame.pts)
+                if index is None:
+                    raise VideoError(f"decoded a frame with unknown pts {frame.pts} after seeking")
+                if index >= stop:
+                    return
+                if index >= start and (index - start) % stride == 0:
+                    yield index, _resized(frame, self.width)
+        except (av.error.InvalidDataError, av.error.FFmpegError) as exc:
+            raise VideoError(f"decoding failed near frame {start}: {exc}") from exc
+
+    def backward(self, start: int, stop: int, stride: int = 1, window: int = 32) -> Iterator[tuple[int, np.ndarray]]:
+        """start, start-stride, ... > stop (stop exclusive, may be -1), decoded window by window."""
+        hi = start
+        while hi > stop:
+            lo = max(stop + 1, hi - stride * (window - 1))
+            lo = hi - ((hi - lo) // stride) * stride  # stay on the stride grid of `start`
+            chunk = list(self.frames(lo, hi + 1, stride))
+            yield from reversed(chunk)
+            hi = lo - stride

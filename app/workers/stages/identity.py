@@ -11,7 +11,7 @@ from app.engines.load import load_engine
 from app.models import IdentityPair, IdentityRun, Track, TrackFrameRow
 from app.pipeline.assemble import identity_input, registry_nodes
 from app.pipeline.identity import IdentityParams, TrackInput, score_tracks
-from app.pipeline.tracking import VideoFrames
+from app.pipeline.video import VideoFrames
 from app.workers.context import StageContext
 from app.workers.stages import Stage, register
 from app.workers.stages.local3d import frame_boxes
