@@ -24,6 +24,7 @@ from app.api.routes import (
     procedures,
     prompts,
     record,
+    reports,
     topology,
     tracks,
 )
@@ -54,6 +55,6 @@ def create_app() -> FastAPI:
     app.include_router(pages.router)
     app.include_router(docs.router)
     for router in (procedures.router, jobs.router, frames.router, topology.router, prompts.router, tracks.router,
-                   local3d.router, identity.router, record.router):
+                   local3d.router, identity.router, record.router, reports.router):
         app.include_router(router, dependencies=[Depends(get_current_user)])
     return app

@@ -1,21 +1,34 @@
 // Fetch wrapper: sends the CSRF token on state-changing calls and turns errors into readable text.
 const csrf = () => document.querySelector('meta[name="csrf-token"]')?.content || "";
 
+export class ApiError extends Error {
+  constructor(status, detail) {
+    super(`${status}: ${typeof detail === "string" ? detail : detail?.message || JSON.stringify(detail)}`);
+    this.status = status;
+    this.detail = detail;
+  }
+}
+
 export async function api(path, options = {}) {
   const method = (options.method || "GET").toUpperCase();
   const headers = new Headers(options.headers || {});
   if (method !== "GET" && method !== "HEAD") headers.set("X-CSRF-Token", csrf());
   let body = options.body;
-  if (body && !(body instanceof Blob) && !(body instanceof ArrayBuffer) && typeof body === "object") {
+  if (body && !(body instanceof Blob) && !(body instanceof ArrayBuffer) && !(body instanceof FormData) && typeof body === "object") {
     headers.set("Content-Type", "application/json");
     body = JSON.stringify(body);
   }
-  const response = await fetch(path, { ...options, method, headers, body, credentials: "same-origin" });
+  let response;
+  try {
+    response = await fetch(path, { ...options, method, headers, body, credentials: "same-origin" });
+  } catch (err) {
+    throw new ApiError(0, `network error (${err.message}); is the server running?`);
+  }
   if (response.status === 401) { window.location = `/login?next=${encodeURIComponent(location.pathname)}`; }
   if (!response.ok) {
-    let detail = response.statusText;
-    try { const data = await response.json(); detail = typeof data.detail === "string" ? data.detail : JSON.stringify(data.detail); } catch (_) {}
-    throw new Error(`${response.status}: ${detail}`);
+    let detail = response.statusText || "request failed";
+    try { detail = (await response.json()).detail ?? detail; } catch (_) {}
+    throw new ApiError(response.status, detail);
   }
   if (response.status === 204) return null;
   const type = response.headers.get("content-type") || "";
@@ -25,15 +38,72 @@ export async function api(path, options = {}) {
 export function el(tag, attrs = {}, ...children) {
   const node = document.createElement(tag);
   for (const [k, v] of Object.entries(attrs)) {
-    if (k === "class") node.className = v; else if (k.startsWith("on")) node.addEventListener(k.slice(2), v); else node.setAttribute(k, v);
+    if (v === undefined || v === null || v === false) continue;
+    if (k === "class") node.className = v; else if (k.startsWith("on")) node.addEventListener(k.slice(2), v); else node.setAttribute(k, v === true ? "" : v);
   }
-  for (const c of children) node.append(c instanceof Node ? c : document.createTextNode(String(c)));
+  for (const c of children.flat()) {
+    if (c === null || c === undefined || c === false) continue;
+    node.append(c instanceof Node ? c : document.createTextNode(String(c)));
+  }
   return node;
 }
 
 export function jobBadge(job) {
-  const bar = el("progress", { max: "1", value: String(job.progress) });
+  const bar = el("progress", { max: "1", value: String(job.progress), "aria-label": `${job.stage} progress` });
   const label = el("span", { class: `status-${job.status}` }, `${job.stage}: ${job.status}`);
-  const msg = el("span", { class: "meta" }, job.error ? job.error.split("\n")[0] : job.message || "");
-  return el("div", { class: "job", "data-job": String(job.id), "data-status": job.status }, label, bar, msg);
+  const msg = el("span", { class: job.error ? "error" : "meta" }, job.error ? job.error.split("\n")[0] : job.message || "");
+  return el("div", { class: "job", "data-job": String(job.id), "data-stage": job.stage, "data-status": job.status }, label, bar, msg);
+}
+
+export const isActive = (job) => job.status === "queued" || job.status === "running";
+
+// Polls a procedure's jobs: the latest job of each stage is shown; `onFinished(job)` fires when a job
+// that was queued or running is seen done (so panels reload what it produced).
+export function watchJobs(procedureId, container, onFinished = () => {}) {
+  const seen = new Map();
+  let timer = null;
+  async function refresh() {
+    clearTimeout(timer);
+    let active = false;
+    try {
+      const jobs = (await api(`/api/procedures/${procedureId}/jobs`)).data;
+      const latest = new Map();
+      for (const j of jobs) latest.set(j.stage, j);
+      container.replaceChildren(...[...latest.values()].map(jobBadge));
+      for (const j of jobs) {
+        const before = seen.get(j.id);
+        if (before && isActive(before) && !isActive(j)) onFinished(j);
+        seen.set(j.id, j);
+      }
+      active = jobs.some(isActive);
+    } catch (err) {
+      container.replaceChildren(el("p", { class: "error", role: "alert" }, `Could not read jobs: ${err.message}`));
+    }
+    timer = setTimeout(refresh, active ? 700 : 4000);
+  }
+  refresh();
+  return { refresh, track(job) { seen.set(job.id, job); refresh(); } };
+}
+
+export function showStatus(node, text, kind = "") {
+  node.textContent = text;
+  node.className = `status ${kind}`;
+  if (kind === "error") node.setAttribute("role", "alert"); else node.setAttribute("role", "status");
+}
+
+// Problems of a 422 import as a list (file, message); other errors as one line.
+export function problemList(err) {
+  const problems = err?.detail?.problems;
+  if (!problems) return el("p", { class: "error", role: "alert" }, err.message);
+  return el("div", { class: "error", role: "alert" }, el("p", {}, `Nothing imported: ${problems.length} problem(s)`),
+    el("ul", {}, problems.map(([where, what]) => el("li", {}, el("code", {}, where), ` ${what}`))));
+}
+
+export function fmtPct(x) { return x === null || x === undefined ? "–" : `${(100 * x).toFixed(1)} %`; }
+export function fmtNum(x, d = 3) { return x === null || x === undefined ? "–" : Number(x).toFixed(d); }
+
+export function procedureInfo() {
+  const d = document.getElementById("procedure").dataset;
+  return { id: Number(d.id), frames: Number(d.frames), stride: Number(d.stride), width: Number(d.width),
+           height: Number(d.height), fps: Number(d.fps), writable: d.writable === "true" };
 }
