@@ -54,7 +54,11 @@ def lesion_region(mask: np.ndarray | None, shape: tuple[int, int], p: FusionPara
 
 def _voxel_merge(P: np.ndarray, C: np.ndarray, W: np.ndarray, voxel: float):
     key = np.floor(P / voxel).astype(np.int64)
-    _, inv = np.unique(key, axis=0, return_inverse=True)
+    key -= key.min(axis=0)
+    span = key.max(axis=0) + 1
+    # One int64 per voxel: a 1-D unique is far cheaper than unique over rows.
+    flat = (key[:, 0] * span[1] + key[:, 1]) * span[2] + key[:, 2]
+    _, inv = np.unique(flat, return_inverse=True)
     inv = inv.ravel()
     n = inv.max() + 1
     wsum = np.bincount(inv, W, n)
