@@ -26,10 +26,11 @@ class IdentityParams:
     # Appearance: the (weighted mean) Bhattacharyya coefficient of the colour/texture histograms is mapped
     # linearly from [hist_floor, hist_ceiling] onto [0, 1]; lesion crops of different lesions share most
     # of their colour mass, so the raw coefficient is rarely below 0.6 and needs this ramp. Calibrated
-    # for the classical embedder on synthetic procedures (seeds 7 and 11, GT-derived tracks): different
-    # lesions reached 0.981 (two same-colour neighbours), the same lesion 0.91-0.996. Recalibrate with
-    # app/pipeline/evaluate/identity.py on real footage or for another embedder.
-    hist_floor: float = 0.95
+    # for the classical embedder on synthetic procedures (seeds 7, 11, 13, 17, GT-derived tracks): the
+    # same lesion scored 0.91-0.996, different lesions of one palette colour up to 0.991. 0.97 is the
+    # lowest floor that left no GT-mixed cluster at merge threshold 0.5 on all four (0.95 left one).
+    # Recalibrate with app/pipeline/evaluate/identity.py on real footage or for another embedder.
+    hist_floor: float = 0.97
     hist_ceiling: float = 1.0
     # Views whose mask has fewer pixels than `min_view_pixels` are not compared (a lesion glimpsed at the
     # edge or far away is a few dark pixels that resemble any other), unless a track has no larger view.
