@@ -6,13 +6,19 @@ Public API (see docs/local3d-format.md):
     reconstruct_track(frames, masks, intrinsics, engine, rep_index, frame_indices=None, params=FusionParams())
         -> LocalCloud
     LocalCloud.write_ply(path) / LocalCloud.write_viser(path) / LocalCloud.summary()
+    write_outputs(cloud, directory, stem="cloud") -> {"ply", "viser", "json": path}
     write_ply(path, points, colors, confidence=None); write_viser(path, points, colors)
     read_viser(path) -> decoded scene dict; point_clouds(decoded) -> {name: (points, colors)}
 """
 
 from app.pipeline.geometry.intrinsics import default_intrinsics, intrinsics_from, scale_intrinsics
 from app.pipeline.geometry.ply import write_ply
-from app.pipeline.geometry.reconstruct import FusionParams, reconstruct_track, reconstruction_score
+from app.pipeline.geometry.reconstruct import (
+    FusionParams,
+    reconstruct_track,
+    reconstruction_score,
+    write_outputs,
+)
 from app.pipeline.geometry.subsample import subsample_interval
 from app.pipeline.geometry.types import DepthResult, LocalCloud
 from app.pipeline.geometry.viser_scene import point_clouds, read_viser, write_viser
@@ -20,5 +26,5 @@ from app.pipeline.geometry.viser_scene import point_clouds, read_viser, write_vi
 __all__ = [
     "DepthResult", "FusionParams", "LocalCloud", "default_intrinsics", "intrinsics_from", "point_clouds",
     "read_viser", "reconstruct_track", "reconstruction_score", "scale_intrinsics", "subsample_interval",
-    "write_ply", "write_viser",
+    "write_outputs", "write_ply", "write_viser",
 ]

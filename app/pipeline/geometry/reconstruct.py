@@ -136,14 +136,14 @@ def reconstruction_score(diag: dict[str, Any], coverage: float, p: FusionParams)
     return float(score), terms
 
 
-def reconstruct_track(frames: list[np.ndarray], masks: list[np.ndarray | None] | None, intrinsics: np.ndarray,
+def reconstruct_track(frames: list[np.ndarray], masks: list[np.ndarray | None] | None, intrinsics: np.ndarray | None,
                       engine: Any, rep_index: int, frame_indices: list[int] | None = None,
                       params: FusionParams = FusionParams()) -> LocalCloud:
     """Local 3D of one track interval.
 
     frames: the (already subsampled, see subsample_interval) RGB frames of the interval, in order;
     masks: the track's bool mask per frame (None where none); intrinsics: K of the source frames
-    (default_intrinsics when unknown); rep_index: position of the representative frame in `frames`;
+    (None: default_intrinsics, recorded as such); rep_index: position of the representative frame in `frames`;
     frame_indices: video frame index of each frame (for the outputs)."""
     if not frames:
         raise ValueError("a track interval needs at least one frame")
@@ -152,6 +152,11 @@ def reconstruct_track(frames: list[np.ndarray], masks: list[np.ndarray | None] |
     if masks is not None and len(masks) != len(frames):
         raise ValueError(f"{len(frames)} frames but {len(masks)} masks")
     frame_indices = list(range(len(frames))) if frame_indices is None else [int(i) for i in frame_indices]
+    source = "given"
+    if intrinsics is None:
+        from app.pipeline.geometry.intrinsics import default_intrinsics
+
+        intrinsics, source = default_intrinsics(frames[0].shape[1], frames[0].shape[0]), "default_intrinsics"
     result: DepthResult = engine.reconstruct(frames, masks, intrinsics, ref=rep_index)
     points, colors, conf, facts = fuse(result, frames, masks, params)
     score, terms = reconstruction_score(result.diagnostics, facts.get("ref_region_coverage", 0.0), params)
@@ -165,7 +170,8 @@ def reconstruct_track(frames: list[np.ndarray], masks: list[np.ndarray | None] |
                       score=score, feasible=feasible, engine=dict(result.engine),
                       params={"fusion": params.as_dict(), "engine": result.params},
                       diagnostics={**_jsonable(result.diagnostics), "score_terms": terms,
-                                   "work_scale": result.work_scale,
+                                   "work_scale": result.work_scale, "intrinsics_source": source,
+                                   "intrinsics": np.asarray(intrinsics).tolist(),
                                    "intrinsics_work": np.asarray(result.intrinsics).tolist()})
 
 
@@ -184,3 +190,17 @@ def _jsonable(d: dict[str, Any]) -> dict[str, Any]:
             val = val.tolist()
         out[k] = val
     return out
+
+
+def write_outputs(cloud: LocalCloud, directory, stem: str = "cloud") -> dict[str, str]:
+    """The per-track files: <stem>.ply, <stem>.viser and <stem>.json (the summary). Returns the paths."""
+    import json
+    from pathlib import Path
+
+    d = Path(directory)
+    d.mkdir(parents=True, exist_ok=True)
+    paths = {"ply": d / f"{stem}.ply", "viser": d / f"{stem}.viser", "json": d / f"{stem}.json"}
+    cloud.write_ply(paths["ply"])
+    cloud.write_viser(paths["viser"])
+    paths["json"].write_text(json.dumps(cloud.summary(), indent=1))
+    return {k: str(v) for k, v in paths.items()}

@@ -73,3 +73,17 @@ def test_bad_inputs_fail_loudly(tube):
         reconstruct_track(frames[:2], None, K, ClassicalDepth(), 5)
     with pytest.raises(ValueError):
         reconstruct_track(frames[:2], masks[:1], K, ClassicalDepth(), 0)
+
+
+def test_write_outputs_and_default_intrinsics(tmp_path, tube):
+    from app.pipeline.geometry import write_outputs
+
+    frames, _, _, _, masks = tube
+    c = reconstruct_track(frames[:3], masks[:3], None, ClassicalDepth(), rep_index=1)
+    assert c.diagnostics["intrinsics_source"] == "default_intrinsics"
+    paths = write_outputs(c, tmp_path / "t1")
+    import json
+
+    assert json.loads(open(paths["json"]).read())["point_count"] == c.point_count
+    assert plyfile.PlyData.read(paths["ply"])["vertex"].count == c.point_count
+    assert point_clouds(read_viser(paths["viser"]))
