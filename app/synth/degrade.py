@@ -49,7 +49,7 @@ def degrade(world, i: int, rgb: np.ndarray, kinds: tuple[str, ...]) -> np.ndarra
                         borderMode=cv2.BORDER_REFLECT)
         cx, cy = blk_rng.uniform(0.2, 0.8) * W, blk_rng.uniform(0.2, 0.8) * H
         rr = blk_rng.uniform(0.25, 0.6) * min(W, H)
-        alpha = np.exp(-(((xx - cx) ** 2 + (yy - cy) ** 2) / (2 * rr ** 2))) * 0.45
+        alpha = np.exp(-(((xx - cx) ** 2 + (yy - cy) ** 2) / (2 * rr ** 2))) * 0.3
         water = np.array([0.80, 0.86, 0.88], np.float32)
         out = out * (1 - alpha[..., None]) + water * alpha[..., None]
     if "bubbles" in kinds:

@@ -29,7 +29,7 @@ SUBPIXEL_BITS = 4
 @dataclass
 class Shading:
     """Light and camera response. A point light at the camera: inverse-square, cosine, specular."""
-    gain: float = 420.0            # radiance at 1 mm, facing; 20 mm facing gives about 1
+    gain: float = 550.0            # radiance at 1 mm, facing; 23 mm facing gives about 1
     spec_sharp: float = 0.55
     spec_sharp_exp: float = 90.0
     spec_broad: float = 0.02

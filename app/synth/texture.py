@@ -46,8 +46,11 @@ def build_atlas(cfg: SynthConfig, colon: Colon) -> tuple[np.ndarray, float, floa
     w = int(2 ** np.ceil(np.log2(2 * np.pi * mean_r / tex)))
     w = int(np.clip(w, 256, 2048))
     s_tex = np.arange(h) * tex
-    seg = colon.segment_at(s_tex)
-    base = SEGMENT_COLOUR[seg].astype(np.float32)
+    # Segment colours blend over a few cm: a hard step would draw a ring across the lumen.
+    from .anatomy import _blend_per_segment
+
+    base = np.stack([_blend_per_segment(SEGMENT_COLOUR[:, c], colon.segment_bounds, s_tex, 30.0)
+                     for c in range(3)], axis=1).astype(np.float32)
     # Smooth colour drift along the colon, a few mm to cm scale patches.
     drift = np.stack([_value_noise(rng, (h, 1), 200 / tex)[:, 0] for _ in range(3)], axis=1)
     base = base * (1 + 0.05 * drift)
@@ -57,14 +60,14 @@ def build_atlas(cfg: SynthConfig, colon: Colon) -> tuple[np.ndarray, float, floa
     grain = _value_noise(rng, (h, w), 1.2 / tex)
     atlas *= (1 + 0.04 * grain)[..., None]
     # Pale patches (lymphoid / mucus tint).
-    pale = np.clip(_value_noise(rng, (h, w), 14 / tex) - 0.65, 0, None)[..., None] * 0.6
+    pale = np.clip(_value_noise(rng, (h, w), 14 / tex) - 0.75, 0, None)[..., None] * 0.45
     atlas = atlas * (1 - pale) + np.array([0.92, 0.66, 0.60], np.float32) * pale
 
     vessels = np.zeros((h, w), np.float32)
     _draw_vessels(rng, vessels, colon, tex, w)
     vessels = cv2.GaussianBlur(vessels, (0, 0), 0.6)
     vessels = np.clip(vessels, 0, 1)[..., None]
-    atlas = atlas * (1 - 0.55 * vessels) + VESSEL_COLOUR.astype(np.float32) * 0.55 * vessels
+    atlas = atlas * (1 - 0.7 * vessels) + VESSEL_COLOUR.astype(np.float32) * 0.7 * vessels
     return np.clip(atlas, 0, 1).astype(np.float32), tex, w / (2 * np.pi)
 
 
@@ -73,32 +76,32 @@ def _draw_vessels(rng, img, colon: Colon, tex: float, w: int) -> None:
     h = img.shape[0]
     density = np.array([1.2, 0.9, 1.0, 0.8, 1.1, 1.3])          # trees per cm^2 scale
     area_cm2 = colon.length * 2 * np.pi * float(np.median(colon.base_radius)) / 100.0
-    n_trees = int(area_cm2 * 0.8)
+    n_trees = int(area_cm2 * 0.5)
     for _ in range(n_trees):
         y = rng.uniform(0, h)
         seg = int(colon.segment_at(y * tex))
         if rng.uniform() > density[seg] / 1.3:
             continue
         x = rng.uniform(0, w)
-        _walk(rng, img, x, y, rng.uniform(0, 2 * np.pi), thick=rng.uniform(0.8, 2.6) / tex * 0.25,
-              length=rng.uniform(8, 30) / tex, depth=0, w=w)
+        _walk(rng, img, x, y, rng.uniform(0, 2 * np.pi), thick=rng.uniform(0.6, 2.2) / tex * 0.25,
+              length=rng.uniform(15, 60) / tex, depth=0, w=w)
 
 
 def _walk(rng, img, x, y, ang, thick, length, depth, w) -> None:
     """One vessel: a smooth random walk (curvature noise integrated), drawn anti-aliased, with branches."""
     step = 3.0
     n = max(2, int(length / step))
-    angs = ang + np.cumsum(rng.normal(0, 0.35, n))
+    angs = ang + np.cumsum(rng.normal(0, 0.16, n))
     xs = x + np.concatenate([[0.0], np.cumsum(step * np.cos(angs))])
     ys = y + np.concatenate([[0.0], np.cumsum(step * np.sin(angs))])
     arr = np.stack([xs, ys], 1)
     t = max(1, int(round(thick)))
-    inten = 0.5 + 0.5 * rng.uniform()
+    inten = (0.35 + 0.5 * rng.uniform()) * (0.8 ** depth)
     for shift in (0, -w, w):  # wrap across the seam
         p = arr.copy()
         p[:, 0] += shift
         cv2.polylines(img, [np.round(p * 4).astype(np.int32)], False, inten, t, cv2.LINE_AA, 2)
     if depth < 3:
-        for k in np.nonzero(rng.uniform(size=n) < 0.04)[0]:
+        for k in np.nonzero(rng.uniform(size=n) < 0.05)[0]:
             _walk(rng, img, xs[k + 1], ys[k + 1], angs[k] + rng.choice([-1, 1]) * rng.uniform(0.4, 1.2),
                   thick * 0.7, length * 0.5, depth + 1, w)

@@ -96,7 +96,9 @@ def _frames(cfg: SynthConfig):
         return
     import multiprocessing as mp
 
-    ctx = mp.get_context("fork")
+    # spawn, not fork: a forked child inherits OpenCV's and OpenMP's thread-pool locks mid-use and
+    # can hang; each spawned worker rebuilds the (deterministic) world from the config instead.
+    ctx = mp.get_context("spawn")
     with ctx.Pool(cfg.workers, initializer=_init_worker, initargs=(cfg,)) as pool:
         yield from pool.imap(_render_in_worker, range(cfg.frames), chunksize=4)
 
