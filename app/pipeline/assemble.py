@@ -13,6 +13,7 @@ import cv2
 import numpy as np
 
 from app.pipeline.geometry import LocalCloud, subsample_interval
+from app.pipeline.geometry.reconstruct import write_outputs
 from app.pipeline.identity import TrackInput, TrackView, make_view, nodes_for_frames
 from app.pipeline.masks import rle_decode
 from app.pipeline.video import VideoFrames
@@ -106,12 +107,11 @@ def quality_with_local3d(quality: dict, cloud_summary: dict) -> dict:
 
 
 def write_cloud_dir(cloud: LocalCloud, out: Path) -> tuple[Path, Path]:
-    """cloud.ply and cloud.viser in `out`, replaced as a whole (a re-run never leaves a mix)."""
+    """Layer 3's files (cloud.ply, cloud.viser, cloud.json) in `out`, replaced as a whole, so a re-run
+    never leaves a mix of old and new files."""
     staging = out.with_name(out.name + ".partial")
     shutil.rmtree(staging, ignore_errors=True)
-    staging.mkdir(parents=True)
-    cloud.write_ply(staging / "cloud.ply")
-    cloud.write_viser(staging / "cloud.viser")
+    write_outputs(cloud, staging)
     shutil.rmtree(out, ignore_errors=True)
     staging.rename(out)
     return out / "cloud.ply", out / "cloud.viser"
