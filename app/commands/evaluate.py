@@ -77,6 +77,22 @@ def _depth_engine_name(args: argparse.Namespace, config: dict[str, Any] | None) 
     return ((config or {}).get("settings") or {}).get("depth_engine")
 
 
+def _check_same_video(run_dir: Path, truth: Any) -> None:
+    """The run must have analysed GTDIR's video: compare the sha256 analyze recorded in ingest.json."""
+    import hashlib
+
+    ingest = _load(run_dir / "ingest.json") or {}
+    want = ingest.get("video_sha256")
+    if want is None or not truth.video_path.is_file():
+        return
+    digest = hashlib.sha256()
+    with truth.video_path.open("rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            digest.update(block)
+    if digest.hexdigest() != want:
+        raise ValueError(f"{run_dir} was made from another video than {truth.video_path} (sha256 differs): wrong --gt?")
+
+
 def evaluate_run(args: argparse.Namespace, log=print) -> dict[str, Any]:
     from app.pipeline.evaluate import report as rp
     from app.pipeline.evaluate.figures import write_figures
@@ -93,8 +109,7 @@ def evaluate_run(args: argparse.Namespace, log=print) -> dict[str, Any]:
     if docs["topology"] is None and docs["tracks"] is None:
         raise FileNotFoundError(f"{run_dir} holds neither topology.json nor tracks.json")
     topo = docs["topology"]
-    if topo is not None and len(gt.arc_length) < topo["registry"]["size"] * topo["stride"] - topo["stride"] + 1:
-        raise ValueError(f"{args.gt} has {gt.frame_count} frames, fewer than the run's video: wrong --gt?")
+    _check_same_video(run_dir, truth)
     t0 = time.perf_counter()
     sections: dict[str, Any] = {}
     timings: dict[str, float] = {}

@@ -107,64 +107,18 @@ def test_missing_run_directory_is_a_clean_error(tmp_path, capsys):
     assert "not a run directory" in capsys.readouterr().err
 
 
-# ---- end to end: a tiny procedure through Layers 1, 2 and 4, then `lesionmap evaluate` -------------------
+# ---- end to end: a tiny procedure through `lesionmap analyze`, then `lesionmap evaluate` -----------------
 
 def build_run_dir(tmp: Path) -> tuple[Path, Path]:
-    """A run directory in analyze's layout made from the pure functions."""
-    import cv2
-
-    from app.engines.embedder.classical import ClassicalEmbedder
-    from app.engines.tracker.classical import ClassicalTracker
-    from app.pipeline.identity import (
-        IdentityParams,
-        TrackInput,
-        combine_assignments,
-        make_view,
-        nodes_for_frames,
-        run_identity,
-    )
-    from app.pipeline.masks import rle_decode
-    from app.pipeline.prompts import load_voc_dir, seed_prompts
-    from app.pipeline.topology import ADOPTED, run_topology
-    from app.pipeline.topology.variants import entry_node_ids
-    from app.pipeline.tracking import track_prompt
-    from app.pipeline.video import read_frames
+    """A tiny synthetic procedure through `lesionmap analyze` with its own VOC boxes as prompts."""
     from app.synth import SynthConfig, generate
 
     gt_dir, run = tmp / "gt", tmp / "run"
     truth = generate(SynthConfig(frames=300, width=160, height=140, lesions=3, seed=7), gt_dir)
-    topo = run_topology(truth.video_path)
-    topo.save(run)
-    stride = topo.registry.stride
-    w, h = truth.size
-    prompts = seed_prompts(load_voc_dir(truth.voc_dir, w, h, truth.frame_count), max_gap=3 * stride)
-    tracker = ClassicalTracker()
-    tracks = [track_prompt(truth.video_path, p, tracker, stride=stride, max_frames=60)
-              for p in prompts if p.frame % stride == 0]
-    (run / "tracks.json").write_text(json.dumps(
-        {"stride": stride, "tracks": [t.to_json(i + 1) for i, t in enumerate(tracks)]}))
-    entry = entry_node_ids(topo.node_map, topo.cut)
-    registry_nodes = combine_assignments(topo.mapping_node_of_frame(), topo.node_of_frame(ADOPTED),
-                                         entry_nodes=(max(entry) + 1) if entry else 0)
-    inputs = []
-    for i, t in enumerate(tracks):
-        tracked = [f for f in t.frames if not f.outside and f.mask_rle is not None]
-        if not tracked:
-            continue
-        picks = {t.representative or tracked[0].frame, tracked[0].frame, tracked[-1].frame}
-        rgb = read_frames(truth.video_path, sorted(picks))
-        views = []
-        for f in tracked:
-            if f.frame in picks:
-                mask = cv2.resize(rle_decode(f.mask_rle).astype(np.uint8), (w, h), interpolation=cv2.INTER_NEAREST) > 0
-                views.append(make_view(rgb[f.frame], f.frame, f.box, mask, "representative"))
-        frames = np.array([f.frame for f in t.frames], np.int64)
-        inputs.append(TrackInput(track_id=i + 1, frames=frames, outside=np.array([f.outside for f in t.frames]),
-                                 views=views, nodes=nodes_for_frames(frames, registry_nodes, stride)))
-    emb = ClassicalEmbedder()
-    res = run_identity(inputs, emb, IdentityParams(), verifier=emb, stride=stride, fps=truth.fps)
-    (run / "identity.json").write_text(json.dumps(res.to_dict()))
-    (run / "config.json").write_text(json.dumps({"settings": {"depth_engine": "classical"}, "hash": "test"}))
+    config = tmp / "config.json"
+    config.write_text(json.dumps({"local3d_max_frames": 8}))
+    assert main(["analyze", str(truth.video_path), "--out", str(run), "--voc", str(truth.voc_dir),
+                 "--config", str(config)]) == 0
     return run, gt_dir
 
 
@@ -225,8 +179,20 @@ def test_evaluate_writes_every_table_and_figure_with_sane_numbers(tmp_path, caps
 
     q = s["quality"]
     assert q["clean"] + q["flagged"] == q["tracks"] == t["tracks"]
+    assert q["local3d_clouds"] >= 1 and all(v >= 0 for v in q["counts"].values())
     md = (out / "evaluation.md").read_text()
     for heading in ("Revisit detection", "Localization against GT", "Tracking", "Lesion identity",
                     "Local 3D depth", "Track quality flags"):
         assert heading in md
     assert not any(math.isnan(x) for x in [t["mean_iou"]])
+
+
+def test_a_run_of_another_video_is_refused(tmp_path, capsys):
+    from app.synth import SynthConfig, generate
+
+    generate(SynthConfig(frames=12, width=64, height=64, lesions=1, seed=2), tmp_path / "gt")
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "ingest.json").write_text(json.dumps({"video_sha256": "0" * 64}))
+    assert main(["evaluate", str(run), "--gt", str(tmp_path / "gt")]) == 2
+    assert "another video" in capsys.readouterr().err

@@ -120,7 +120,11 @@ def threshold_grid_plot(identity: dict[str, Any], path: Path) -> Path:
     ax.bar(th, [r["merged"] for r in sweep], width=step * 0.8, color="#bbbbbb", label="auto-merged pairs")
     ax.set_xlabel("auto-merge threshold")
     ax.set_ylabel("auto-merged pairs")
+    ax.set_ylim(0, max(1, max((r["merged"] for r in sweep), default=0)) * 1.1)
     _integer_axis(ax.yaxis)
+    if not any(r["merged"] for r in sweep):
+        ax.text(0.5, 0.5, "no pair scores at or above the reject threshold", transform=ax.transAxes,
+                ha="center", color=GREY)
     ax2 = ax.twinx()
     ax2.plot(th, [np.nan if r["purity"] is None else r["purity"] for r in sweep], color=GREEN, label="purity")
     ax2.plot(th, [r["recall"] for r in sweep], color=BLUE, label="same-lesion recall")
