@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Iterator
-from typing import Annotated
+from typing import Annotated, TypeVar
 
 from fastapi import Depends, HTTPException, Request
 from sqlmodel import Session
@@ -14,6 +14,7 @@ from app.models import Procedure, Role, User
 from app.security import csrf_matches
 
 SAFE_METHODS = {"GET", "HEAD", "OPTIONS"}
+Row = TypeVar("Row")
 
 
 class LoginRequired(Exception):
@@ -71,11 +72,17 @@ def get_writer(user: CurrentUser, _: Annotated[None, Depends(check_csrf)]) -> Us
 WriterUser = Annotated[User, Depends(get_writer)]
 
 
+def get_or_404(session: Session, model: type[Row], key: object) -> Row:
+    """The row with primary key `key`, or a 404 that names what was missing."""
+    row = session.get(model, key)
+    if row is None:
+        what = getattr(model, "__tablename__", model.__name__.lower())
+        raise HTTPException(status_code=404, detail=f"{what} {key} not found")
+    return row
+
+
 def get_procedure(procedure_id: int, session: SessionDep, user: CurrentUser) -> Procedure:
-    procedure = session.get(Procedure, procedure_id)
-    if procedure is None:
-        raise HTTPException(status_code=404, detail=f"procedure {procedure_id} not found")
-    return procedure
+    return get_or_404(session, Procedure, procedure_id)
 
 
 ProcedureDep = Annotated[Procedure, Depends(get_procedure)]

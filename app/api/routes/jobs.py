@@ -8,7 +8,7 @@ from fastapi import APIRouter, HTTPException, status
 from pydantic import BaseModel, Field
 from sqlmodel import func, select
 
-from app.api.deps import CurrentUser, ProcedureDep, SessionDep, WriterUser
+from app.api.deps import CurrentUser, ProcedureDep, SessionDep, WriterUser, get_or_404
 from app.models import AuditEvent, Job, JobPublic, JobsPublic
 from app.workers import runner
 from app.workers.stages import STAGES
@@ -42,21 +42,14 @@ def create_job(procedure: ProcedureDep, body: JobCreate, session: SessionDep, us
     return job
 
 
-def _job(session: SessionDep, job_id: int) -> Job:
-    job = session.get(Job, job_id)
-    if job is None:
-        raise HTTPException(status_code=404, detail=f"job {job_id} not found")
-    return job
-
-
 @router.get("/jobs/{job_id}", response_model=JobPublic)
 def read_job(job_id: int, session: SessionDep, user: CurrentUser) -> Job:
-    return _job(session, job_id)
+    return get_or_404(session, Job, job_id)
 
 
 @router.post("/jobs/{job_id}/cancel", response_model=JobPublic)
 def cancel_job(job_id: int, session: SessionDep, user: WriterUser) -> Job:
-    job = _job(session, job_id)
+    job = get_or_404(session, Job, job_id)
     if job.status in ("done", "failed", "cancelled"):
         raise HTTPException(status_code=409, detail=f"the job is already {job.status}")
     session.add(AuditEvent(user_id=user.id, action="cancel", target_type="job", target_id=job.id))
@@ -65,7 +58,7 @@ def cancel_job(job_id: int, session: SessionDep, user: WriterUser) -> Job:
 
 @router.post("/jobs/{job_id}/retry", response_model=JobPublic)
 def retry_job(job_id: int, session: SessionDep, user: WriterUser) -> Job:
-    job = _job(session, job_id)
+    job = get_or_404(session, Job, job_id)
     try:
         session.add(AuditEvent(user_id=user.id, action="retry", target_type="job", target_id=job.id))
         return runner.retry(session, job)

@@ -9,7 +9,7 @@ from fastapi.concurrency import run_in_threadpool
 from pydantic import BaseModel, Field
 from sqlmodel import col, func, select
 
-from app.api.deps import CurrentUser, ProcedureDep, SessionDep, SettingsDep, WriterUser
+from app.api.deps import CurrentUser, ProcedureDep, SessionDep, SettingsDep, WriterUser, get_or_404
 from app.frames import decode_frame
 from app.models import AuditEvent, Job, JobPublic, LesionPrompt, Procedure, Track, TrackFrameRow, TrackPublic
 from app.pipeline.masks import mask_to_png, rle_decode
@@ -47,13 +47,6 @@ def read_tracks(procedure: ProcedureDep, session: SessionDep) -> list[Track]:
                              .order_by(Track.first_frame, Track.id)).all())
 
 
-def _track(session: SessionDep, track_id: int) -> Track:
-    track = session.get(Track, track_id)
-    if track is None:
-        raise HTTPException(status_code=404, detail=f"track {track_id} not found")
-    return track
-
-
 class TrackDetail(TrackPublic):
     frames: dict[str, list[Any]]
 
@@ -61,7 +54,7 @@ class TrackDetail(TrackPublic):
 @router.get("/tracks/{track_id}", response_model=TrackDetail)
 def read_track(track_id: int, session: SessionDep, user: CurrentUser) -> TrackDetail:
     """The track with its frames as parallel arrays: frame[i], box[i] (source px), score[i], outside[i]."""
-    track = _track(session, track_id)
+    track = get_or_404(session, Track, track_id)
     rows = session.exec(select(TrackFrameRow).where(TrackFrameRow.track_id == track.id)
                         .order_by(TrackFrameRow.frame)).all()
     frames = {"frame": [r.frame for r in rows],
@@ -75,7 +68,7 @@ def read_track(track_id: int, session: SessionDep, user: CurrentUser) -> TrackDe
 def read_mask(track_id: int, frame: int, session: SessionDep, user: CurrentUser,
               size: str = Query("work", pattern="^(work|source)$")) -> Response:
     """The mask of one frame as an RGBA overlay (filled, with an outline)."""
-    track = _track(session, track_id)
+    track = get_or_404(session, Track, track_id)
     row = session.get(TrackFrameRow, (track.id, frame))
     if row is None or row.mask_rle is None:
         raise HTTPException(status_code=404, detail=f"track {track_id} has no mask at frame {frame}")
@@ -88,7 +81,7 @@ def read_mask(track_id: int, frame: int, session: SessionDep, user: CurrentUser,
 async def read_outline(track_id: int, frame: int, session: SessionDep, settings: SettingsDep,
                        user: CurrentUser) -> Response:
     """The frame around the track's box with its mask outline (review evidence, record thumbnails)."""
-    track = _track(session, track_id)
+    track = get_or_404(session, Track, track_id)
     row = session.get(TrackFrameRow, (track.id, frame))
     if row is None or row.outside:
         raise HTTPException(status_code=404, detail=f"track {track_id} is not visible at frame {frame}")
