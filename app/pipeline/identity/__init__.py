@@ -13,7 +13,7 @@ from app.pipeline.identity.decisions import DecisionEvent, DecisionState, resolv
 from app.pipeline.identity.from_tracks import track_input, view_frames
 from app.pipeline.identity.lesions import Clustering, Lesion, cluster_tracks
 from app.pipeline.identity.queue import QueueItem, review_queue
-from app.pipeline.identity.score import combine, propose, reclassify
+from app.pipeline.identity.score import combine, propose, reclassify, resolve_conflicts
 from app.pipeline.identity.stage import IdentityResult, apply_decisions, run_identity, score_tracks
 from app.pipeline.identity.types import IdentityParams, PairScore, TrackInput, TrackView, pair_key
 from app.pipeline.identity.views import make_view
@@ -22,6 +22,7 @@ __all__ = [
     "Candidate", "Clustering", "DecisionEvent", "DecisionState", "IdentityParams", "IdentityResult",
     "Lesion", "PairScore", "QueueItem", "TrackInput", "TrackView", "apply_decisions", "candidate_pairs",
     "cluster_tracks", "combine", "combine_assignments", "make_view", "node_coassignment",
-    "nodes_for_frames", "pair_key", "propose", "reclassify", "resolve", "review_queue", "run_identity",
+    "nodes_for_frames", "pair_key", "propose", "reclassify", "resolve", "resolve_conflicts", "review_queue",
+    "run_identity",
     "score_tracks", "track_input", "view_frames",
 ]

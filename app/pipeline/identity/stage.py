@@ -11,7 +11,7 @@ from app.pipeline.identity.candidates import candidate_pairs
 from app.pipeline.identity.decisions import DecisionEvent, resolve
 from app.pipeline.identity.lesions import Clustering, cluster_tracks
 from app.pipeline.identity.queue import QueueItem, review_queue
-from app.pipeline.identity.score import score_pair
+from app.pipeline.identity.score import resolve_conflicts, score_pair
 from app.pipeline.identity.types import IdentityParams, PairScore, TrackInput
 
 
@@ -44,8 +44,8 @@ def score_tracks(tracks: list[TrackInput], embedder: Any, params: IdentityParams
     """Every candidate pair, scored and proposed (the expensive part; decisions do not change it)."""
     by_id = {t.track_id: t for t in tracks}
     index = AppearanceIndex.build(tracks, embedder, verifier)
-    return [score_pair(c, by_id[c.a], by_id[c.b], index, params, verifier, fps)
-            for c in candidate_pairs(tracks, stride)]
+    return resolve_conflicts([score_pair(c, by_id[c.a], by_id[c.b], index, params, verifier, fps)
+                              for c in candidate_pairs(tracks, stride)])
 
 
 def apply_decisions(track_ids: Iterable[int], pairs: list[PairScore], params: IdentityParams,
