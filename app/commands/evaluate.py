@@ -105,11 +105,11 @@ def evaluate_run(args: argparse.Namespace, log=print) -> dict[str, Any]:
     params = _params(args)
     truth = load_truth(args.gt)
     gt = rp.GroundTruth.from_truth(truth)
+    _check_same_video(run_dir, truth)
     docs = {name: _load(run_dir / f"{name}.json") for name in ("config", "topology", "tracks", "local3d", "identity")}
     if docs["topology"] is None and docs["tracks"] is None:
         raise FileNotFoundError(f"{run_dir} holds neither topology.json nor tracks.json")
     topo = docs["topology"]
-    _check_same_video(run_dir, truth)
     t0 = time.perf_counter()
     sections: dict[str, Any] = {}
     timings: dict[str, float] = {}
