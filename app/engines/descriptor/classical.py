@@ -21,11 +21,12 @@ class ClassicalParams:
     sift_width: int = 128            # dense SIFT runs on a frame this wide
     grid_step: int = 10              # pixels between dense keypoints at sift_width
     patch_size: float = 20.0         # SIFT support at sift_width
+    radial_orientation: bool = True  # gradient angles relative to the radial direction (roll-invariant)
     pool_sigma: float = 1.5          # orientation-map pooling, in cells
     clusters: int = 16               # VLAD codebook size (k-means on this procedure)
     pca_dims: int = 192              # VLAD (clusters*128) projected to this, learnt on this procedure
     thumb_size: tuple[int, int] = (20, 17)   # (w, h) of the flattened thumbnail
-    thumb_weight: float = 0.35       # share of the cosine similarity that comes from the thumbnail
+    thumb_weight: float = 0.15       # share of the cosine similarity that comes from the thumbnail
     flatten_sigma: float = 0.12      # illumination blur, fraction of the frame width
     codebook_descriptors: int = 20000
     pca_frames: int = 1500
@@ -98,6 +99,7 @@ class ClassicalDescriptor(Descriptor):
         ch, cw = sh // cell, sw // cell
         yy, xx = np.mgrid[0:ch * cell, 0:cw * cell]
         self._cell_id = ((yy // cell) * cw + xx // cell).ravel()
+        self._polar = (np.arctan2(yy - sh / 2, xx - sw / 2).ravel() % (2 * np.pi)).astype(np.float32)
         self._small = (sw, sh)
         fw = max(p.thumb_size[0] * 3, 48)
         fh = max(8, round(h * fw / w))
@@ -122,6 +124,10 @@ class ClassicalDescriptor(Descriptor):
         h, w = g.shape
         ch, cw = h // c, w // c
         mag, ang = mag[:ch * c, :cw * c].ravel(), ang[:ch * c, :cw * c].ravel()
+        if self.params.radial_orientation:
+            # orientation relative to the direction away from the image centre: an endoscope looks down
+            # the lumen, so this frame of reference turns with the scope's roll
+            ang = (ang - self._polar) % (2 * np.pi)
         ang = ang * (8 / (2 * np.pi))
         lo = np.floor(ang).astype(np.intp) % 8
         frac = ang - np.floor(ang)
