@@ -30,7 +30,9 @@ def main() -> None:
 
     print(f"machine: {platform.machine()} {platform.processor() or ''} cores={os.cpu_count()} "
           f"python={platform.python_version()} numpy={np.__version__}")
-    print(f"{'size':>10} {'world s':>8} {'render fps':>11} {'ms/frame':>9} {'write fps':>10} {'tris/frame':>10}")
+    print("wall = elapsed time; cpu = this process's CPU time (on a shared machine wall can be far larger)")
+    print(f"{'size':>10} {'world s':>8} {'render fps':>11} {'wall ms/fr':>11} {'cpu ms/fr':>10} "
+          f"{'write fps':>10} {'write cpu ms/fr':>16} {'tris/frame':>10}")
     for size in args.sizes.split(","):
         w, h = (int(v) for v in size.split("x"))
         cfg = SynthConfig(frames=20000, width=w, height=h, lesions=6, seed=1, workers=args.workers)
@@ -39,21 +41,25 @@ def main() -> None:
         t_world = time.perf_counter() - t0
         idx = np.linspace(0, cfg.frames - 1, args.frames).round().astype(int)
         render_frame(world, int(idx[0]))               # warm caches
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         for i in idx:
             render_frame(world, int(i))
         t_render = (time.perf_counter() - t0) / len(idx)
+        c_render = (time.process_time() - c0) / len(idx)
         from app.synth.renderer import _scene, rasterize
         sc = _scene(world, world.path.poses[idx[len(idx) // 2]], float(world.path.s[idx[len(idx) // 2]]))
         n_tris = len(rasterize(world, sc)[1])
         # The writer on a short clip of the same geometry (colon length fixed to the long one).
         short = replace(cfg, frames=args.frames, colon_length_mm=cfg.length_mm)
+        build_world(short)                              # its world is built outside the timing
         with tempfile.TemporaryDirectory() as tmp:
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             generate(short, tmp)
             t_write = (time.perf_counter() - t0) / args.frames
-        print(f"{size:>10} {t_world:8.2f} {1 / t_render:11.2f} {1000 * t_render:9.1f} {1 / t_write:10.2f} {n_tris:10d}")
-    print("write fps includes building the short clip's world; 20,000 frames take frames / write fps.")
+            c_write = (time.process_time() - c0) / args.frames
+        print(f"{size:>10} {t_world:8.2f} {1 / t_render:11.2f} {1000 * t_render:11.1f} {1000 * c_render:10.1f} "
+              f"{1 / t_write:10.2f} {1000 * c_write:16.1f} {n_tris:10d}")
+    print("20,000 frames take 20000 / write fps seconds (divide by --workers on an idle machine).")
 
 
 if __name__ == "__main__":

@@ -89,7 +89,9 @@ def place_lesions(cfg: SynthConfig, colon: Colon) -> list[Lesion]:
         kind = "pedunculated" if rng.uniform() < 0.4 else "sessile"
         diam = float(rng.uniform(4.0, 12.0) if kind == "sessile" else rng.uniform(6.0, 13.0))
         cname = names[int(rng.integers(len(names)))]
-        base, nrm, _ = wall_point(colon, s, theta)
+        base, nrm, r_wall = wall_point(colon, s, theta)
+        # A polyp stays well short of the lumen's centre, where the scope travels.
+        diam = float(min(diam, 0.45 * r_wall))
         if kind == "sessile":
             head = base + nrm * (0.15 * diam)
         else:
@@ -98,7 +100,8 @@ def place_lesions(cfg: SynthConfig, colon: Colon) -> list[Lesion]:
             d /= np.linalg.norm(d)
             if d @ nrm < 0.5:
                 d = nrm
-            head = base + d * (0.5 * diam + rng.uniform(0.6, 1.1) * diam)
+            stalk = min(rng.uniform(0.3, 0.7) * diam, 0.55 * r_wall - diam)
+            head = base + d * (0.5 * diam + max(stalk, 0.25 * diam))
         seg_name = ("rectum", "sigmoid", "descending", "transverse", "ascending", "cecum")[
             int(colon.segment_at(s))]
         out.append(Lesion(index=j + 1, unique_id=f"{cfg.name}_{j + 1}", kind=kind, s=s, theta=theta,
