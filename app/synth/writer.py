@@ -128,6 +128,9 @@ def generate(cfg: SynthConfig, out_dir: str | Path) -> Truth:
     out = Path(out_dir)
     (out / "depth").mkdir(parents=True, exist_ok=True)
     (out / "voc").mkdir(parents=True, exist_ok=True)
+    # Rewriting a directory: frames of an earlier, longer run must not survive beside the new ones.
+    for old in [*(out / "depth").glob("[0-9]*.png"), *(out / "voc").glob("[0-9]*.xml")]:
+        old.unlink()
     world = build_world(cfg)
     N = cfg.frames
     writer = VideoWriter(out / "video.mp4", cfg)
