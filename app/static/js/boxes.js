@@ -24,6 +24,7 @@ export class BoxEditor {
     this.drawing = false;
     this.undoStack = [];
     this.renamed = new Map();  // prompt ids re-created by an undo: old id -> new id
+    new ResizeObserver(() => this.render()).observe(svg);
     if (info.writable) {
       svg.addEventListener("pointerdown", (e) => this._down(e));
       svg.addEventListener("pointermove", (e) => this._move(e));
@@ -195,28 +196,29 @@ export class BoxEditor {
 
   render() {
     const nodes = [];
-    const stroke = Math.max(1, this.info.width / 400);
+    // Line widths and labels in screen pixels, whatever the frame's display scale.
+    const stroke = this.info.width / Math.max(1, this.svg.clientWidth || this.info.width);
     for (const t of this.trackBoxes) {
       const [x0, y0, x1, y1] = t.box;
-      nodes.push(svgEl("rect", { x: x0, y: y0, width: x1 - x0, height: y1 - y0, class: "track-box", "stroke-width": stroke }));
-      nodes.push(svgEl("text", { x: x0, y: Math.max(y0 - 2, 8 * stroke), class: "box-label", "font-size": 9 * stroke }));
+      nodes.push(svgEl("rect", { x: x0, y: y0, width: x1 - x0, height: y1 - y0, class: "track-box", "stroke-width": 2 * stroke }));
+      nodes.push(svgEl("text", { x: x0, y: Math.max(y0 - 3 * stroke, 12 * stroke), class: "box-label", "font-size": 12 * stroke }));
       nodes.at(-1).textContent = `track ${t.id}`;
     }
     for (const p of this.here()) {
       const dragged = this.drag && this.drag.prompt?.id === p.id;
       const [x0, y0, x1, y1] = dragged ? this.drag.box : boxOf(p);
       const sel = p.id === this.selected;
-      nodes.push(svgEl("rect", { x: x0, y: y0, width: x1 - x0, height: y1 - y0, "stroke-width": stroke * (sel ? 2 : 1.4),
+      nodes.push(svgEl("rect", { x: x0, y: y0, width: x1 - x0, height: y1 - y0, "stroke-width": stroke * (sel ? 3 : 2),
         class: `prompt-box${sel ? " selected" : ""}`, "data-prompt": p.id, tabindex: "-1" }));
       if (sel && this.info.writable) {
-        const h = 4 * stroke;
+        const h = 5 * stroke;
         [[x0, y0], [x1, y0], [x1, y1], [x0, y1]].forEach(([cx, cy], i) => nodes.push(svgEl("rect", {
           x: cx - h, y: cy - h, width: 2 * h, height: 2 * h, class: `handle h${i}`, "data-prompt": p.id, "data-handle": i })));
       }
     }
     if (this.drag?.kind === "draw") {
       const [x0, y0, x1, y1] = this.drag.box;
-      nodes.push(svgEl("rect", { x: x0, y: y0, width: x1 - x0, height: y1 - y0, class: "prompt-box drawing-box", "stroke-width": stroke * 1.4 }));
+      nodes.push(svgEl("rect", { x: x0, y: y0, width: x1 - x0, height: y1 - y0, class: "prompt-box drawing-box", "stroke-width": stroke * 2 }));
     }
     this.svg.replaceChildren(...nodes);
   }

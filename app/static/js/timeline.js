@@ -2,7 +2,7 @@
 // pass over the parallel arrays), so 45,000 frames draw in a few milliseconds; the playhead and the
 // entry cut live on an overlay canvas so scrubbing never redraws the points.
 export const MARGIN = { left: 44, right: 12, top: 8, bottom: 20 };
-const NULL_BAND = 10;
+const NULL_BAND = 16;
 
 function fit(canvas) {
   const ratio = window.devicePixelRatio || 1;
@@ -74,7 +74,7 @@ export class Timeline {
       const n = node[i];
       const y = n === null ? Math.round(nullY) : Math.round(top + ph - (n / maxNode) * ph);
       // Darker = more posterior mass; unlocalized frames in light grey.
-      const shade = n === null ? 190 : Math.round(150 - 130 * Math.min(1, mass[i]));
+      const shade = n === null ? 150 : Math.round(150 - 130 * Math.min(1, mass[i]));
       const [cr, cg, cb] = n === null ? [shade, shade, shade] : [20, Math.round(shade * 0.6), shade + 60];
       for (let dy = 0; dy < size; dy++) {
         const yy = y + dy - (size >> 1);
@@ -108,6 +108,7 @@ export class Timeline {
     const span = this.info.frames - 1;
     for (let k = 0; k <= 5; k++) {
       const f = Math.round((k / 5) * span);
+      ctx.textAlign = k === 0 ? "left" : k === 5 ? "right" : "center";
       ctx.fillText(String(f), left + (f / Math.max(1, span)) * pw, top + ph + (NULL_BAND + 3) * r);
     }
     ctx.save(); ctx.translate(10 * r, top + ph / 2); ctx.rotate(-Math.PI / 2); ctx.textAlign = "center"; ctx.fillText("node", 0, 0); ctx.restore();

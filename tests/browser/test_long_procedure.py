@@ -1,0 +1,91 @@
+"""The pages stay responsive on a 45,000-frame procedure with 32 tracks: measures the timeline's draw
+time and the frame-fetch p50/p95 in real Chromium and prints them (no timing asserts; the figures go
+to the report). The procedure is seeded into the server's database by tests/browser/long_procedure.py
+(a real 45k-frame video at 128x96, synthetic Layer 1 rows and a 45k-entry assignments document)."""
+
+from __future__ import annotations
+
+import json
+import platform
+import subprocess
+import sys
+
+import pytest
+
+from tests.browser.conftest import REPO, log_in, screenshot
+from tests.browser.long_procedure import FRAMES, TRACKS, write_long_video
+
+pytestmark = pytest.mark.browser
+
+MEASURE_FETCH = """async (indices) => {
+  const times = [];
+  for (const r of indices) {
+    const t = performance.now();
+    const res = await fetch(`/api/procedures/${document.getElementById('procedure').dataset.id}/frames/${r}.jpg`);
+    if (!res.ok) throw new Error(`frame ${r}: ${res.status}`);
+    await res.blob();
+    times.push(performance.now() - t);
+  }
+  return times;
+}"""
+
+MEASURE_REDRAW = """(n) => {
+  const t = window.lesionmapViewer.timeline, times = [];
+  for (let i = 0; i < n; i++) { const s = performance.now(); t.draw(); times.push(performance.now() - s); }
+  return times;
+}"""
+
+
+def _pct(values, q):
+    ordered = sorted(values)
+    return ordered[min(len(ordered) - 1, int(round(q * (len(ordered) - 1))))]
+
+
+def test_45k_frames_and_32_tracks_stay_responsive(page, server, tmp_path):
+    video = write_long_video(tmp_path / "long45k.mp4")
+    seeded = subprocess.run([sys.executable, "-m", "tests.browser.long_procedure", str(video)], env=server.env,
+                            cwd=REPO, capture_output=True, text=True, timeout=300)
+    assert seeded.returncode == 0, seeded.stderr
+    pid = int(seeded.stdout.strip().splitlines()[-1])
+    log_in(page, server)
+
+    page.goto(f"{server.url}/procedures/{pid}")
+    page.wait_for_function(f"document.getElementById('timeline').dataset.points === '{FRAMES}'", timeout=60_000)
+    ready_ms = page.evaluate("performance.now()")
+    first_draw = float(page.get_attribute("#timeline", "data-draw-ms"))
+    page.wait_for_function(f"document.querySelectorAll('#lanes .lane').length === {TRACKS}", timeout=60_000)
+    redraws = page.evaluate(MEASURE_REDRAW, 20)
+
+    rng = __import__("random").Random(0)
+    cold = rng.sample(range(FRAMES), 60)
+    fetch_cold = page.evaluate(MEASURE_FETCH, cold)
+    fetch_warm = page.evaluate(MEASURE_FETCH, cold[:30])
+
+    # Stepping with F through the viewer: time from key press to the new frame shown.
+    page.locator("#goto").fill("30000")
+    page.locator("#goto").press("Enter")
+    page.wait_for_function("document.getElementById('frame').dataset.index === '30000'")
+    page.locator("#boxes").click(position={"x": 3, "y": 3})
+    steps = []
+    for k in range(1, 31):
+        start = page.evaluate("performance.now()")
+        page.keyboard.press("f")
+        page.wait_for_function(f"document.getElementById('frame').dataset.index === '{30000 + k}'")
+        steps.append(page.evaluate("performance.now()") - start)
+    screenshot(page, "08-viewer-45k")
+
+    figures = {
+        "frames": FRAMES, "tracks": TRACKS, "page_ready_ms": round(ready_ms, 1),
+        "timeline_first_draw_ms": round(first_draw, 2),
+        "timeline_redraw_ms_median": round(_pct(redraws, 0.5), 2), "timeline_redraw_ms_max": round(max(redraws), 2),
+        "frame_fetch_cold_ms_p50": round(_pct(fetch_cold, 0.5), 1), "frame_fetch_cold_ms_p95": round(_pct(fetch_cold, 0.95), 1),
+        "frame_fetch_cached_ms_p95": round(_pct(fetch_warm, 0.95), 1),
+        "step_f_ms_p50": round(_pct(steps, 0.5), 1), "step_f_ms_p95": round(_pct(steps, 0.95), 1),
+        "machine": f"{platform.machine()} {platform.processor() or ''} cpus={__import__('os').cpu_count()}".strip(),
+    }
+    out = REPO / "test-artifacts" / "perf-45k.json"
+    out.write_text(json.dumps(figures, indent=2))
+    print("\n45k-frame UI figures (" + figures["machine"] + ")")
+    for k, v in figures.items():
+        print(f"  {k:28s} {v}")
+    assert len(fetch_cold) == 60 and not page.errors, page.errors
