@@ -148,6 +148,9 @@ def test_evaluate_writes_every_table_and_figure_with_sane_numbers(tmp_path, caps
         assert r["tolerance"] == 25.0
         for k in ("precision", "recall"):
             assert r[k] is None or 0.0 <= r[k] <= 1.0
+    assert [r["tolerance"] for r in s["revisit"]["tolerance_sweep"]] == [10.0, 25.0, 50.0, 100.0]
+    assert s["revisit"]["tolerance_sweep"][1] == next(r for r in s["revisit"]["localization"]
+                                                      if r["variant"] == "entry_tp050")
     assert s["revisit"]["nodes"] >= 2  # a map to localize against, or the table says nothing
     for name in ("entry_tp050", "full_tp050"):
         assert 0.0 <= rows[name]["localized_fraction"] <= 1.0

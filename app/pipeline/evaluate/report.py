@@ -34,6 +34,8 @@ class EvaluationParams:
     # A localization is correct when the query's true arc length lies within this many mm of the
     # arc-length span of the node's views (a node is a stretch of colon; a view sees wall ahead).
     arc_tolerance_mm: float = 25.0
+    # The adopted variant is also scored at these tolerances, to show how much the figures depend on it.
+    tolerance_sweep_mm: tuple[float, ...] = (10.0, 25.0, 50.0, 100.0)
     identity_thresholds: tuple[float, ...] = PAPER_THRESHOLDS
     identity_sweep_step: float = 0.01
     depth_frames: int = 32          # paper: 32 linearly spaced frames per video
@@ -130,10 +132,13 @@ def revisit_section(topology_doc: dict[str, Any], gt: GroundTruth, params: Evalu
                      "max_gap": s["max_gap"], "map_nodes": v.get("map_nodes"), "map": v.get("map"),
                      "gate": v.get("gate"), "stored": "computed_by" not in v})
         loc.append(evaluate_variant(doc, name, gt.arc_length, params.arc_tolerance_mm).to_json())
+    adopted = topology_doc.get("adopted_variant")
+    sweep = [evaluate_variant(doc, adopted, gt.arc_length, tol).to_json()
+             for tol in params.tolerance_sweep_mm] if adopted in variants else []
     return {"gap_threshold_registry_frames": gap, "arc_tolerance_mm": params.arc_tolerance_mm,
             "adopted_variant": topology_doc.get("adopted_variant"), "nodes": len(topology_doc["nodes"]),
             "rejected": len(topology_doc.get("rejected", [])), "entry_cut": topology_doc["entry_cut"],
-            "stride": int(topology_doc["stride"]), "rows": rows, "localization": loc}
+            "stride": int(topology_doc["stride"]), "rows": rows, "localization": loc, "tolerance_sweep": sweep}
 
 
 # ---- Layer 2 ------------------------------------------------------------------------------------------
@@ -363,6 +368,10 @@ def markdown_revisit(sec: dict[str, Any]) -> str:
                 "Re-pass recall", "Episodes found"], loc),
         "A localization is correct when the query's true arc length lies within the tolerance of the "
         "arc-length span of the node's views; queries no map node covers leave the recall denominator.",
+        f"#### {sec['adopted_variant']} at other tolerances",
+        _table(["Tolerance (mm)", "Precision", "Recall", "Event precision", "Re-pass recall"],
+               [[f"{s['tolerance']:g}", s["precision"], s["recall"], s["event_precision"], s["repass_recall"]]
+                for s in sec.get("tolerance_sweep", [])]),
     ])
 
 
