@@ -143,6 +143,7 @@ def test_whole_journey(page, server, tmp_path):
     page.locator("#track-list").get_by_role("button", name="Show 3D & details").first.click()
     iframe = page.locator("#track-detail iframe.viser")
     iframe.wait_for()
+    iframe.scroll_into_view_if_needed()  # Chromium does not animate iframes scrolled out of view
     assert re.search(r"/viser-client/\?playbackPath=/api/tracks/\d+/local3d/cloud\.viser", iframe.get_attribute("src"))
     assert "relative scale" in page.inner_text("#track-detail")
     page.frame_locator("#track-detail iframe.viser").locator("canvas").first.wait_for(timeout=60_000)
