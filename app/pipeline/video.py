@@ -145,17 +145,6 @@ def iter_decoded(path: Path, stride: int = 1, width: int | None = None) -> Itera
         container.close()
 
 
-def stream_fps(path: Path) -> float:
-    """The stream's declared frame rate from its headers (0.0 when it declares none); decodes nothing."""
-    container = _open(path)
-    try:
-        stream = container.streams.video[0]
-        rate = stream.average_rate or stream.guessed_rate
-        return float(rate) if rate else 0.0
-    finally:
-        container.close()
-
-
 def read_frames(path: Path, indices: Iterable[int], width: int | None = None) -> dict[int, np.ndarray]:
     """Exactly the frames asked for, decoded in one pass from the first to the last wanted index."""
     wanted = sorted(set(int(i) for i in indices))
