@@ -186,3 +186,42 @@ def test_whole_journey(page, server, tmp_path):
     page.wait_for_function("document.getElementById('scores').dataset.pairs === '1'")
     screenshot(page, "07-reports")
     assert not page.errors, page.errors
+
+
+VOC = """<annotation><filename>{name}</filename><size><width>160</width><height>120</height></size>
+<object><name>lesion</name><unique_id>case_1</unique_id>
+<bndbox><xmin>{x0}</xmin><ymin>{y0}</ymin><xmax>{x1}</xmax><ymax>{y1}</ymax></bndbox></object></annotation>"""
+
+
+def test_voc_import_shows_every_problem_then_imports(page, server, tmp_path):
+    log_in(page, server)
+    video = write_blob_video(tmp_path / "voc.mp4", frames=12)
+    token = page.get_attribute('meta[name="csrf-token"]', "content")
+    created = page.request.post(f"{server.url}/api/procedures?filename=voc.mp4", data=video.read_bytes(),
+                                headers={"X-CSRF-Token": token, "Content-Type": "application/octet-stream"})
+    assert created.status == 201, created.text()
+    pid = created.json()["procedure"]["id"]
+    good = []
+    for i in (3, 4):
+        path = tmp_path / f"frame_{i:05d}.xml"
+        x0, y0, x1, y1 = blob_box(i)
+        path.write_text(VOC.format(name=path.name, x0=x0, y0=y0, x1=x1, y1=y1))
+        good.append(str(path))
+    broken = tmp_path / "frame_00009.xml"
+    broken.write_text("<annotation><object>")
+    page.goto(f"{server.url}/procedures/{pid}")
+    page.set_input_files("#voc-files", [*good, str(broken)])
+    page.get_by_role("button", name="Import", exact=True).click()
+    problem = page.locator("#voc-status [role=alert] li")
+    problem.first.wait_for()
+    assert problem.count() == 1 and "frame_00009.xml" in problem.inner_text()
+    assert "Nothing imported" in page.inner_text("#voc-status")
+    page.set_input_files("#voc-files", good)
+    page.get_by_role("button", name="Import", exact=True).click()
+    page.wait_for_selector("#voc-status .status-done")
+    assert "2 box(es) read, 1 prompt(s) created" in page.inner_text("#voc-status")
+    page.wait_for_selector("#prompt-list li:has-text('frame 3')")
+    assert "voc (case_1)" in page.inner_text("#prompt-list")
+    assert page.input_value("#goto") == "3"  # the viewer went to the imported box
+    assert page.locator("#boxes rect.prompt-box").count() == 1
+    assert not page.errors, page.errors

@@ -52,6 +52,9 @@ def test_45k_frames_and_32_tracks_stay_responsive(page, server, tmp_path):
     page.goto(f"{server.url}/procedures/{pid}")
     page.wait_for_function(f"document.getElementById('timeline').dataset.points === '{FRAMES}'", timeout=60_000)
     ready_ms = page.evaluate("performance.now()")
+    resources = page.evaluate("""() => Object.fromEntries(performance.getEntriesByType('resource')
+        .filter((e) => /topology\\/(assignments|nodes|growth|revisits)|\\/tracks$/.test(e.name))
+        .map((e) => [e.name.replace(/^.*\\/api\\/procedures\\/\\d+\\//, '').split('?')[0], Math.round(e.duration)]))""")
     first_draw = float(page.get_attribute("#timeline", "data-draw-ms"))
     page.wait_for_function(f"document.querySelectorAll('#lanes .lane').length === {TRACKS}", timeout=60_000)
     redraws = page.evaluate(MEASURE_REDRAW, 20)
@@ -72,15 +75,30 @@ def test_45k_frames_and_32_tracks_stay_responsive(page, server, tmp_path):
         page.keyboard.press("f")
         page.wait_for_function(f"document.getElementById('frame').dataset.index === '{30000 + k}'")
         steps.append(page.evaluate("performance.now()") - start)
+    # Playback (Space): frames shown per second while the server decodes them.
+    page.keyboard.press(" ")
+    page.wait_for_timeout(3000)
+    page.keyboard.press(" ")
+    played = int(page.get_attribute("#frame", "data-index")) - (30000 + len(steps))
+
+    # A click on the timeline jumps there and shows the matched node's key frame beside the frame.
+    page.locator("#timeline-overlay").scroll_into_view_if_needed()
+    box = page.locator("#timeline-overlay").bounding_box()
+    page.mouse.click(box["x"] + 44 + (box["width"] - 56) * 0.25, box["y"] + box["height"] / 2)
+    page.wait_for_function("!document.getElementById('node-frame').hidden && document.getElementById('node-frame').complete"
+                           " && document.getElementById('node-frame').naturalWidth > 0")
+    assert "→ node" in page.inner_text("#node-caption")
+    assert abs(int(page.input_value("#goto")) - FRAMES // 4) < 200
     screenshot(page, "08-viewer-45k")
 
     figures = {
         "frames": FRAMES, "tracks": TRACKS, "page_ready_ms": round(ready_ms, 1),
-        "timeline_first_draw_ms": round(first_draw, 2),
+        "timeline_first_draw_ms": round(first_draw, 2), "api_fetch_ms": resources,
         "timeline_redraw_ms_median": round(_pct(redraws, 0.5), 2), "timeline_redraw_ms_max": round(max(redraws), 2),
         "frame_fetch_cold_ms_p50": round(_pct(fetch_cold, 0.5), 1), "frame_fetch_cold_ms_p95": round(_pct(fetch_cold, 0.95), 1),
         "frame_fetch_cached_ms_p95": round(_pct(fetch_warm, 0.95), 1),
         "step_f_ms_p50": round(_pct(steps, 0.5), 1), "step_f_ms_p95": round(_pct(steps, 0.95), 1),
+        "playback_fps": round(played / 3.0, 1),
         "machine": f"{platform.machine()} {platform.processor() or ''} cpus={__import__('os').cpu_count()}".strip(),
     }
     out = REPO / "test-artifacts" / "perf-45k.json"

@@ -48,18 +48,26 @@ export function el(tag, attrs = {}, ...children) {
   return node;
 }
 
-export function jobBadge(job) {
+export function jobBadge(job, onAction = null) {
   const bar = el("progress", { max: "1", value: String(job.progress), "aria-label": `${job.stage} progress` });
   const label = el("span", { class: `status-${job.status}` }, `${job.stage}: ${job.status}`);
   const msg = el("span", { class: job.error ? "error" : "meta" }, job.error ? job.error.split("\n")[0] : job.message || "");
-  return el("div", { class: "job", "data-job": String(job.id), "data-stage": job.stage, "data-status": job.status }, label, bar, msg);
+  const action = !onAction ? null
+    : isActive(job) && !job.cancel_requested ? ["cancel", "Cancel"] : job.status === "failed" || job.status === "cancelled" ? ["retry", "Retry"] : null;
+  const button = action && el("button", { type: "button", class: "small", title: `${action[1]} the ${job.stage} job`,
+    onclick: async (e) => {
+      e.target.disabled = true;
+      try { await api(`/api/jobs/${job.id}/${action[0]}`, { method: "POST" }); } catch (err) { msg.textContent = `${action[1]} failed: ${err.message}`; msg.className = "error"; }
+      onAction();
+    } }, action[1]);
+  return el("div", { class: "job", "data-job": String(job.id), "data-stage": job.stage, "data-status": job.status }, label, bar, msg, button);
 }
 
 export const isActive = (job) => job.status === "queued" || job.status === "running";
 
 // Polls a procedure's jobs: the latest job of each stage is shown; `onFinished(job)` fires when a job
 // that was queued or running is seen done (so panels reload what it produced).
-export function watchJobs(procedureId, container, onFinished = () => {}) {
+export function watchJobs(procedureId, container, onFinished = () => {}, writable = false) {
   const seen = new Map();
   let timer = null;
   async function refresh() {
@@ -69,7 +77,7 @@ export function watchJobs(procedureId, container, onFinished = () => {}) {
       const jobs = (await api(`/api/procedures/${procedureId}/jobs`)).data;
       const latest = new Map();
       for (const j of jobs) latest.set(j.stage, j);
-      container.replaceChildren(...[...latest.values()].map(jobBadge));
+      container.replaceChildren(...[...latest.values()].map((j) => jobBadge(j, writable ? refresh : null)));
       for (const j of jobs) {
         const before = seen.get(j.id);
         if (before && isActive(before) && !isActive(j)) onFinished(j);

@@ -148,6 +148,8 @@ export class BoxEditor {
   async deleteSelected() {
     const p = this.prompts.find((q) => q.id === this.selected);
     if (!p || !this.info.writable) return;
+    // The API deletes the box's track with it: never let that happen silently.
+    if (p.track_id && !window.confirm(`Box ${p.id} has track ${p.track_id}. Deleting the box deletes the track too. Delete both?`)) return;
     await this._do(async () => {
       await api(`/api/prompts/${p.id}`, { method: "DELETE" });
       this.prompts = this.prompts.filter((q) => q.id !== p.id);

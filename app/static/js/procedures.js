@@ -19,7 +19,7 @@ async function refresh() {
         el("td", {}, el("a", { href: `/procedures/${p.id}` }, p.name)),
         el("td", {}, p.frame_count), el("td", {}, p.fps.toFixed(2)), el("td", {}, size(p.size_bytes)),
         el("td", { class: p.status === "failed" ? "error" : p.status === "ready" ? "status-done" : "" }, p.status),
-        el("td", {}, ...[...latest.values()].map(jobBadge)));
+        el("td", {}, ...[...latest.values()].map((j) => jobBadge(j))));
     }));
     if (!list.data.length) rows.replaceChildren(el("tr", {}, el("td", { colspan: "6" }, "No procedures yet: upload a video.")));
     active = jobs.some((j) => j.data.some(isActive));

@@ -168,7 +168,7 @@ const jobs = watchJobs(info.id, $("jobs"), (job) => {
       .catch((err) => say(`Tracks failed to load: ${err.message}`, "error"));
   }
   if (job.stage === "tracking" && job.status === "done") say(`Tracking done: ${job.message}.`, "ok");
-});
+}, info.writable);
 
 const start = Number(new URLSearchParams(location.search).get("frame") || 0);
 player.show(Math.round(start / info.stride));

@@ -1,4 +1,4 @@
-"""The reports endpoint answers per procedure (empty until evaluation results are stored)."""
+"""Pages render for a user (editing controls only for writers); the reports endpoint answers per procedure."""
 
 from __future__ import annotations
 
@@ -22,3 +22,22 @@ def test_procedure_pages_render(client, tmp_path):
         response = client.get(f"/procedures/{pid}{page}")
         assert response.status_code == 200 and f"/static/js/{script}" in response.text, page
         assert 'name="csrf-token" content="' in response.text and 'content=""' not in response.text
+
+
+def test_reviewer_pages_have_no_editing_controls(app, tmp_path, client):
+    from fastapi.testclient import TestClient
+
+    from tests.utils.users import login, new_user
+
+    video = write_video(tmp_path / "v.mp4", frames=6)
+    pid = client.post("/api/procedures", params={"filename": "v.mp4"}, content=video.read_bytes()
+                      ).json()["procedure"]["id"]
+    assert 'id="new-box"' in client.get(f"/procedures/{pid}").text
+    with TestClient(app) as reviewer:
+        login(reviewer, new_user("reviewer"))
+        viewer = reviewer.get(f"/procedures/{pid}").text
+        assert 'data-writable="false"' in viewer
+        for control in ('id="new-box"', 'id="track"', 'id="voc-form"', 'id="cut-form"'):
+            assert control not in viewer
+        assert 'id="confirm"' not in reviewer.get(f"/procedures/{pid}/review").text
+        assert 'id="upload-form"' not in reviewer.get("/").text
