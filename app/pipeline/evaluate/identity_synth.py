@@ -2,7 +2,8 @@
 
 Tracks: one per GT observation of a lesion (a run of frames in which its box exists, gaps <= the
 generator's observation_gap_frames not splitting it); `outside` = the frames of that run without a box.
-Views: first, largest-box and last frame of the run, cropped from the DECODED video (H.264, as the
+Views: largest-box, first and last frame of the run, then the largest box in each of equal slices of
+the run's boxed frames up to `--views` (8), cropped from the DECODED video (H.264, as the
 pipeline sees it) with the lesion's rendered pixel mask. Nodes: Layer 1 (`run_topology`) on the same
 video, adopted variant, combined with entry-map mapping membership; `--no-topology` drops the node
 component. The GT lesion ids enter only `evaluate_identity`.
@@ -33,7 +34,7 @@ from app.pipeline.identity import (
 )
 
 
-def gt_observation_tracks(truth: Any, world: Any, max_views: int = 3, min_visible: int = 3,
+def gt_observation_tracks(truth: Any, world: Any, max_views: int = 8, min_visible: int = 3,
                           min_box_side: float = 16.0) -> tuple[list[TrackInput], dict[int, str]]:
     """One track per GT observation that a physician could have prompted: at least `min_visible` frames
     with a box and a largest box at least `min_box_side` px on its short side (glimpses are dropped)."""
@@ -61,7 +62,15 @@ def gt_observation_tracks(truth: Any, world: Any, max_views: int = 3, min_visibl
             continue
         tid += 1
         chosen = [(int(max(seen, key=lambda f: area[f])), "representative"), (int(seen[0]), "first"),
-                  (int(seen[-1]), "last")][:max_views]
+                  (int(seen[-1]), "last")]
+        # Further views: the largest box in each of equal slices of the visible frames (spread over the
+        # track, so other viewpoints of the lesion are compared too).
+        extra = max_views - len(chosen)
+        if extra > 0:
+            for part in np.array_split(np.asarray(seen), extra):
+                if part.size:
+                    chosen.append((int(max(part, key=lambda f: area[f])), "other"))
+        chosen = chosen[:max_views]
         uniq = []
         for f, role in chosen:
             if f not in [u[0] for u in uniq]:
@@ -108,7 +117,7 @@ def attach_nodes(tracks: list[TrackInput], video_path: Path, cache: Path | None 
 
 def evaluate_synth(out_dir: Path, frames: int, lesions: int, seed: int, width: int,
                    use_topology: bool = True, params: IdentityParams | None = None,
-                   clean: bool = False) -> dict[str, Any]:
+                   clean: bool = False, views: int = 8) -> dict[str, Any]:
     from app.engines.embedder.classical import ClassicalEmbedder
     from app.synth import SynthConfig, build_world, generate, load_truth
 
@@ -118,7 +127,7 @@ def evaluate_synth(out_dir: Path, frames: int, lesions: int, seed: int, width: i
     proc = Path(out_dir) / f"synth_{seed}_{frames}_{lesions}{'_clean' if clean else ''}"
     truth = load_truth(proc) if (proc / "manifest.json").exists() else generate(cfg, proc)
     world = build_world(cfg)
-    tracks, gt = gt_observation_tracks(truth, world)
+    tracks, gt = gt_observation_tracks(truth, world, max_views=views)
     topo = attach_nodes(tracks, truth.video_path, proc / "l1_nodes.npz") if use_topology else None
     stride = topo["stride"] if topo else 1
     params = params or IdentityParams()
@@ -131,6 +140,7 @@ def evaluate_synth(out_dir: Path, frames: int, lesions: int, seed: int, width: i
     return {"config": cfg.to_dict(), "tracks": len(tracks), "gt_lesions": len(set(gt.values())),
             "gt_observations": observations,
             "track_rule": "one track per GT observation with >= 3 boxed frames and largest box >= 16 px short side",
+            "views_per_track": views,
             "topology": topo, "params": params.to_dict(), "embedder": emb.info(),
             "scoring_seconds": round(scoring_s, 2), "evaluation": ev, "pairs": pairs, "gt": gt}
 
@@ -144,6 +154,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--no-topology", action="store_true")
     ap.add_argument("--clean", action="store_true", help="render without blur / fluid / bubbles")
     ap.add_argument("--out", type=Path, required=True)
+    ap.add_argument("--views", type=int, default=8, help="views per track: representative, first, last, "
+                    "then the largest box in equal slices of the visible frames")
     ap.add_argument("--weights", type=float, nargs=3, metavar=("APP", "NODE", "TEMP"))
     args = ap.parse_args(argv)
     params = IdentityParams()
@@ -155,7 +167,7 @@ def main(argv: list[str] | None = None) -> int:
     all_pairs, all_gt = [], {}
     for seed in args.seed or [7]:
         res = evaluate_synth(args.out, args.frames, args.lesions, seed, args.width, not args.no_topology, params,
-                             args.clean)
+                             args.clean, args.views)
         ev = res["evaluation"]
         print(f"\nseed {seed}: {res['tracks']} GT-derived tracks (of {res['gt_observations']} GT observations) "
               f"of {res['gt_lesions']} lesions, {ev.pairs} pairs "

@@ -11,6 +11,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from app.pipeline.identity.shape import shape_agreement, solidity
 from app.pipeline.identity.types import IdentityParams, TrackInput
 
 
@@ -30,6 +31,7 @@ class AppearanceIndex:
     embeddings: np.ndarray
     features: list[Any] | None
     pixels: np.ndarray  # mask pixels per view
+    solidity: np.ndarray | None = None  # mask solidity per view (nan: empty mask)
 
     @classmethod
     def build(cls, tracks: list[TrackInput], embedder: Any, verifier: Verifier | None = None) -> AppearanceIndex:
@@ -46,7 +48,8 @@ class AppearanceIndex:
             raise ValueError(f"embedder returned {emb.shape[0]} rows for {len(crops)} crops")
         feats = [verifier.features(c, m) for c, m in zip(crops, masks, strict=True)] if verifier else None
         pixels = np.array([int(np.count_nonzero(m)) for m in masks], dtype=np.int64)
-        return cls([t.track_id for t in tracks], slices, frames, emb, feats, pixels)
+        sol = np.array([np.nan if (v := solidity(m)) is None else v for m in masks], dtype=np.float64)
+        return cls([t.track_id for t in tracks], slices, frames, emb, feats, pixels, sol)
 
     def usable(self, track_id: int, min_pixels: int) -> np.ndarray:
         """Indices (into the index) of a track's views large enough to compare; the largest if none is."""
@@ -55,18 +58,29 @@ class AppearanceIndex:
         ok = idx[self.pixels[idx] >= min_pixels]
         return ok if ok.size else idx[[int(np.argmax(self.pixels[idx]))]]
 
+    def track_solidity(self, views: np.ndarray) -> float | None:
+        """Median mask solidity over the given views (a view cut by a fold or the frame edge is outvoted)."""
+        if self.solidity is None:
+            return None
+        vals = self.solidity[views]
+        vals = vals[np.isfinite(vals)]
+        return float(np.median(vals)) if vals.size else None
+
 
 def appearance_terms(index: AppearanceIndex, a: int, b: int, params: IdentityParams,
                      verifier: Verifier | None = None) -> dict[str, Any]:
-    """hist (ramped similarity of the best view pair), inliers (best over view pairs), match, appearance."""
+    """hist (ramped similarity of the best view pair times shape agreement), inliers (best over view
+    pairs), match, appearance."""
     va, vb = index.usable(a, params.min_view_pixels), index.usable(b, params.min_view_pixels)
     sim = index.embeddings[va] @ index.embeddings[vb].T
     ka, kb = np.unravel_index(int(np.argmax(sim)), sim.shape)
     ia, ib = int(va[ka]), int(vb[kb])
     raw = float(sim[ka, kb])
     reliability = min(1.0, min(index.pixels[ia], index.pixels[ib]) / max(params.reliable_view_pixels, 1))
+    shape = shape_agreement(index.track_solidity(va), index.track_solidity(vb), params.shape_tolerance,
+                            params.shape_limit)
     hist = reliability * float(np.clip((raw - params.hist_floor) / (params.hist_ceiling - params.hist_floor),
-                                       0.0, 1.0))
+                                       0.0, 1.0)) * (1.0 if shape is None else shape)
     best_inliers = 0
     if verifier is not None and index.features is not None:
         for i in va:
@@ -87,5 +101,6 @@ def appearance_terms(index: AppearanceIndex, a: int, b: int, params: IdentityPar
         "inliers": best_inliers,
         "match": match,
         "reliability": reliability,
+        "shape": shape,
         "views": (index.view_frames[ia], index.view_frames[ib]),
     }

@@ -34,10 +34,14 @@ def combine(components: dict[str, float | None], params: IdentityParams) -> floa
     return num / den if den > 0 else 0.0
 
 
-def propose(score: float, cannot_link_frame: int | None, params: IdentityParams) -> tuple[str, str]:
+def propose(score: float, cannot_link_frame: int | None, params: IdentityParams,
+            node: float | None = None) -> tuple[str, str]:
     if cannot_link_frame is not None:
         return "reject", f"cannot-link: co-visible in frame {cannot_link_frame}"
     if score >= params.merge_threshold:
+        if node is not None and node < params.node_merge_min:
+            return "review", (f"score {score:.3f} >= merge threshold {params.merge_threshold}, but Layer 1 "
+                              f"places them apart (node {node:.3f} < {params.node_merge_min})")
         return "auto-merge", f"score {score:.3f} >= merge threshold {params.merge_threshold}"
     if score < params.reject_threshold:
         return "reject", f"score {score:.3f} < reject threshold {params.reject_threshold}"
@@ -100,11 +104,12 @@ def score_pair(cand: Candidate, ta: TrackInput, tb: TrackInput, index: Appearanc
         "hist": terms["hist"],
         "hist_raw": terms["hist_raw"],
         "reliability": terms["reliability"],
+        "shape": terms["shape"],
         "match": terms["match"],
         "inliers": float(terms["inliers"]),
     }
     score = combine(components, params)
-    proposal, reason = propose(score, cand.cannot_link_frame, params)
+    proposal, reason = propose(score, cand.cannot_link_frame, params, node)
     return PairScore(
         a=cand.a,
         b=cand.b,
@@ -125,6 +130,6 @@ def reclassify(pairs: list[PairScore], params: IdentityParams) -> list[PairScore
     """The same scores under other thresholds (the threshold grid re-uses the scores, never re-scores)."""
     out = []
     for p in pairs:
-        proposal, reason = propose(p.score, p.cannot_link_frame, params)
+        proposal, reason = propose(p.score, p.cannot_link_frame, params, p.components.get("node"))
         out.append(PairScore(**{**p.__dict__, "proposal": proposal, "reason": reason}))
     return resolve_conflicts(out)

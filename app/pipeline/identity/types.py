@@ -27,10 +27,12 @@ class IdentityParams:
     # linearly from [hist_floor, hist_ceiling] onto [0, 1]; lesion crops of different lesions share most
     # of their colour mass, so the raw coefficient is rarely below 0.6 and needs this ramp. Calibrated
     # for the classical embedder on synthetic procedures (seeds 7, 11, 13, 17, GT-derived tracks): the
-    # same lesion scored 0.91-0.996, different lesions of one palette colour up to 0.991. 0.97 is the
-    # lowest floor that left no GT-mixed cluster at merge threshold 0.5 on all four (0.95 left one).
-    # Recalibrate with app/pipeline/evaluate/identity.py on real footage or for another embedder.
-    hist_floor: float = 0.97
+    # same lesion scored 0.91-0.998, different lesions of one palette colour up to 0.997. Those look-alikes
+    # are kept out by the shape agreement, the node veto and the conflict rule rather than by the ramp;
+    # 0.96 is the floor with proposal purity 1.0 at every merge threshold down to 0.40 on those four
+    # (8 views per track; 0.95 only down to 0.47, 0.94 mixed one at 0.5). Recalibrate with
+    # app/pipeline/evaluate/identity.py on real footage or for another embedder.
+    hist_floor: float = 0.96
     hist_ceiling: float = 1.0
     # Views whose mask has fewer pixels than `min_view_pixels` are not compared (a lesion glimpsed at the
     # edge or far away is a few dark pixels that resemble any other), unless a track has no larger view.
@@ -50,6 +52,15 @@ class IdentityParams:
     # Temporal separation: exp(-gap / temporal_scale), gap in registry frames between the two tracks'
     # visible intervals. Short gaps are track fragmentation (the masklet was lost and restarted).
     temporal_scale: float = 150.0
+    # Shape: the median mask solidity of the two tracks (app/pipeline/identity/shape.py) must agree for
+    # the colour term to count: full within `shape_tolerance`, none beyond `shape_limit`; the histogram
+    # term is multiplied by this agreement. Measured on synthetic procedures (seeds 7, 11, 13, 17, 8 views
+    # per track): the same lesion differed by <= 0.066, look-alike lesions of one colour by up to 0.24.
+    shape_tolerance: float = 0.04
+    shape_limit: float = 0.12
+    # Node veto: a pair whose node component (when there is one) is below `node_merge_min` is not
+    # auto-merged whatever its score, but reviewed: Layer 1 places most of their frames apart.
+    node_merge_min: float = 0.5
 
     def __post_init__(self) -> None:
         if self.reject_threshold > self.merge_threshold:
@@ -58,6 +69,8 @@ class IdentityParams:
             raise ValueError("identity weights must be non-negative")
         if self.hist_ceiling <= self.hist_floor:
             raise ValueError("hist_ceiling must exceed hist_floor")
+        if self.shape_limit <= self.shape_tolerance:
+            raise ValueError("shape_limit must exceed shape_tolerance")
 
     @classmethod
     def from_settings(cls, settings: Any, **overrides: Any) -> IdentityParams:

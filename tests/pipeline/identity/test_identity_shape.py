@@ -1,0 +1,71 @@
+"""Shape cue (mask solidity) and the node veto: look-alike colours with different outlines or places."""
+
+import numpy as np
+
+from app.pipeline.identity import IdentityParams, propose
+from app.pipeline.identity.shape import shape_agreement, solidity, track_solidity
+from app.pipeline.identity.types import TrackView
+
+
+def disc(size=64, r=20):
+    yy, xx = np.mgrid[:size, :size]
+    return (xx - size / 2) ** 2 + (yy - size / 2) ** 2 <= r * r
+
+
+def head_on_stalk(size=64):
+    """A pedunculated outline: a round head with a thin stalk below it (concave)."""
+    yy, xx = np.mgrid[:size, :size]
+    head = (xx - 32) ** 2 + (yy - 20) ** 2 <= 14 ** 2
+    stalk = (np.abs(xx - 32) <= 3) & (yy >= 20) & (yy <= 62)
+    foot = (np.abs(xx - 32) <= 12) & (yy >= 58)
+    return head | stalk | foot
+
+
+def test_solidity_is_high_for_a_dome_low_for_a_stalked_head_and_independent_of_scale():
+    assert solidity(disc()) > 0.95
+    assert solidity(head_on_stalk()) < 0.8
+    assert abs(solidity(disc(128, 40)) - solidity(disc(64, 20))) < 0.02
+    assert solidity(np.zeros((8, 8), bool)) is None
+
+
+def test_track_solidity_is_a_median_that_outvotes_one_cut_view():
+    crop = np.zeros((64, 64, 3), np.uint8)
+    cut = disc() & (np.mgrid[:64, :64][1] < 40)  # a disc cut by the frame edge
+    views = [TrackView(i, crop, m) for i, m in enumerate([disc(), disc(), cut])]
+    assert track_solidity(views, min_pixels=50) > 0.95
+    assert track_solidity(views, min_pixels=10 ** 6) is None
+
+
+def test_shape_agreement_ramps_between_tolerance_and_limit():
+    assert shape_agreement(0.9, 0.92, 0.04, 0.12) == 1.0
+    assert shape_agreement(0.9, 0.7, 0.04, 0.12) == 0.0
+    assert abs(shape_agreement(0.9, 0.82, 0.04, 0.12) - 0.5) < 1e-9
+    assert shape_agreement(None, 0.8, 0.04, 0.12) is None
+
+
+def test_node_veto_sends_a_high_score_between_far_apart_places_to_review():
+    p = IdentityParams()
+    assert propose(0.8, None, p, node=0.9)[0] == "auto-merge"
+    assert propose(0.8, None, p, node=None)[0] == "auto-merge"  # no node evidence is not negative evidence
+    proposal, reason = propose(0.8, None, p, node=0.2)
+    assert proposal == "review" and "places them apart" in reason
+    assert propose(0.2, None, p, node=0.2)[0] == "reject"
+
+
+def test_same_colour_with_a_different_outline_gets_no_colour_credit():
+    from app.engines.embedder.classical import ClassicalEmbedder
+    from app.pipeline.identity import TrackInput, score_tracks
+
+    rng = np.random.default_rng(0)
+    crop = np.clip(rng.normal((200, 90, 90), 4, (64, 64, 3)), 0, 255).astype(np.uint8)  # one flat colour
+
+    def track(tid, start, mask):
+        frames = np.arange(start, start + 5)
+        return TrackInput(tid, frames, np.zeros(5, bool), [TrackView(start, crop, mask)])
+
+    pairs = {(p.a, p.b): p for p in score_tracks(
+        [track(1, 0, disc()), track(2, 100, disc()), track(3, 200, head_on_stalk())],
+        ClassicalEmbedder(), IdentityParams())}
+    assert pairs[(1, 2)].components["shape"] == 1.0 and pairs[(1, 2)].components["hist"] > 0.5
+    assert pairs[(1, 3)].components["shape"] == 0.0 and pairs[(1, 3)].components["hist"] == 0.0
+    assert pairs[(1, 3)].components["hist_raw"] > 0.9  # the colours alone would have matched
