@@ -66,7 +66,8 @@ export class Timeline {
     const nullY = top + ph + (NULL_BAND / 2) * r;
     const img = ctx.createImageData(W, H);
     const px = img.data;
-    const size = Math.max(2, Math.round(1.5 * r));
+    // Dots grow on short procedures (one per frame fills the width), never above 6 CSS pixels.
+    const size = Math.max(2, Math.min(Math.round(6 * r), Math.round(pw / Math.max(1, this.data.node.length))));
     const { node, mass } = this.data;
     const frames = this.frames, span = Math.max(1, this.info.frames - 1), maxNode = Math.max(1, this.maxNode);
     for (let i = 0; i < frames.length; i++) {
