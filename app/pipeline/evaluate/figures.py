@@ -152,9 +152,10 @@ def score_distributions_plot(identity: dict[str, Any], path: Path) -> Path:
             vals = d[group]["values"]
             if vals:
                 ax.hist(vals, bins=bins, alpha=0.6, color=colour, label=f"{group} lesion ({len(vals)})")
-                ax.axvline(d[group]["median"], color=colour, linestyle=":", linewidth=1.5)
-        for t in (identity["reject_threshold"], identity["adopted_threshold"]):
-            ax.axvline(t, color=VERMILLION, linestyle="--")
+                ax.axvline(d[group]["median"], color=colour, linestyle=":", linewidth=1.5,
+                           label=f"median {d[group]['median']:.3f}")
+        for t, what in ((identity["reject_threshold"], "reject"), (identity["adopted_threshold"], "auto-merge")):
+            ax.axvline(t, color=VERMILLION, linestyle="--", label=f"{what} {t:g}")
         ax.set_title(tag)
         ax.set_xlabel("value")
         ax.set_ylabel("pairs")
