@@ -24,6 +24,7 @@ player.onChange((p) => {
   boxes.setFrame(p.videoFrame);
   tracks.setFrame(p.videoFrame);
   timeline.setPlayhead(p.videoFrame);
+  if (timeline.data) showNode(timeline.assignmentAt(p.videoFrame));  // the matched node follows the playhead
   if (p.error) say(p.error, "error");
 });
 
@@ -36,7 +37,8 @@ function showNode(a) {
   const node = nodes.get(a.node);
   if (!node) { img.hidden = true; cap.textContent = `Frame ${a.video_frame}: node ${a.node} (not in the node list).`; return; }
   img.hidden = false;
-  img.src = `/api/procedures/${info.id}/frames/${Math.round(node.key_frame / info.stride)}.jpg`;
+  const src = `/api/procedures/${info.id}/frames/${Math.round(node.key_frame / info.stride)}.jpg`;
+  if (img.getAttribute("src") !== src) img.src = src;
   img.alt = `Key frame ${node.key_frame} of node ${a.node}`;
   img.onclick = () => player.showVideoFrame(node.key_frame);
   cap.textContent = `Frame ${a.video_frame} → node ${a.node} (mass ${a.mass}); key frame ${node.key_frame}, node spans ${node.first_frame}–${node.last_frame}. Click the image to go there.`;
@@ -79,6 +81,7 @@ async function loadTopology() {
     api(`/api/procedures/${info.id}/topology/nodes`)]);
   nodes = new Map(nodeList.map((n) => [n.node_id, n]));
   timeline.set(assign, revisits.data);
+  showNode(timeline.assignmentAt(player.videoFrame));
   drawGrowth($("growth"), growth, info.frames);
   const cutInput = $("cut-frame");
   if (cutInput) cutInput.value = String(assign.entry_cut.video_frame);
