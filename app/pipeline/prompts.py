@@ -214,17 +214,30 @@ def load_voc_dir(directory: Path, width: int | None = None, height: int | None =
 
 
 def seed_prompts(prompts: Iterable[Prompt], max_gap: int = 1) -> list[Prompt]:
-    """The first box of each appearance: per unique_id (or label when absent), a box whose frame
-    follows the previous box of that id by more than `max_gap` frames starts a new appearance.
+    """One seed box per appearance: per unique_id (or label when absent), a box whose frame follows the
+    previous box of that id by more than `max_gap` frames starts a new appearance; the appearance is
+    seeded with its largest box (the earliest of equals).
 
     A VOC directory boxes a lesion on every frame it is visible; tracking each box would give
-    thousands of copies of one track, so only appearance starts seed tracks."""
+    thousands of copies of one track. The first box of an appearance is often a sliver at the edge of
+    the view, where a tracker has almost nothing to hold on to; the largest box is the lesion in full
+    view, and the tracker propagates from it both ways over the whole appearance."""
     last: dict[str, int] = {}
-    seeds = []
+    best: dict[str, Prompt] = {}
+    seeds: list[Prompt] = []
+
+    def area(p: Prompt) -> float:
+        return (p.box[2] - p.box[0]) * (p.box[3] - p.box[1])
+
     for p in sorted(prompts, key=lambda p: p.frame):
         key = p.unique_id or p.label or f"anon:{p.frame}:{p.box}"
         prev = last.get(key)
         if prev is None or p.frame - prev > max_gap:
-            seeds.append(p)
+            if key in best:
+                seeds.append(best[key])
+            best[key] = p
+        elif area(p) > area(best[key]):
+            best[key] = p
         last[key] = p.frame
-    return seeds
+    seeds.extend(best.values())
+    return sorted(seeds, key=lambda p: (p.frame, p.unique_id or ""))

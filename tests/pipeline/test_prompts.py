@@ -103,7 +103,13 @@ def test_json_all_errors_listed_and_bounds_checked(tmp_path):
         load_prompt_file(tmp_path / "bad.json")
 
 
-def test_seed_prompts_keep_the_first_box_of_each_appearance():
+def test_seed_prompts_seed_each_appearance_with_its_largest_box():
+    sizes = {10: 4, 11: 12, 12: 8, 40: 6, 41: 6}
+    ps = [make_prompt(f, [0, 0, s, s], "lesion", "voc", "a") for f, s in sizes.items()]
+    assert [p.frame for p in seed_prompts(ps)] == [11, 40]
+
+
+def test_seed_prompts_keep_the_first_box_of_each_appearance_among_equals():
     ps = [make_prompt(f, [0, 0, 10, 10], "lesion", "voc", uid) for f, uid in
           [(10, "a"), (11, "a"), (12, "a"), (40, "a"), (41, "a"), (11, "b"), (12, "b")]]
     assert [(p.frame, p.unique_id) for p in seed_prompts(ps)] == [(10, "a"), (11, "b"), (40, "a")]
