@@ -97,6 +97,14 @@ def test_whole_journey(page, server, tmp_path):
     page.wait_for_function(f"!document.getElementById('prompt-list').innerText.includes('[{drawn}]')")
     page.keyboard.press("Control+z")
     page.wait_for_function(f"document.getElementById('prompt-list').innerText.includes('[{drawn}]')")
+    # Resize by the bottom-right corner handle of the selected box, then undo.
+    page.mouse.click(cx, cy)
+    _drag(page, _to_screen(page, x1, y1), _to_screen(page, x1 + 12, y1 + 8))
+    page.wait_for_function(f"!document.getElementById('prompt-list').innerText.includes('[{drawn}]')")
+    resized = [float(v) for v in _prompt_boxes(page)[1].split(", ")]
+    assert resized[:2] == [x0, y0] and abs(resized[2] - (x1 + 12)) <= 2 and abs(resized[3] - (y1 + 8)) <= 2
+    page.keyboard.press("Control+z")
+    page.wait_for_function(f"document.getElementById('prompt-list').innerText.includes('[{drawn}]')")
     page.locator("#boxes").click(position={"x": 3, "y": 3})
     page.mouse.click(cx, cy)
     page.keyboard.press("Delete")
@@ -124,6 +132,12 @@ def test_whole_journey(page, server, tmp_path):
     page.wait_for_selector("#masks img.mask")
     page.wait_for_function("[...document.querySelectorAll('#masks img.mask')].every((m) => m.complete && m.naturalWidth > 0)")
     assert page.locator("#boxes rect.track-box").count() == 1
+
+    # Another localization variant redraws the timeline and marks its row in the variant table.
+    page.select_option("#variant", "full_tp050")
+    page.wait_for_selector("#variant-rows tr.selected:has-text('full_tp050')")
+    page.select_option("#variant", "entry_tp050")
+    page.wait_for_selector("#variant-rows tr.selected:has-text('entry_tp050')")
 
     # Timeline: a click jumps the viewer; dragging the entry cut re-runs localization.
     page.locator("#timeline-overlay").scroll_into_view_if_needed()

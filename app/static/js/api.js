@@ -69,7 +69,7 @@ export const isActive = (job) => job.status === "queued" || job.status === "runn
 // that was queued or running is seen done (so panels reload what it produced).
 export function watchJobs(procedureId, container, onFinished = () => {}, writable = false) {
   const seen = new Map();
-  let timer = null;
+  let timer = null, baseline = null;
   async function refresh() {
     clearTimeout(timer);
     let active = false;
@@ -80,9 +80,13 @@ export function watchJobs(procedureId, container, onFinished = () => {}, writabl
       container.replaceChildren(...[...latest.values()].map((j) => jobBadge(j, writable ? refresh : null)));
       for (const j of jobs) {
         const before = seen.get(j.id);
-        if (before && isActive(before) && !isActive(j)) onFinished(j);
+        // A job that started and ended between two polls was never seen running: it is new if it
+        // came after the first poll.
+        const fresh = !before && baseline !== null && j.id > baseline;
+        if ((before && isActive(before) || fresh) && !isActive(j)) onFinished(j);
         seen.set(j.id, j);
       }
+      if (baseline === null) baseline = jobs.reduce((m, j) => Math.max(m, j.id), 0);
       active = jobs.some(isActive);
     } catch (err) {
       container.replaceChildren(el("p", { class: "error", role: "alert" }, `Could not read jobs: ${err.message}`));
