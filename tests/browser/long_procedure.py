@@ -19,14 +19,15 @@ FRAMES, SIZE, TRACKS, NODES = 45_000, (128, 96), 32, 450
 
 def write_long_video(path: Path, frames: int = FRAMES, size: tuple[int, int] = SIZE) -> Path:
     width, height = size
+    texture = np.random.default_rng(1).integers(0, 40, (height, width), dtype=np.uint8)
     with av.open(str(path), "w") as container:
         stream = container.add_stream("libx264", rate=25)
         stream.width, stream.height, stream.pix_fmt = width, height, "yuv420p"
         stream.options = {"preset": "ultrafast", "g": "50"}  # a keyframe every 2 s, like clinical encodes
         rgb = np.zeros((height, width, 3), np.uint8)
         for i in range(frames):
-            rgb[..., 0] = 120 + (i // 50) % 100
-            rgb[..., 1] = 60
+            rgb[..., 0] = 120 + (i // 50) % 100 + texture  # some texture, so frames cost what real ones do
+            rgb[..., 1] = 60 + texture
             rgb[:, :, 2] = 70
             rgb[:, (i * 3) % width] = 255
             for packet in stream.encode(av.VideoFrame.from_ndarray(rgb, format="rgb24")):
@@ -47,6 +48,29 @@ def _assignments(rng: np.random.Generator) -> dict:
     return {"video_frame": frames.tolist(), "registry_index": frames.tolist(), "true_node": node.tolist(),
             "node": [None if m else int(n) for n, m in zip(node, lost, strict=True)],
             "mass": [0.0 if m else float(x) for x, m in zip(mass, lost, strict=True)]}
+
+
+def register_video(video: Path, frames: int, size: tuple[int, int], name: str) -> int:
+    """A procedure row for a video already written (no stages run), for frame-serving figures."""
+    from sqlmodel import select
+
+    from app.config import get_settings
+    from app.db import session_scope
+    from app.models import Procedure, User
+
+    settings = get_settings()
+    target = settings.data_dir / "videos" / video.name
+    target.parent.mkdir(parents=True, exist_ok=True)
+    target.write_bytes(video.read_bytes())
+    with session_scope() as session:
+        owner = session.exec(select(User)).first()
+        procedure = Procedure(name=name, owner_id=owner.id, video_file=str(target.relative_to(settings.data_dir)),
+                              original_filename=video.name, sha256=hashlib.sha256(target.read_bytes()).hexdigest(),
+                              size_bytes=target.stat().st_size, fps=25.0, frame_count=frames, width=size[0],
+                              height=size[1], codec="h264", stride=1, status="ready")
+        session.add(procedure)
+        session.flush()
+        return procedure.id
 
 
 def seed(video: Path) -> int:
@@ -117,4 +141,8 @@ def seed(video: Path) -> int:
 
 
 if __name__ == "__main__":
-    print(seed(Path(sys.argv[1])))
+    if len(sys.argv) > 2:  # VIDEO FRAMES WxH: register a plain video
+        w, h = (int(v) for v in sys.argv[3].split("x"))
+        print(register_video(Path(sys.argv[1]), int(sys.argv[2]), (w, h), f"{w}x{h} frames (seeded)"))
+    else:
+        print(seed(Path(sys.argv[1])))

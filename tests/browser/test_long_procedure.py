@@ -16,6 +16,7 @@ from tests.browser.conftest import REPO, log_in, screenshot
 from tests.browser.long_procedure import FRAMES, TRACKS, write_long_video
 
 pytestmark = pytest.mark.browser
+BIG_FRAMES = 500
 
 MEASURE_FETCH = """async (indices) => {
   const times = [];
@@ -91,14 +92,31 @@ def test_45k_frames_and_32_tracks_stay_responsive(page, server, tmp_path):
     assert abs(int(page.input_value("#goto")) - FRAMES // 4) < 200
     screenshot(page, "08-viewer-45k")
 
+    # The same fetch at a clinical size (1280x1024, a keyframe every 50 frames): decode and JPEG cost.
+    big = write_long_video(tmp_path / "big.mp4", frames=BIG_FRAMES, size=(1280, 1024))
+    registered = subprocess.run([sys.executable, "-m", "tests.browser.long_procedure", str(big), str(BIG_FRAMES),
+                                 "1280x1024"], env=server.env, cwd=REPO, capture_output=True, text=True, timeout=300)
+    assert registered.returncode == 0, registered.stderr
+    big_id = int(registered.stdout.strip().splitlines()[-1])
+    page.goto(f"{server.url}/procedures/{big_id}")
+    page.wait_for_function("document.getElementById('frame').naturalWidth === 1280")
+    fetch_big = page.evaluate(MEASURE_FETCH, rng.sample(range(BIG_FRAMES), 30))
+    page.locator("#boxes").click(position={"x": 3, "y": 3})
+    page.keyboard.press(" ")
+    page.wait_for_timeout(3000)
+    page.keyboard.press(" ")
+    played_big = int(page.get_attribute("#frame", "data-index"))
+
     figures = {
         "frames": FRAMES, "tracks": TRACKS, "page_ready_ms": round(ready_ms, 1),
         "timeline_first_draw_ms": round(first_draw, 2), "api_fetch_ms": resources,
         "timeline_redraw_ms_median": round(_pct(redraws, 0.5), 2), "timeline_redraw_ms_max": round(max(redraws), 2),
         "frame_fetch_cold_ms_p50": round(_pct(fetch_cold, 0.5), 1), "frame_fetch_cold_ms_p95": round(_pct(fetch_cold, 0.95), 1),
         "frame_fetch_cached_ms_p95": round(_pct(fetch_warm, 0.95), 1),
+        "frame_fetch_1280x1024_cold_ms_p50": round(_pct(fetch_big, 0.5), 1),
+        "frame_fetch_1280x1024_cold_ms_p95": round(_pct(fetch_big, 0.95), 1),
         "step_f_ms_p50": round(_pct(steps, 0.5), 1), "step_f_ms_p95": round(_pct(steps, 0.95), 1),
-        "playback_fps": round(played / 3.0, 1),
+        "playback_fps": round(played / 3.0, 1), "playback_1280x1024_fps": round(played_big / 3.0, 1),
         "machine": f"{platform.machine()} {platform.processor() or ''} cpus={__import__('os').cpu_count()}".strip(),
     }
     out = REPO / "test-artifacts" / "perf-45k.json"

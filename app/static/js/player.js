@@ -1,6 +1,8 @@
-// The exact decoded frame by registry index, with scrubbing, stepping and playback. Playback never
-// queues requests: it shows the next frame due once the previous one has loaded (frames are skipped
-// when the server is slower than the video), and the next few frames are prefetched.
+// The exact decoded frame by registry index, with scrubbing, stepping and playback. Playback shows
+// every registry frame in turn, at the video's rate or slower when the server cannot keep up (no frame
+// is skipped, so nothing is missed in review); requests never queue: the next one starts once the
+// previous frame has loaded, and the next few frames are prefetched. Scrubbing jumps straight to the
+// latest position asked for.
 const PREFETCH = 3;
 
 export class Player {
