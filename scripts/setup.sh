@@ -25,7 +25,8 @@ python -c "import torch" 2>/dev/null || python -m pip install -q "torch==2.13.0"
 python -m pip install -q -e ".[dev]"
 # The optional SAM 2 tracker, so that its loading path is tested with a random model: sdist only, and
 # PyPI's torchvision (a declared requirement it does not need for video) would not import beside torch.
-python -c "import sam2" 2>/dev/null || SAM2_BUILD_CUDA=0 python -m pip install -q --no-deps --no-build-isolation \
-  "sam2==1.1.0" "hydra-core==1.3.8" "omegaconf==2.4.0" "antlr4-python3-runtime==4.9.3" "iopath==0.1.10" \
-  "portalocker>=2" tqdm pillow pyyaml
+if ! python -c "import sam2" 2>/dev/null; then
+  python -m pip install -q "hydra-core>=1.3.2" "iopath>=0.1.10" tqdm pillow
+  SAM2_BUILD_CUDA=0 python -m pip install -q --no-deps --no-build-isolation "sam2==1.1.0"
+fi
 echo "setup: ready ($(python --version), torch $(python -c 'import torch; print(torch.__version__)'))"
