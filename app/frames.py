@@ -16,33 +16,60 @@ from app.pipeline.video import VideoFrames
 
 JPEG_QUALITY = 88
 _OPEN_MAX = 4
-_readers: OrderedDict[tuple[str, int | None], tuple[VideoFrames, threading.Lock]] = OrderedDict()
+# Within this many frames ahead of the last one decoded, keep decoding instead of seeking back to a
+# keyframe: playback and stepping forward then cost one frame each, not a GOP each.
+READ_AHEAD = 90
+
+
+class _Reader:
+    """A decoder positioned in the video: a request just ahead of the position continues the decode."""
+
+    def __init__(self, video: Path, width: int | None):
+        self.video = VideoFrames(video, width=width)
+        self.lock = threading.Lock()
+        self._stream = None
+        self._next = -1
+
+    def read(self, index: int) -> np.ndarray | None:
+        if self._stream is None or not self._next <= index < self._next + READ_AHEAD:
+            self._stream = self.video.frames(index, self.video.frame_count)
+        for i, rgb in self._stream:
+            self._next = i + 1
+            if i == index:
+                return rgb
+        self._stream = None
+        return None
+
+    def close(self) -> None:
+        self.video.close()
+
+
+_readers: OrderedDict[tuple[str, int | None], _Reader] = OrderedDict()
 _readers_lock = threading.Lock()
 
 
-def _reader(video: Path, width: int | None) -> tuple[VideoFrames, threading.Lock]:
+def _reader(video: Path, width: int | None) -> _Reader:
     key = (str(video), width)
     with _readers_lock:
         if key in _readers:
             _readers.move_to_end(key)
             return _readers[key]
-        entry = (VideoFrames(video, width=width), threading.Lock())
-        _readers[key] = entry
+        reader = _readers[key] = _Reader(video, width)
         while len(_readers) > _OPEN_MAX:
-            _, (old, old_lock) = _readers.popitem(last=False)
-            with old_lock:
+            _, old = _readers.popitem(last=False)
+            with old.lock:
                 old.close()
-        return entry
+        return reader
 
 
 def decode_frame(video: Path, video_frame: int, width: int | None = None) -> np.ndarray:
     """One exact frame (RGB), at source size or scaled to `width`."""
-    reader, lock = _reader(video, width)
-    with lock:
-        frames = list(reader.frames(video_frame, video_frame + 1))
-    if not frames:
+    reader = _reader(video, width)
+    with reader.lock:
+        rgb = reader.read(video_frame)
+    if rgb is None:
         raise IndexError(f"frame {video_frame} is beyond the end of the video")
-    return frames[0][1]
+    return rgb
 
 
 def frame_jpeg(video: Path, cache_dir: Path, video_frame: int, width: int | None = None) -> Path:

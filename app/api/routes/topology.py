@@ -4,6 +4,7 @@ arrays, revisit events (paged), and moving the entry cut (re-runs localization).
 from __future__ import annotations
 
 import json
+import threading
 from functools import lru_cache
 from pathlib import Path
 from typing import Any
@@ -31,9 +32,13 @@ def _document(path: str, mtime_ns: int) -> dict[str, Any]:
     return json.loads(Path(path).read_text())
 
 
+_parse_lock = threading.Lock()
+
+
 def document(settings: SettingsDep, run: TopologyRun) -> dict[str, Any]:
     path = settings.data_dir / run.artifact_dir / "topology.json"
-    return _document(str(path), path.stat().st_mtime_ns)
+    with _parse_lock:  # the viewer's parallel first requests parse a large file once, not each
+        return _document(str(path), path.stat().st_mtime_ns)
 
 
 @router.get("", response_model=TopologyPublic)
