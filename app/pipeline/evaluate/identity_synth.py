@@ -31,6 +31,7 @@ from app.pipeline.identity import (
     make_view,
     nodes_for_frames,
     score_tracks,
+    spread_view_frames,
 )
 
 
@@ -61,20 +62,8 @@ def gt_observation_tracks(truth: Any, world: Any, max_views: int = 8, min_visibl
         if len(seen) < min_visible or side < min_box_side:
             continue
         tid += 1
-        chosen = [(int(max(seen, key=lambda f: area[f])), "representative"), (int(seen[0]), "first"),
-                  (int(seen[-1]), "last")]
-        # Further views: the largest box in each of equal slices of the visible frames (spread over the
-        # track, so other viewpoints of the lesion are compared too).
-        extra = max_views - len(chosen)
-        if extra > 0:
-            for part in np.array_split(np.asarray(seen), extra):
-                if part.size:
-                    chosen.append((int(max(part, key=lambda f: area[f])), "other"))
-        chosen = chosen[:max_views]
-        uniq = []
-        for f, role in chosen:
-            if f not in [u[0] for u in uniq]:
-                uniq.append((f, boxes[f], role))
+        views = spread_view_frames(np.asarray(seen), np.array([area[f] for f in seen]), n=max_views)
+        uniq = [(f, boxes[f], role) for f, role in views]
         picks[tid] = uniq
         frames_of[tid] = (frames, outside)
         gt[tid] = uid

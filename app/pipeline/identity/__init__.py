@@ -16,7 +16,7 @@ from app.pipeline.identity.queue import QueueItem, review_queue
 from app.pipeline.identity.score import combine, propose, reclassify, resolve_conflicts
 from app.pipeline.identity.stage import IdentityResult, apply_decisions, run_identity, score_tracks
 from app.pipeline.identity.types import IdentityParams, PairScore, TrackInput, TrackView, pair_key
-from app.pipeline.identity.views import make_view
+from app.pipeline.identity.views import make_view, spread_view_frames
 
 __all__ = [
     "Candidate", "Clustering", "DecisionEvent", "DecisionState", "IdentityParams", "IdentityResult",
@@ -24,5 +24,5 @@ __all__ = [
     "cluster_tracks", "combine", "combine_assignments", "make_view", "node_coassignment",
     "nodes_for_frames", "pair_key", "propose", "reclassify", "resolve", "resolve_conflicts", "review_queue",
     "run_identity",
-    "score_tracks", "track_input", "view_frames",
+    "score_tracks", "spread_view_frames", "track_input", "view_frames",
 ]

@@ -31,3 +31,28 @@ def make_view(frame_rgb: np.ndarray, frame_index: int, box: tuple[float, float, 
     crop = np.ascontiguousarray(frame_rgb[y0:y1, x0:x1])
     sub = np.ascontiguousarray(np.asarray(mask, dtype=bool)[y0:y1, x0:x1])
     return TrackView(frame=int(frame_index), crop=crop, mask=sub, role=role)
+
+
+def spread_view_frames(frames: np.ndarray, sizes: np.ndarray, representative: int | None = None,
+                       n: int = 8) -> list[tuple[int, str]]:
+    """Which of a track's visible `frames` to cut views from, with their roles, at most `n` distinct.
+
+    Representative (given, else the largest `sizes`, e.g. box area), first and last, then the largest
+    in each of `n - 3` equal slices of the frames: every view pair is compared and the best counts, so
+    views spread over the track meet the other track's viewpoint more often than three do."""
+    frames = np.asarray(frames, dtype=np.int64)
+    sizes = np.asarray(sizes, dtype=np.float64)
+    if frames.size == 0 or frames.shape != sizes.shape:
+        raise ValueError("need one size per visible frame, and at least one frame")
+    rep = int(frames[int(np.argmax(sizes))]) if representative is None else int(representative)
+    chosen = [(rep, "representative"), (int(frames[0]), "first"), (int(frames[-1]), "last")]
+    extra = n - len(chosen)
+    if extra > 0:
+        for part in np.array_split(np.arange(frames.size), extra):
+            if part.size:
+                chosen.append((int(frames[part[int(np.argmax(sizes[part]))]]), "other"))
+    out: list[tuple[int, str]] = []
+    for f, role in chosen[:max(n, 1)]:
+        if f not in [g for g, _ in out]:
+            out.append((f, role))
+    return out
