@@ -10,7 +10,13 @@ tolerance are 'N' in the ColonMapper sense and leave the recall denominator.
 
 Re-passes: query q is a true re-pass when some node of the variant's map covers q's place (within the
 tolerance) and lies more than revisit_gap registry frames away in time. A revisit event is found when
-it is correct; event precision = correct events / events, re-pass recall = found / true re-passes."""
+it is correct; event precision = correct events / events, re-pass recall = found / true re-passes.
+
+Returning frames (optional `returning` flag per video frame, e.g. truth.phase != "insertion"): the
+same precision and recall restricted to the withdrawal and re-pass queries, as ColonMapper scores its
+withdrawal against the entry map. Insertion queries are the map's own frames and would flatter the
+totals; the returning ones are what localization is for. Recall's denominator is again the returning
+queries whose place the map covers (GT 'N' skipped)."""
 
 from __future__ import annotations
 
@@ -38,6 +44,12 @@ class LocalizationScores:
     repass_recall: float
     repass_episodes: int
     found_episodes: int
+    returning_queries: int = 0
+    returning_covered: int = 0
+    returning_localized: int = 0
+    returning_correct: int = 0
+    returning_precision: float = float("nan")
+    returning_recall: float = float("nan")
 
     def to_json(self) -> dict[str, Any]:
         return {k: (round(v, 4) if isinstance(v, float) else v) for k, v in asdict(self).items()}
@@ -56,8 +68,8 @@ def _episodes(flags: np.ndarray) -> list[np.ndarray]:
     return np.split(idx, np.flatnonzero(np.diff(idx) > 1) + 1)
 
 
-def evaluate_variant(doc: dict[str, Any], variant: str, arc_length: np.ndarray, tolerance: float
-                     ) -> LocalizationScores:
+def evaluate_variant(doc: dict[str, Any], variant: str, arc_length: np.ndarray, tolerance: float,
+                     returning: np.ndarray | None = None) -> LocalizationScores:
     arc_length = np.asarray(arc_length, np.float64)
     v = doc["variants"][variant]
     gap_threshold = int(v["revisit_events"]["gap_threshold"])
@@ -93,6 +105,14 @@ def evaluate_variant(doc: dict[str, Any], variant: str, arc_length: np.ndarray, 
     def ratio(a_: int, b_: int) -> float:
         return float(a_) / b_ if b_ else float("nan")
 
+    ret: dict[str, Any] = {}
+    if returning is not None:
+        r = np.asarray(returning, bool)[frames]
+        rc, rl = r & covered, r & loc
+        ret = dict(returning_queries=int(r.sum()), returning_covered=int(rc.sum()),
+                   returning_localized=int(rl.sum()), returning_correct=int((rl & correct).sum()),
+                   returning_precision=ratio(int((rl & correct).sum()), int(rl.sum())),
+                   returning_recall=ratio(int((rc & correct).sum()), int(rc.sum())))
     return LocalizationScores(
         variant=variant, tolerance=float(tolerance), queries=int(node.size), covered=int(covered.sum()),
         localized=int(loc.sum()), correct=int(correct.sum()),
@@ -102,7 +122,7 @@ def evaluate_variant(doc: dict[str, Any], variant: str, arc_length: np.ndarray, 
         event_precision=ratio(int((events & correct).sum()), int(events.sum())),
         true_repasses=int(repass.sum()), found_repasses=int(found.sum()),
         repass_recall=ratio(int(found.sum()), int(repass.sum())),
-        repass_episodes=len(episodes), found_episodes=found_eps,
+        repass_episodes=len(episodes), found_episodes=found_eps, **ret,
     )
 
 
@@ -114,16 +134,16 @@ def _map_ids(doc: dict[str, Any], v: dict[str, Any]) -> list[int]:
     return list(range(len(doc["nodes"])))
 
 
-def evaluate_topology(doc: dict[str, Any], arc_length: np.ndarray, tolerance: float
-                      ) -> dict[str, Any]:
+def evaluate_topology(doc: dict[str, Any], arc_length: np.ndarray, tolerance: float,
+                      returning: np.ndarray | None = None) -> dict[str, Any]:
     """Scores of every variant of a topology.json document, plus the mapping-only revisit count."""
-    table = [evaluate_variant(doc, name, arc_length, tolerance).to_json() for name in doc["variants"]]
+    table = [evaluate_variant(doc, name, arc_length, tolerance, returning).to_json() for name in doc["variants"]]
     return {"tolerance": tolerance, "mapping_revisits": doc["mapping"]["revisits"], "variants": table}
 
 
 def format_table(report: dict[str, Any]) -> str:
-    cols = ["variant", "localized", "precision", "recall", "events", "event_precision",
-            "true_repasses", "repass_recall", "found_episodes", "repass_episodes"]
+    cols = ["variant", "localized", "precision", "recall", "returning_precision", "returning_recall",
+            "events", "event_precision", "true_repasses", "repass_recall", "found_episodes", "repass_episodes"]
     lines = [" | ".join(cols)]
     for row in report["variants"]:
         lines.append(" | ".join(str(row[c]) for c in cols))

@@ -35,6 +35,7 @@ class CalibrationParams:
     inlier_pairs: int = 300
     far_lag: int = 300              # registry frames: 'far apart in time'
     far_pairs: int = 5000
+    far_percentile: float = 50.0    # sim_lo: this percentile of far-apart similarities
     seed: int = 0
 
 
@@ -72,7 +73,8 @@ def calibrate(descriptors: np.ndarray, inliers: Callable[[int, int], int], param
     b = rng.integers(0, size, n)
     keep = np.abs(a - b) > far
     if keep.sum() >= 20:
-        sim_lo = float(np.median(np.einsum("ij,ij->i", descriptors[a[keep]], descriptors[b[keep]])))
+        sim_lo = float(np.percentile(np.einsum("ij,ij->i", descriptors[a[keep]], descriptors[b[keep]]),
+                                     params.far_percentile))
     else:
         sim_lo = float(np.percentile(consecutive, 1)) - 0.1
     sim_lo = min(sim_lo, sim_hi - 1e-3)

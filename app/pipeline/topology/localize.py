@@ -27,6 +27,12 @@ class LocalizationParams:
     use_rejects: bool = True        # 'diffusion' strategy: frames that look like rejected views are N
     sim_lo: float = 0.0             # similarity rescaling to [0.2, 1]: lo -> 0.2, hi -> 1 (recalibrated)
     sim_hi: float = 1.0
+    # Sequence matching (SeqSLAM-style) of the likelihood input: the similarity of query q to view v is
+    # the mean over d in -seq_half..seq_half of sim(q + d, v + slope*d), best over seq_slopes. Negative
+    # slopes follow a withdrawal backwards through the entry map, positive ones a re-pass; 0 a pause.
+    # 0 turns it off (single-frame similarity, as ColonMapper).
+    seq_half: int = 5
+    seq_slopes: tuple[float, ...] = (-1.0, -0.5, 0.0, 0.5, 1.0)
 
 
 @dataclass
@@ -68,20 +74,59 @@ def node_similarity(queries: np.ndarray, views: np.ndarray, owner: np.ndarray, n
     return out
 
 
+def sequence_similarity(descriptors: np.ndarray, query: np.ndarray, view_rows: np.ndarray, half: int,
+                        slopes: tuple[float, ...], block: int = 1024) -> np.ndarray:
+    """(Q, V) similarity of the query sequence around each q to the frame sequence through each view.
+
+    Frames around a view need not belong to its node: they are the stretch of colon the view was taken
+    in, and their descriptors are stored anyway. Errors of single frames (a fold seen from another
+    angle, a blurred frame) are mostly independent along a sequence; the place is not."""
+    size = descriptors.shape[0]
+    offsets = np.arange(-half, half + 1)
+    span = int(np.ceil(max(abs(s) for s in slopes) * half))
+    cols = np.unique(np.clip(view_rows[:, None] + np.arange(-span, span + 1)[None, :], 0, size - 1))
+    pos = np.full(size, -1, np.int64)
+    pos[cols] = np.arange(cols.size)
+    col_desc = descriptors[cols]
+    shifted = [[pos[np.clip(view_rows + int(round(s * d)), 0, size - 1)] for d in offsets] for s in slopes]
+    out = np.empty((query.size, view_rows.size), np.float32)
+    for s0 in range(0, query.size, block):
+        qb = query[s0:s0 + block]
+        lo = max(0, int(qb.min()) - half)
+        hi = min(size, int(qb.max()) + half + 1)
+        sims = descriptors[lo:hi] @ col_desc.T
+        best = None
+        for per_slope in shifted:
+            acc = np.zeros((qb.size, view_rows.size), np.float32)
+            for d, ci in zip(offsets, per_slope, strict=True):
+                acc += sims[np.clip(qb + d, 0, size - 1) - lo][:, ci]
+            best = acc if best is None else np.maximum(best, acc)
+        out[s0:s0 + block] = best / offsets.size
+    return out
+
+
 def localize(descriptors: np.ndarray, views: np.ndarray, owner: np.ndarray, n_nodes: int,
              params: LocalizationParams, gate: float, reject_views: np.ndarray | None = None,
-             node_ids: np.ndarray | None = None) -> Localization:
+             node_ids: np.ndarray | None = None, view_rows: np.ndarray | None = None) -> Localization:
     """Run the filter over registry frames 0, step, 2*step, ... against nodes 0..n_nodes-1 (positions).
 
     views/owner: stacked view descriptors and the node position of each; node_ids maps positions to
-    the map's node ids in the output."""
+    the map's node ids in the output; view_rows (registry index of each view) enables sequence
+    matching when params.seq_half > 0."""
     query = np.arange(0, descriptors.shape[0], params.query_step, dtype=np.int64)
     ids = np.arange(n_nodes) if node_ids is None else np.asarray(node_ids)
     q_count = query.size
     if n_nodes == 0 or q_count == 0:
         empty = np.full(q_count, -1, np.int64)
         return Localization(query, empty, np.zeros(q_count, np.float32), empty.copy(), gate)
-    sims = node_similarity(descriptors[query], views, owner, n_nodes)
+    if params.seq_half > 0 and view_rows is not None:
+        per_view = sequence_similarity(descriptors, query, np.asarray(view_rows, np.int64), params.seq_half,
+                                       tuple(params.seq_slopes))
+        sims = np.full((q_count, n_nodes), -1.0, np.float32)
+        for k in range(n_nodes):
+            sims[:, k] = per_view[:, owner == k].max(axis=1)
+    else:
+        sims = node_similarity(descriptors[query], views, owner, n_nodes)
     k = min(params.top_k, n_nodes)
     top = np.argpartition(-sims, k - 1, axis=1)[:, :k]
     like = np.full((q_count, n_nodes), params.l_other, np.float64)

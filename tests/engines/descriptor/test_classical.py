@@ -14,7 +14,8 @@ def test_same_place_is_closer_than_another_place_and_rows_are_unit():
     tex = strip_texture(1400, 160, seed=5)
     mask = octagon_mask(160, 140)
     xs = list(range(0, 1200, 6))
-    d = ClassicalDescriptor(ClassicalParams(pca_dims=64))
+    # a flat strip has no lumen for the ring spectrum to centre on: this checks VLAD + thumbnail
+    d = ClassicalDescriptor(ClassicalParams(pca_dims=64, polar_weight=0.0))
     out = d.describe(views(tex, xs), mask)
     assert out.shape[0] == len(xs) and out.dtype == np.float32
     np.testing.assert_allclose(np.linalg.norm(out, axis=1), 1.0, atol=1e-5)
@@ -44,3 +45,23 @@ def test_encode_needs_a_codebook_learnt_on_the_procedure():
 
     with pytest.raises(RuntimeError, match="codebook"):
         d.encode([])
+
+
+def test_ring_spectrum_ignores_the_roll_of_the_scope_around_the_lumen():
+    import cv2
+
+    from app.engines.descriptor.classical import ClassicalDescriptor
+
+    rng = np.random.default_rng(3)
+    h = w = 160
+    yy, xx = np.mgrid[0:h, 0:w]
+    r = np.hypot(yy - 70, xx - 90)
+    wall = cv2.GaussianBlur(rng.uniform(0, 1, (h, w)).astype(np.float32), (0, 0), 3)
+    grey = np.clip(40 + 4 * r + 60 * wall, 0, 255)       # dark lumen off-centre, textured wall
+    rgb = np.dstack([grey, grey * 0.6, grey * 0.5]).astype(np.uint8)
+    rolled = cv2.warpAffine(rgb, cv2.getRotationMatrix2D((90.0, 70.0), 37.0, 1.0), (w, h),
+                            borderMode=cv2.BORDER_REFLECT)
+    other = np.roll(rgb, 40, axis=1)[:, ::-1].copy()      # another place: the lumen moved, wall differs
+    d = ClassicalDescriptor()
+    a, b, c = (d.extract(x, None).polar.astype(np.float32) for x in (rgb, rolled, other))
+    assert np.abs(a - b).mean() < 0.5 * np.abs(a - c).mean()

@@ -62,3 +62,20 @@ def test_below_the_gate_means_not_localized():
     loc = localize(d, views, owner, len(m.nodes), LocalizationParams(), gate=1.01)
     assert (loc.node == -1).all()
     assert (loc.best >= 0).all()
+
+
+def test_sequence_similarity_follows_a_backward_pass():
+    from app.pipeline.topology.localize import sequence_similarity
+
+    rng = np.random.default_rng(0)
+    base = rng.normal(size=(60, 16))
+    # frames 60..119 revisit 59..0 backwards, each with independent noise
+    noisy = base[::-1] + rng.normal(scale=1.2, size=base.shape)
+    d = np.vstack([base, noisy])
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    query, views = np.arange(70, 110), np.arange(0, 60)
+    single = d[query] @ d[views].T
+    seq = sequence_similarity(d, query, views, 4, (-1.0, 0.0, 1.0))
+    truth = 119 - query
+    assert (views[seq.argmax(1)] == truth).mean() > (views[single.argmax(1)] == truth).mean()
+    assert (views[seq.argmax(1)] == truth).mean() >= 0.9
