@@ -77,8 +77,9 @@ def _same(p: PairScore, gt: Mapping[int, Any]) -> bool:
 
 
 def grid_row(pairs: list[PairScore], gt: Mapping[int, Any], threshold: float, reject: float,
-             track_ids: Iterable[int] | None = None) -> GridRow:
-    params = replace(IdentityParams(), merge_threshold=threshold, reject_threshold=min(reject, threshold))
+             track_ids: Iterable[int] | None = None, params: IdentityParams | None = None) -> GridRow:
+    # `params` supplies the proposal rules other than the thresholds (the node veto level).
+    params = replace(params or IdentityParams(), merge_threshold=threshold, reject_threshold=min(reject, threshold))
     classified = reclassify(pairs, params)
     counts = Counter(p.proposal for p in classified)
     merged = [p for p in classified if p.proposal == "auto-merge"]
@@ -133,12 +134,13 @@ def score_distributions(pairs: list[PairScore], gt: Mapping[int, Any]) -> dict[s
 
 def evaluate_identity(pairs: list[PairScore], gt: Mapping[int, Any], reject: float = 0.35,
                       thresholds: Iterable[float] = PAPER_THRESHOLDS, sweep_step: float = 0.01,
-                      track_ids: Iterable[int] | None = None) -> IdentityEvaluation:
+                      track_ids: Iterable[int] | None = None,
+                      params: IdentityParams | None = None) -> IdentityEvaluation:
     pairs = list(pairs)
     ids = list(track_ids) if track_ids is not None else None
-    table = [grid_row(pairs, gt, t, reject, ids) for t in thresholds]
+    table = [grid_row(pairs, gt, t, reject, ids, params) for t in thresholds]
     grid = np.round(np.arange(reject, 1.0 + 1e-9, sweep_step), 4)
-    sweep = [grid_row(pairs, gt, float(t), reject, ids) for t in grid]
+    sweep = [grid_row(pairs, gt, float(t), reject, ids, params) for t in grid]
     pure = [r for r in sweep if r.merged and r.purity == 1.0]
     best = max(pure, key=lambda r: (r.recall, -r.threshold)) if pure else None
     pure_acc = [r for r in sweep if r.accepted and r.accepted_purity == 1.0 and r.gt_mixed_clusters == 0]

@@ -124,7 +124,8 @@ def evaluate_synth(out_dir: Path, frames: int, lesions: int, seed: int, width: i
     t0 = time.perf_counter()
     pairs = score_tracks(tracks, emb, params, verifier=emb, stride=stride, fps=truth.fps)
     scoring_s = time.perf_counter() - t0
-    ev = evaluate_identity(pairs, gt, reject=params.reject_threshold, track_ids=[t.track_id for t in tracks])
+    ev = evaluate_identity(pairs, gt, reject=params.reject_threshold, track_ids=[t.track_id for t in tracks],
+                           params=params)
     observations = sum(len(les["observations"]) for les in truth.manifest["lesions"])
     return {"config": cfg.to_dict(), "tracks": len(tracks), "gt_lesions": len(set(gt.values())),
             "gt_observations": observations,
@@ -178,7 +179,7 @@ def main(argv: list[str] | None = None) -> int:
             all_pairs.append(replace(p, a=p.a + seed * 100000, b=p.b + seed * 100000))
         all_gt.update({t + seed * 100000: f"{seed}:{u}" for t, u in res["gt"].items()})
     if len(args.seed or [7]) > 1:
-        pooled = evaluate_identity(all_pairs, all_gt, reject=params.reject_threshold)
+        pooled = evaluate_identity(all_pairs, all_gt, reject=params.reject_threshold, params=params)
         print(f"\npooled over seeds {args.seed}: {pooled.pairs} pairs ({pooled.same_pairs} same)")
         print(format_table(pooled.table))
         bp = pooled.best_pure
