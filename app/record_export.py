@@ -30,7 +30,7 @@ Images = Literal["none", "url", "datauri"]
 ROLES = {"descriptor": "topology", "tracker": "tracking", "depth": "local3d", "embedder": "identity"}
 
 
-def _tracks(session: Session, procedure_id: int) -> tuple[list[dict[str, Any]], dict[int, TrackFrameRow]]:
+def tracks_of(session: Session, procedure_id: int) -> tuple[list[dict[str, Any]], dict[int, TrackFrameRow]]:
     tracks, rep_rows = [], {}
     for track in session.exec(select(Track).where(Track.procedure_id == procedure_id).order_by(Track.id)).all():
         rows = session.exec(select(TrackFrameRow).where(TrackFrameRow.track_id == track.id)
@@ -98,7 +98,7 @@ def record_for(session: Session, procedure: Procedure, settings: Settings, image
 
     topology_path = settings.artifacts_dir / str(procedure.id) / "topology"
     topology = read_document(topology_path) if (topology_path / DOC).is_file() else None
-    tracks, rep_rows = _tracks(session, procedure.id)
+    tracks, rep_rows = tracks_of(session, procedure.id)
     clouds = {c.track_id: {"ply": f"/api/tracks/{c.track_id}/local3d/cloud.ply",
                            "viser": f"/api/tracks/{c.track_id}/local3d/cloud.viser", "point_count": c.point_count,
                            "extent": c.extent, "score": c.score, "feasible": c.feasible}

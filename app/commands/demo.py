@@ -98,7 +98,23 @@ def prepare(args: argparse.Namespace) -> int:
         job = enqueue(session, procedure.id, "tracking")
         session.refresh(job)
         print(f"demo: tracking {job.status}: {job.message or job.error}", flush=True)
+        print("demo: evaluating against the synthetic ground truth (the Reports page)…", flush=True)
+        evaluate_procedure(session, procedure, synth_dir(args))
     return 0
+
+
+def evaluate_procedure(session, procedure, gt_dir: Path) -> None:
+    """The paper's tables and figures for a procedure whose ground truth is known."""
+    from app.commands.evaluate import evaluate_run
+    from app.config import get_settings
+    from app.run_export import write_run_dir
+
+    settings = get_settings()
+    base = settings.artifacts_dir / str(procedure.id)
+    run_dir = write_run_dir(session, procedure, settings, base / "run")
+    evaluate_run(argparse.Namespace(run_dir=run_dir, gt=gt_dir, out=base / "evaluation", arc_tolerance_mm=None,
+                                    depth=None, depth_frames=None, depth_tracks=None, engine=None),
+                 log=lambda message: None)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -41,3 +41,30 @@ def test_reviewer_pages_have_no_editing_controls(app, tmp_path, client):
             assert control not in viewer
         assert 'id="confirm"' not in reviewer.get(f"/procedures/{pid}/review").text
         assert 'id="upload-form"' not in reviewer.get("/").text
+
+
+def test_reports_serve_a_stored_evaluation(client, tmp_path):
+    import json
+
+    from app.config import get_settings
+    from tests.utils.videos import write_video
+
+    video = write_video(tmp_path / "e.mp4", frames=7)
+    pid = client.post("/api/procedures", params={"filename": "e.mp4"}, content=video.read_bytes()).json()["procedure"]["id"]
+    out = get_settings().artifacts_dir / str(pid) / "evaluation"
+    (out / "figures").mkdir(parents=True)
+    (out / "figures" / "threshold_grid.png").write_bytes(b"\x89PNG\r\n\x1a\n")
+    (out / "evaluation.json").write_text(json.dumps({
+        "figures": {"threshold_grid": "figures/threshold_grid.png"},
+        "sections": {"identity": {"table": [{"threshold": 0.5, "merged": 3, "queue": 1, "rejected": 2,
+                                             "gt_mixed_clusters": 0, "purity": 1.0, "recall": 0.6, "extra": 9}]},
+                     "depth": {"methods": {"classical": {"overall": {"absrel": 0.1, "rmse_mm": 4.0, "delta125": 0.9}}}},
+                     "quality": {"counts": {"blur": 1}}}}))
+    reports = client.get(f"/api/procedures/{pid}/reports").json()
+    assert reports["identity_threshold_grid"] == [{"threshold": 0.5, "merged": 3, "queue": 1, "rejected": 2,
+                                                   "gt_mixed_clusters": 0, "purity": 1.0, "recall": 0.6}]
+    assert reports["depth_metrics"] == [{"method": "classical", "absrel": 0.1, "rmse_mm": 4.0, "delta125": 0.9}]
+    assert reports["quality_flag_counts"] == {"blur": 1}
+    figure = client.get(reports["figures"]["threshold_grid"])
+    assert figure.status_code == 200 and figure.headers["content-type"] == "image/png"
+    assert client.get(f"/api/procedures/{pid}/reports/figures/missing.png").status_code == 404

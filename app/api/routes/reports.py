@@ -1,18 +1,64 @@
-"""Evaluation data for the reports page (depth metrics, identity threshold grid). Empty for now:
-evaluation results are not yet stored per procedure; the page shows its Layer 1/2/4 tables without."""
+"""Evaluation results for the reports page: the paper's tables and figures, when the procedure has
+ground truth (the demo's synthetic procedure is evaluated when it is prepared)."""
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
 from typing import Any
 
-from fastapi import APIRouter
+from fastapi import APIRouter, HTTPException
+from fastapi.responses import FileResponse
 
-from app.api.deps import ProcedureDep
+from app.api.deps import ProcedureDep, SettingsDep
 
 router = APIRouter(prefix="/api", tags=["reports"])
 
 
+def evaluation_dir(settings: SettingsDep, procedure_id: int) -> Path:
+    return settings.artifacts_dir / str(procedure_id) / "evaluation"
+
+
+def _pick(rows: list[dict[str, Any]], keys: tuple[str, ...]) -> list[dict[str, Any]]:
+    return [{k: r.get(k) for k in keys} for r in rows]
+
+
+def summarize(report: dict[str, Any], figure_url: str) -> dict[str, Any]:
+    """The sections as flat tables (what the page draws), plus the figure URLs."""
+    s = report["sections"]
+    out: dict[str, Any] = {}
+    if "rows" in s.get("revisit", {}):
+        out["revisit_variants"] = _pick(s["revisit"]["rows"], ("method", "localized_fraction", "events",
+                                                               "distinct_revisit_nodes", "max_gap"))
+        out["localization_vs_ground_truth"] = _pick(s["revisit"]["localization"], (
+            "variant", "precision", "recall", "repass_recall", "tolerance"))
+    if "mean_iou" in s.get("tracking", {}):
+        out["tracking_vs_ground_truth"] = {k: v for k, v in s["tracking"].items() if not isinstance(v, (dict, list))}
+    if "table" in s.get("identity", {}):
+        out["identity_threshold_grid"] = _pick(s["identity"]["table"], (
+            "threshold", "merged", "queue", "rejected", "gt_mixed_clusters", "purity", "recall"))
+    if "methods" in s.get("depth", {}):
+        out["depth_metrics"] = [{"method": m, **{k: body["overall"].get(k) for k in ("absrel", "rmse_mm", "delta125")}}
+                                for m, body in s["depth"]["methods"].items()]
+    if "counts" in s.get("quality", {}):
+        out["quality_flag_counts"] = s["quality"]["counts"]
+    out["figures"] = {name: f"{figure_url}/{Path(path).stem}.png" for name, path in report.get("figures", {}).items()}
+    return out
+
+
 @router.get("/procedures/{procedure_id}/reports")
-def read_reports(procedure: ProcedureDep) -> dict[str, Any]:
-    """Sections by name (each a table as a list of rows, or a dict); {} when no evaluation exists."""
-    return {}
+def read_reports(procedure: ProcedureDep, settings: SettingsDep) -> dict[str, Any]:
+    """Sections by name (tables as lists of rows, or dicts) and `figures` (PNG URLs); {} without evaluation."""
+    path = evaluation_dir(settings, procedure.id) / "evaluation.json"
+    if not path.is_file():
+        return {}
+    return summarize(json.loads(path.read_text()), f"/api/procedures/{procedure.id}/reports/figures")
+
+
+@router.get("/procedures/{procedure_id}/reports/figures/{name}.png")
+def read_report_figure(procedure: ProcedureDep, name: str, settings: SettingsDep) -> FileResponse:
+    figures = evaluation_dir(settings, procedure.id) / "figures"
+    path = figures / f"{Path(name).name}.png"
+    if not path.is_file():
+        raise HTTPException(status_code=404, detail=f"no figure {name!r} for this procedure")
+    return FileResponse(path, media_type="image/png")

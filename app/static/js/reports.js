@@ -73,7 +73,11 @@ function generic(value) {
 async function evaluation() {
   const data = await api(`${base}/reports`);
   const sections = Object.entries(data || {}).filter(([, v]) => v !== null && v !== undefined);
-  $("evaluation").replaceChildren(...(sections.length ? sections.map(([k, v]) => el("div", {}, el("h3", {}, k.replaceAll("_", " ")), generic(v)))
+  const figures = (urls) => el("div", {}, el("h3", {}, "figures"), ...Object.entries(urls).map(([fig, url]) =>
+    el("figure", {}, el("img", { src: url, alt: fig.replaceAll("_", " "), loading: "lazy", style: "max-width:100%" }),
+      el("figcaption", {}, fig.replaceAll("_", " ")))));
+  $("evaluation").replaceChildren(...(sections.length ? sections.map(([k, v]) => (k === "figures" ? figures(v)
+    : el("div", {}, el("h3", {}, k.replaceAll("_", " ")), generic(v))))
     : [note("No evaluation data for this procedure (they need ground truth: synthetic procedures or a C3VD-style folder).")]));
 }
 

@@ -1,0 +1,37 @@
+"""A server procedure written out as an `analyze`-style run directory, so that the evaluation (and
+anyone with the files) can read the server's results the same way as a headless run's."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+from sqlmodel import Session, select
+
+from app.config import Settings
+from app.identity_store import current
+from app.models import LocalCloudRow, Procedure
+from app.pipeline.record import config_hash
+from app.record_export import procedure_facts, tracks_of
+
+
+def write_run_dir(session: Session, procedure: Procedure, settings: Settings, out: Path) -> Path:
+    out.mkdir(parents=True, exist_ok=True)
+    snapshot = settings.snapshot()
+    (out / "config.json").write_text(json.dumps({"settings": snapshot, "hash": config_hash(snapshot)}))
+    (out / "ingest.json").write_text(json.dumps(procedure_facts(procedure)))
+    topology = settings.artifacts_dir / str(procedure.id) / "topology"
+    for name in ("topology.json", "descriptors.npz"):
+        if (topology / name).is_file():
+            shutil.copyfile(topology / name, out / name)
+    tracks, _ = tracks_of(session, procedure.id)
+    (out / "tracks.json").write_text(json.dumps({"stride": procedure.stride, "tracks": tracks}))
+    clouds = [{"track_id": c.track_id, **c.summary, "ply": c.ply_file, "viser": c.viser_file}
+              for c in session.exec(select(LocalCloudRow).where(LocalCloudRow.procedure_id == procedure.id)).all()]
+    (out / "local3d.json").write_text(json.dumps({"clouds": clouds}))
+    pairs, clustering, _, params, _ = current(session, procedure.id, settings)
+    (out / "identity.json").write_text(json.dumps({
+        "params": params.to_dict(), "pairs": [p.to_dict() for p in pairs],
+        "lesions": [lesion.to_dict() for lesion in clustering.lesions]}))
+    return out
