@@ -64,7 +64,9 @@ async function quality() {
 function generic(value) {
   if (Array.isArray(value) && value.length && typeof value[0] === "object") {
     const keys = Object.keys(value[0]);
-    return table(keys, value.map((row) => keys.map((k) => (typeof row[k] === "number" ? fmtNum(row[k], 3) : JSON.stringify(row[k])))));
+    const cell = (v) => (typeof v === "number" ? (Number.isInteger(v) ? String(v) : fmtNum(v, 3))
+      : typeof v === "string" ? v : v === null || v === undefined ? "–" : JSON.stringify(v));
+    return table(keys, value.map((row) => keys.map((k) => cell(row[k]))));
   }
   if (value && typeof value === "object") return table(["Key", "Value"], Object.entries(value).map(([k, v]) => [k, typeof v === "object" ? JSON.stringify(v) : String(v)]));
   return note(String(value), "");
@@ -74,7 +76,7 @@ async function evaluation() {
   const data = await api(`${base}/reports`);
   const sections = Object.entries(data || {}).filter(([, v]) => v !== null && v !== undefined);
   const figures = (urls) => el("div", {}, el("h3", {}, "figures"), ...Object.entries(urls).map(([fig, url]) =>
-    el("figure", {}, el("img", { src: url, alt: fig.replaceAll("_", " "), loading: "lazy", style: "max-width:100%" }),
+    el("figure", {}, el("img", { src: url, alt: fig.replaceAll("_", " "), style: "max-width:100%" }),
       el("figcaption", {}, fig.replaceAll("_", " ")))));
   $("evaluation").replaceChildren(...(sections.length ? sections.map(([k, v]) => (k === "figures" ? figures(v)
     : el("div", {}, el("h3", {}, k.replaceAll("_", " ")), generic(v))))
