@@ -27,10 +27,12 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from app.engines.tracker.classical import ClassicalTracker  # noqa: E402
+from app.engines.tracker.classical import ClassicalParams, ClassicalTracker  # noqa: E402
 from app.pipeline.evaluate.tracking import appearances, evaluate_tracks, seeded_coverage  # noqa: E402
 from app.pipeline.prompts import Prompt, load_voc_dir, seed_prompts  # noqa: E402
 from app.pipeline.tracking import VideoFrames, track_prompt  # noqa: E402
+
+MIN_APPEARANCE = 10  # shorter appearances (a lesion glimpsed for a few frames) are listed, not scored
 
 
 def machine() -> str:
@@ -113,10 +115,23 @@ def _procedures(args: argparse.Namespace, tmp: Path) -> list[Path]:
     return out
 
 
+def first_boxes(prompts: list[Prompt], max_gap: int) -> list[Prompt]:
+    """The first box of each appearance (a box following its id's previous box by more than max_gap
+    frames starts one): the strictest reading of 'seeded at a lesion's first appearance'."""
+    last: dict[str, int] = {}
+    out = []
+    for p in sorted(prompts, key=lambda p: p.frame):
+        key = p.unique_id or p.label
+        if key not in last or p.frame - last[key] > max_gap:
+            out.append(p)
+        last[key] = p.frame
+    return out
+
+
 def bench_accuracy(args: argparse.Namespace) -> dict:
     from app.synth import load_truth
 
-    tracker = ClassicalTracker()
+    tracker = ClassicalTracker(ClassicalParams(**json.loads(args.params)) if args.params else None)
     rows, all_tracks_report, seeded = [], [], []
     with tempfile.TemporaryDirectory() as tmp:
         for root in _procedures(args, Path(tmp)):
@@ -125,39 +140,53 @@ def bench_accuracy(args: argparse.Namespace) -> dict:
             stride = args.stride
             gt = {i: truth.boxes(i) for i in range(0, truth.frame_count, stride)}
             w, h = truth.size
-            prompts = seed_prompts([p for p in load_voc_dir(truth.voc_dir, w, h, truth.frame_count)
-                                    if p.frame % stride == 0], max_gap=gap * stride)
+            voc = [p for p in load_voc_dir(truth.voc_dir, w, h, truth.frame_count) if p.frame % stride == 0]
+            prompts = seed_prompts(voc, max_gap=gap * stride) if args.seed == "import" else \
+                first_boxes(voc, max_gap=gap * stride)
             t0 = time.perf_counter()
             tracks = [track_prompt(truth.video_path, p, tracker, stride=stride) for p in prompts]
             seconds = time.perf_counter() - t0
             report = evaluate_tracks(tracks, gt, stride)
             apps = appearances(gt, stride, max_gap=gap * stride)
             for p, tr in zip(prompts, tracks, strict=True):
-                run = next((r for r in apps.get(p.unique_id, []) if r[0] <= p.frame <= r[-1]), None)
+                runs = apps.get(p.unique_id, [])
+                run = next((r for r in runs if r[0] <= p.frame <= r[-1]), None)
                 if run is not None:
-                    seeded.append((root.name, p.unique_id, run[0], len(run), seeded_coverage(tr, gt, p.unique_id, run)))
+                    seeded.append((root.name, p.unique_id, run[0], len(run), run is runs[0],
+                                   seeded_coverage(tr, gt, p.unique_id, run)))
             rows.append((root.name, truth.frame_count, len(tracks), report, seconds))
             all_tracks_report.append(report)
     n = sum(r.tracked_frames for r in all_tracks_report)
     mean_iou = sum(r.mean_iou * r.tracked_frames for r in all_tracks_report) / n if n else 0.0
     outside = sum(r.outside_gt_fraction * r.tracked_frames for r in all_tracks_report) / n if n else 0.0
     covs = [c for *_, c in seeded]
-    print(f"# bench_tracking accuracy — {machine()} — classical tracker, stride {args.stride}")
+    print(f"# bench_tracking accuracy — {machine()} — classical tracker, stride {args.stride}, seeds: {args.seed}")
     print(f"{'procedure':<14}{'frames':>7}{'tracks':>7}{'tracked':>8}{'meanIoU':>8}{'outside':>8}"
-          f"{'drift':>6}{'sec':>7}")
+          f"{'drift':>6}{'cov>=.8':>9}{'sec':>7}")
     for name, frames, k, r, s in rows:
+        mine = [c for proc, _, _, length, _, c in seeded if proc == name and length >= MIN_APPEARANCE]
+        share = f"{sum(c >= 0.8 for c in mine)}/{len(mine)}"
         print(f"{name:<14}{frames:>7}{k:>7}{r.tracked_frames:>8}{r.mean_iou:>8.3f}{r.outside_gt_fraction:>8.3f}"
-              f"{r.drift_frames:>6}{s:>7.1f}")
-    print(f"{'all':<14}{'':>7}{'':>7}{n:>8}{mean_iou:>8.3f}{outside:>8.3f}")
-    print("\n# seeded appearances: coverage of the appearance's visible frames by the track seeded on it")
-    print(f"{'procedure':<14}{'lesion':<16}{'first':>6}{'frames':>7}{'covered':>8}")
-    for name, lesion, first, length, c in seeded:
-        print(f"{name:<14}{lesion:<16}{first:>6}{length:>7}{c:>8.2f}")
-    long_runs = [c for *_, length, c in seeded if length >= 10]
-    print(f"\nmean coverage {np.mean(covs) if covs else 0:.3f}; appearances >= 10 frames: "
+              f"{r.drift_frames:>6}{share:>9}{s:>7.1f}")
+    long_runs = [c for *_, length, _, c in seeded if length >= MIN_APPEARANCE]
+    firsts = [c for *_, first, c in seeded if first]
+    print(f"{'all':<14}{'':>7}{'':>7}{n:>8}{mean_iou:>8.3f}{outside:>8.3f}{'':>6}"
+          f"{f'{sum(c >= 0.8 for c in long_runs)}/{len(long_runs)}':>9}")
+    print("\n# seeded appearances: coverage of the appearance's visible frames by the track seeded on it.")
+    print("# An appearance is a maximal run of a lesion's GT-visible frames on the stride grid in which no gap")
+    print("# exceeds the generator's observation_gap_frames (3): a brief occlusion or exit stays one appearance,")
+    print("# and only its visible frames count. 'start' is the appearance's first frame; the seed box is the one")
+    print("# --seed picks inside it (import: what `analyze --voc` seeds; first: its first box). 'first' marks")
+    print("# the lesion's first appearance in the video (the issue's wording).")
+    print(f"{'procedure':<14}{'lesion':<16}{'start':>6}{'frames':>7}{'first':>6}{'covered':>8}")
+    for name, lesion, start, length, first, c in seeded:
+        print(f"{name:<14}{lesion:<16}{start:>6}{length:>7}{'yes' if first else '':>6}{c:>8.2f}")
+    print(f"\nmean coverage {np.mean(covs) if covs else 0:.3f}; appearances >= {MIN_APPEARANCE} frames: "
           f"{len(long_runs)}, mean coverage {np.mean(long_runs) if long_runs else 0:.3f}, "
-          f"share covered >= 0.8: {np.mean([c >= 0.8 for c in long_runs]) if long_runs else 0:.3f}")
-    print(f"targets: mean IoU >= 0.7: {mean_iou >= 0.7}; outside < 5%: {outside < 0.05}")
+          f"covered >= 0.8: {sum(c >= 0.8 for c in long_runs)}/{len(long_runs)}; first appearances: "
+          f"{sum(c >= 0.8 for c in firsts)}/{len(firsts)} covered >= 0.8 (mean {np.mean(firsts) if firsts else 0:.3f})")
+    print(f"targets: mean IoU >= 0.7: {mean_iou >= 0.7}; outside < 5%: {outside < 0.05}; "
+          f"every appearance >= {MIN_APPEARANCE} frames covered >= 0.8: {all(c >= 0.8 for c in long_runs)}")
     out = {"mean_iou": mean_iou, "outside_gt_fraction": outside, "tracked_frames": n,
            "seeded": seeded, "params": tracker.info()}
     if args.json:
@@ -180,7 +209,11 @@ def main() -> None:
     ac.add_argument("--lesions", type=int, default=3)
     ac.add_argument("--workers", type=int, default=2)
     ac.add_argument("--stride", type=int, default=1)
+    ac.add_argument("--seed", choices=["import", "first"], default="import",
+                    help="import: the seeds `lesionmap analyze --voc` uses (prompts.seed_prompts); "
+                         "first: the first box of each appearance")
     ac.add_argument("--json", help="write the figures here")
+    ac.add_argument("--params", help='ClassicalParams overrides as JSON, e.g. \'{"weak_patience": 2}\'')
     args = ap.parse_args()
     bench_speed(args) if args.mode == "speed" else bench_accuracy(args)
 
