@@ -30,7 +30,9 @@ class CalibrationParams:
     tau_s_bounds: tuple[float, float] = (0.3, 0.995)
     inlier_lag: int = 7
     inlier_percentile: float = 20.0
-    inlier_floor: int = 20
+    # just above the median inlier count of frame pairs > 300 apart (13 on a 1500-frame app.synth
+    # procedure): at 20 a third of the 7-apart checks failed and 62 of 93 proto-nodes became rejects
+    inlier_floor: int = 14
     inlier_ceiling: int = 80
     inlier_pairs: int = 300
     far_lag: int = 300              # registry frames: 'far apart in time'

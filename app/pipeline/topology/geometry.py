@@ -18,6 +18,7 @@ class GeometryParams:
     ratio: float = 0.8
     ransac_px: float = 2.0          # at working resolution
     ransac_confidence: float = 0.99
+    ransac_seed: int = 0
 
 
 @dataclass
@@ -61,5 +62,8 @@ def count_inliers(a: KeyFeatures, b: KeyFeatures, params: GeometryParams = Geome
         return 0
     pa = a.xy[[m.queryIdx for m in good]].astype(np.float32)
     pb = b.xy[[m.trainIdx for m in good]].astype(np.float32)
+    # RANSAC draws from OpenCV's global RNG: seeding per call makes a pair's count (and so the map)
+    # the same on every run, whatever ran before; unseeded, node counts varied by +-2 between runs
+    cv2.setRNGSeed(params.ransac_seed)
     _, inl = cv2.findFundamentalMat(pa, pb, cv2.FM_RANSAC, params.ransac_px, params.ransac_confidence)
     return 0 if inl is None else int(inl.sum())

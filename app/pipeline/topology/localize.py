@@ -107,7 +107,8 @@ def sequence_similarity(descriptors: np.ndarray, query: np.ndarray, view_rows: n
 
 def localize(descriptors: np.ndarray, views: np.ndarray, owner: np.ndarray, n_nodes: int,
              params: LocalizationParams, gate: float, reject_views: np.ndarray | None = None,
-             node_ids: np.ndarray | None = None, view_rows: np.ndarray | None = None) -> Localization:
+             node_ids: np.ndarray | None = None, view_rows: np.ndarray | None = None,
+             reject_rows: np.ndarray | None = None) -> Localization:
     """Run the filter over registry frames 0, step, 2*step, ... against nodes 0..n_nodes-1 (positions).
 
     views/owner: stacked view descriptors and the node position of each; node_ids maps positions to
@@ -136,7 +137,13 @@ def localize(descriptors: np.ndarray, views: np.ndarray, owner: np.ndarray, n_no
     diffuse = np.zeros(q_count, bool)
     if params.use_rejects and reject_views is not None and reject_views.shape[0] > 0:
         r3 = min(3, reject_views.shape[0])
-        rs = np.sort(descriptors[query] @ reject_views.T, axis=1)[:, -r3:].mean(axis=1)
+        if params.seq_half > 0 and reject_rows is not None and view_rows is not None:
+            # the same sequence scores as the nodes get: a per-frame score would lose to them by design
+            rsim = sequence_similarity(descriptors, query, np.asarray(reject_rows, np.int64), params.seq_half,
+                                       tuple(params.seq_slopes))
+        else:
+            rsim = descriptors[query] @ reject_views.T
+        rs = np.sort(rsim, axis=1)[:, -r3:].mean(axis=1)
         m3 = np.sort(sims, axis=1)[:, -min(3, n_nodes):].mean(axis=1)
         diffuse = rs > m3
 

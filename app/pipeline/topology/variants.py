@@ -89,7 +89,8 @@ def relocalize(descriptors: np.ndarray, node_map: NodeMap, cut: int, params: Loc
             rows = np.asarray([v for nid in ids for v in node_map.nodes[nid].views], np.int64)
         else:
             views, owner, rows = descriptors[:0], np.zeros(0, np.int64), np.zeros(0, np.int64)
-        loc = localize(descriptors, views, owner, len(ids), params, gate, reject_views, np.asarray(ids), rows)
+        loc = localize(descriptors, views, owner, len(ids), params, gate, reject_views, np.asarray(ids), rows,
+                       np.asarray(reject_rows, np.int64))
         gaps = assignment_gaps(loc.query, loc.node, first, last) if len(first) else np.full(
             loc.query.shape[0], -1, np.int64)
         events, summary = summarize(loc.node, gaps, revisit_gap)
