@@ -56,6 +56,7 @@ class ClassicalParams:
     specular_value: float = 0.92
     specular_saturation: float = 0.25
     patience: int = 2
+    rng_seed: int = 0  # GrabCut's k-means draws from OpenCV's global RNG: seeded so a rerun is identical
     dis_preset: int = cv2.DISOPTICAL_FLOW_PRESET_MEDIUM
 
 
@@ -220,6 +221,7 @@ class ClassicalTracker(StreamingTracker):
         gc = np.zeros(crop.shape[:2], np.uint8)
         bgd, fgd = np.zeros((1, 65), np.float64), np.zeros((1, 65), np.float64)
         mask = np.zeros((h, w), bool)
+        cv2.setRNGSeed(p.rng_seed)
         try:
             cv2.grabCut(crop, gc, rect, bgd, fgd, p.grabcut_iters_init, cv2.GC_INIT_WITH_RECT)
             fg = (gc == cv2.GC_FGD) | (gc == cv2.GC_PR_FGD)
@@ -294,6 +296,7 @@ class ClassicalTracker(StreamingTracker):
             return warped
         crop = cv2.cvtColor(rgb[y0:y1, x0:x1], cv2.COLOR_RGB2BGR)
         bgd, fgd = np.zeros((1, 65), np.float64), np.zeros((1, 65), np.float64)
+        cv2.setRNGSeed(p.rng_seed)
         try:
             cv2.grabCut(crop, gc, None, bgd, fgd, p.grabcut_iters_step, cv2.GC_INIT_WITH_MASK)
         except cv2.error:

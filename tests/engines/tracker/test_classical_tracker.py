@@ -80,3 +80,22 @@ def test_a_lesion_sliding_in_at_the_edge_is_followed_as_it_grows():
     assert len(out) == 30 and not out[-1].lost
     ious = [box_iou(o.box, boxes[i]) for i, o in enumerate(out)]
     assert np.mean(ious) > 0.8 and ious[10] > 0.7
+
+
+def test_runs_repeat_exactly():
+    # GrabCut's k-means draws from OpenCV's global RNG; the tracker seeds it so a rerun is identical
+    frames, boxes = render_blob(n=12)
+    a, b = _run(frames, boxes[0]), _run(frames, boxes[0])
+    assert [o.box for o in a] == [o.box for o in b]
+    assert all(np.array_equal(x.mask, y.mask) for x, y in zip(a, b, strict=True))
+
+
+def test_a_small_target_that_vanishes_ends_without_carried_frames():
+    # frames tolerated in the patience window are dropped when the lesion never comes back:
+    # nothing is tracked after it disappeared
+    frames, boxes = render_blob(n=30, radius=8, occlude_from=15)
+    out = _run(frames, boxes[0])
+    assert out[-1].lost
+    tracked = [i for i, o in enumerate(out) if not o.lost]
+    assert tracked and all(i in boxes for i in tracked)
+    assert len(out) <= 20
