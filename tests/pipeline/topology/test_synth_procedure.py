@@ -1,0 +1,46 @@
+"""Layer 1 on a real app.synth procedure (lumen, folds, roll, fast motion, re-passes), not the strip.
+
+Localization is scored as ColonMapper scores a withdrawal against its entry map: over the withdrawal
+and re-pass frames whose true place some entry-map node covers within TOLERANCE_MM of arc length
+(GT 'N' frames skipped). Ground truth enters only here and in app.pipeline.evaluate."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from app.pipeline.evaluate.topology import evaluate_variant
+from app.pipeline.topology import ADOPTED, TopologyParams, mapping_revisits, run_topology
+
+TOLERANCE_MM = 10.0
+
+pytestmark = pytest.mark.slow      # rendering the procedure takes about a minute on 2 cores
+
+
+@pytest.fixture(scope="module")
+def procedure(tmp_path_factory: pytest.TempPathFactory):
+    from app.synth import SynthConfig, generate
+
+    truth = generate(SynthConfig(frames=400, width=192, height=168, lesions=1, seed=7),
+                     Path(tmp_path_factory.mktemp("synth")))
+    return truth, run_topology(truth.video_path, TopologyParams(stride=1))
+
+
+def test_mapping_alone_yields_zero_revisits(procedure):
+    _, result = procedure
+    assert mapping_revisits(result.node_map) == 0
+    assert result.to_json()["mapping"]["revisits"] == 0
+    members = result.node_map.members[result.node_map.members >= 0]
+    assert np.all(np.diff(members) >= 0)          # node ids only grow with time
+
+
+def test_entry_map_localizes_the_withdrawal_and_repasses(procedure):
+    truth, result = procedure
+    returning = truth.phase != "insertion"
+    s = evaluate_variant(result.to_json(), ADOPTED, truth.arc_length, TOLERANCE_MM, returning)
+    assert s.returning_covered > 100
+    assert s.returning_precision >= 0.9
+    assert s.returning_recall >= 0.7
+    assert s.true_repasses > 0 and s.found_repasses > 0
