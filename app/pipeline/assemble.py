@@ -14,7 +14,7 @@ import numpy as np
 
 from app.pipeline.geometry import LocalCloud, subsample_interval
 from app.pipeline.geometry.reconstruct import write_outputs
-from app.pipeline.identity import TrackInput, TrackView, make_view, nodes_for_frames
+from app.pipeline.identity import TrackInput, TrackView, make_view, nodes_for_frames, spread_view_frames
 from app.pipeline.masks import rle_decode
 from app.pipeline.video import VideoFrames
 
@@ -60,25 +60,25 @@ def local3d_inputs(video_path: Path, frames: Sequence[FrameBox], representative:
             [f.frame for f in chosen])
 
 
-def view_frames(frames: Sequence[FrameBox], representative: int | None) -> list[tuple[FrameBox, str]]:
-    """Representative, first and last visible frames (distinct), with their roles."""
+def view_frames(frames: Sequence[FrameBox], representative: int | None, n: int = 8) -> list[tuple[FrameBox, str]]:
+    """The visible frames Layer 4 cuts views from: representative, first, last, then the largest box
+    in each of equal slices of the track (every view pair is compared; spread views meet the other
+    track's viewpoint more often than three do)."""
     tracked = [f for f in frames if not f.outside]
-    rep = next((f for f in tracked if f.frame == representative), tracked[len(tracked) // 2])
-    out, seen = [], set()
-    for fb, role in ((rep, "representative"), (tracked[0], "first"), (tracked[-1], "last")):
-        if fb.frame not in seen:
-            seen.add(fb.frame)
-            out.append((fb, role))
-    return out
+    by_frame = {f.frame: f for f in tracked}
+    sizes = [(f.box[2] - f.box[0]) * (f.box[3] - f.box[1]) for f in tracked]
+    rep = representative if representative in by_frame else None
+    picks = spread_view_frames(np.array([f.frame for f in tracked]), np.array(sizes), rep, n)
+    return [(by_frame[frame], role) for frame, role in picks]
 
 
 def identity_input(video: VideoFrames, track_id: int, frames: Sequence[FrameBox], representative: int | None,
                    registry_nodes: np.ndarray | None, stride: int) -> TrackInput:
     """What Layer 4 needs of one track: frame list, visibility, node per frame, and its views."""
-    views: list[TrackView] = []
-    for fb, role in view_frames(frames, representative):
-        rgb = _decode(video, [fb.frame])[fb.frame]
-        views.append(make_view(rgb, fb.frame, fb.box, _mask(fb, video.source_size), role))
+    chosen = view_frames(frames, representative)
+    decoded = _decode(video, [fb.frame for fb, _ in chosen])
+    views: list[TrackView] = [make_view(decoded[fb.frame], fb.frame, fb.box, _mask(fb, video.source_size), role)
+                              for fb, role in chosen]
     index = np.array([f.frame for f in frames], np.int64)
     return TrackInput(track_id=track_id, frames=index, outside=np.array([f.outside for f in frames], bool),
                       views=views,

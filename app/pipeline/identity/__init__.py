@@ -10,7 +10,6 @@ from app.pipeline.identity.candidates import (
     nodes_for_frames,
 )
 from app.pipeline.identity.decisions import DecisionEvent, DecisionState, resolve
-from app.pipeline.identity.from_tracks import track_input, view_frames
 from app.pipeline.identity.lesions import Clustering, Lesion, cluster_tracks
 from app.pipeline.identity.queue import QueueItem, review_queue
 from app.pipeline.identity.score import combine, propose, reclassify, resolve_conflicts
@@ -24,5 +23,5 @@ __all__ = [
     "cluster_tracks", "combine", "combine_assignments", "make_view", "node_coassignment",
     "nodes_for_frames", "pair_key", "propose", "reclassify", "resolve", "resolve_conflicts", "review_queue",
     "run_identity",
-    "score_tracks", "spread_view_frames", "track_input", "view_frames",
+    "score_tracks", "spread_view_frames",
 ]

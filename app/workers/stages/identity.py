@@ -1,5 +1,5 @@
-"""Layer 4 stage: score every pair of tracks (appearance of first / representative / last views,
-node co-assignment from Layer 1's localization, temporal separation) and store the proposals."""
+"""Layer 4 stage: score every pair of tracks (appearance of views spread over each track, node
+co-assignment from Layer 1's localization, temporal separation) and store the proposals."""
 
 from __future__ import annotations
 
