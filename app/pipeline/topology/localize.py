@@ -90,6 +90,7 @@ def sequence_similarity(descriptors: np.ndarray, query: np.ndarray, view_rows: n
     col_desc = descriptors[cols]
     shifted = [[pos[np.clip(view_rows + int(round(s * d)), 0, size - 1)] for d in offsets] for s in slopes]
     out = np.empty((query.size, view_rows.size), np.float32)
+    contiguous = query.size < 2 or bool(np.all(np.diff(query) == 1))
     for s0 in range(0, query.size, block):
         qb = query[s0:s0 + block]
         lo = max(0, int(qb.min()) - half)
@@ -99,41 +100,35 @@ def sequence_similarity(descriptors: np.ndarray, query: np.ndarray, view_rows: n
         for per_slope in shifted:
             acc = np.zeros((qb.size, view_rows.size), np.float32)
             for d, ci in zip(offsets, per_slope, strict=True):
-                acc += sims[np.clip(qb + d, 0, size - 1) - lo][:, ci]
+                rows = np.clip(qb + d, 0, size - 1) - lo
+                if contiguous and rows[0] + rows.size - 1 == rows[-1]:
+                    acc += np.take(sims[rows[0]:rows[-1] + 1], ci, axis=1)   # a view, then one gather
+                else:
+                    acc += sims[rows[:, None], ci[None, :]]
             best = acc if best is None else np.maximum(best, acc)
         out[s0:s0 + block] = best / offsets.size
     return out
 
 
-def localize(descriptors: np.ndarray, views: np.ndarray, owner: np.ndarray, n_nodes: int,
-             params: LocalizationParams, gate: float, reject_views: np.ndarray | None = None,
-             node_ids: np.ndarray | None = None, view_rows: np.ndarray | None = None,
-             reject_rows: np.ndarray | None = None) -> Localization:
-    """Run the filter over registry frames 0, step, 2*step, ... against nodes 0..n_nodes-1 (positions).
-
-    views/owner: stacked view descriptors and the node position of each; node_ids maps positions to
-    the map's node ids in the output; view_rows (registry index of each view) enables sequence
-    matching when params.seq_half > 0."""
-    query = np.arange(0, descriptors.shape[0], params.query_step, dtype=np.int64)
-    ids = np.arange(n_nodes) if node_ids is None else np.asarray(node_ids)
+def _likelihood_inputs(descriptors: np.ndarray, query: np.ndarray, views: np.ndarray, owner: np.ndarray,
+                       n_nodes: int, params: LocalizationParams, reject_views: np.ndarray | None,
+                       view_rows: np.ndarray | None, reject_rows: np.ndarray | None
+                       ) -> tuple[np.ndarray, np.ndarray]:
+    """(Q, N) query-to-node similarity and the per-query reject ('diffusion') flag."""
     q_count = query.size
-    if n_nodes == 0 or q_count == 0:
-        empty = np.full(q_count, -1, np.int64)
-        return Localization(query, empty, np.zeros(q_count, np.float32), empty.copy(), gate)
     if params.seq_half > 0 and view_rows is not None:
         per_view = sequence_similarity(descriptors, query, np.asarray(view_rows, np.int64), params.seq_half,
                                        tuple(params.seq_slopes))
         sims = np.full((q_count, n_nodes), -1.0, np.float32)
-        for k in range(n_nodes):
-            sims[:, k] = per_view[:, owner == k].max(axis=1)
+        if np.all(np.diff(owner) >= 0):
+            present = np.bincount(owner, minlength=n_nodes) > 0
+            starts = np.searchsorted(owner, np.flatnonzero(present))
+            sims[:, present] = np.maximum.reduceat(per_view, starts, axis=1)
+        else:
+            for k in range(n_nodes):
+                sims[:, k] = per_view[:, owner == k].max(axis=1)
     else:
         sims = node_similarity(descriptors[query], views, owner, n_nodes)
-    k = min(params.top_k, n_nodes)
-    top = np.argpartition(-sims, k - 1, axis=1)[:, :k]
-    like = np.full((q_count, n_nodes), params.l_other, np.float64)
-    top_s = rescale(np.take_along_axis(sims, top, axis=1), params.sim_lo, params.sim_hi)
-    np.put_along_axis(like, top, np.where(top_s >= params.tau_l, top_s, params.l_weak), axis=1)
-
     diffuse = np.zeros(q_count, bool)
     if params.use_rejects and reject_views is not None and reject_views.shape[0] > 0:
         r3 = min(3, reject_views.shape[0])
@@ -146,6 +141,41 @@ def localize(descriptors: np.ndarray, views: np.ndarray, owner: np.ndarray, n_no
         rs = np.sort(rsim, axis=1)[:, -r3:].mean(axis=1)
         m3 = np.sort(sims, axis=1)[:, -min(3, n_nodes):].mean(axis=1)
         diffuse = rs > m3
+    return sims, diffuse
+
+
+def localize(descriptors: np.ndarray, views: np.ndarray, owner: np.ndarray, n_nodes: int,
+             params: LocalizationParams, gate: float, reject_views: np.ndarray | None = None,
+             node_ids: np.ndarray | None = None, view_rows: np.ndarray | None = None,
+             reject_rows: np.ndarray | None = None, cache: dict | None = None) -> Localization:
+    """Run the filter over registry frames 0, step, 2*step, ... against nodes 0..n_nodes-1 (positions).
+
+    views/owner: stacked view descriptors and the node position of each; node_ids maps positions to
+    the map's node ids in the output; view_rows (registry index of each view) enables sequence
+    matching when params.seq_half > 0. cache: a dict shared by calls on the same descriptors and params
+    (the variants); the similarity inputs of a map and its rejects are computed once."""
+    query = np.arange(0, descriptors.shape[0], params.query_step, dtype=np.int64)
+    ids = np.arange(n_nodes) if node_ids is None else np.asarray(node_ids)
+    q_count = query.size
+    if n_nodes == 0 or q_count == 0:
+        empty = np.full(q_count, -1, np.int64)
+        return Localization(query, empty, np.zeros(q_count, np.float32), empty.copy(), gate)
+    key = None
+    if cache is not None and view_rows is not None:
+        key = (np.asarray(view_rows).tobytes(), None if reject_rows is None else np.asarray(reject_rows).tobytes(),
+               reject_views is None)
+    if key is not None and key in cache:
+        sims, diffuse = cache[key]
+    else:
+        sims, diffuse = _likelihood_inputs(descriptors, query, views, owner, n_nodes, params, reject_views,
+                                           view_rows, reject_rows)
+        if key is not None:
+            cache[key] = (sims, diffuse)
+    k = min(params.top_k, n_nodes)
+    top = np.argpartition(-sims, k - 1, axis=1)[:, :k]
+    like = np.full((q_count, n_nodes), params.l_other, np.float64)
+    top_s = rescale(np.take_along_axis(sims, top, axis=1), params.sim_lo, params.sim_hi)
+    np.put_along_axis(like, top, np.where(top_s >= params.tau_l, top_s, params.l_weak), axis=1)
 
     trans = transition_matrix(n_nodes, params.alpha, params.radius)
     p = np.full(n_nodes, 1.0 / n_nodes)

@@ -79,6 +79,7 @@ def relocalize(descriptors: np.ndarray, node_map: NodeMap, cut: int, params: Loc
     first = np.array([n.first for n in node_map.nodes], np.int64)
     last = np.array([n.last for n in node_map.nodes], np.int64)
     out: dict[str, VariantResult] = {}
+    cache: dict = {}                    # variants on the same map share its similarity inputs
     for name, (kind, gate) in (variants or VARIANTS).items():
         ids = entry_node_ids(node_map, cut) if kind == "entry" else [n.id for n in node_map.nodes]
         rejects = [r for r in node_map.rejects if kind == "full" or r.first < cut]
@@ -90,7 +91,7 @@ def relocalize(descriptors: np.ndarray, node_map: NodeMap, cut: int, params: Loc
         else:
             views, owner, rows = descriptors[:0], np.zeros(0, np.int64), np.zeros(0, np.int64)
         loc = localize(descriptors, views, owner, len(ids), params, gate, reject_views, np.asarray(ids), rows,
-                       np.asarray(reject_rows, np.int64))
+                       np.asarray(reject_rows, np.int64), cache)
         gaps = assignment_gaps(loc.query, loc.node, first, last) if len(first) else np.full(
             loc.query.shape[0], -1, np.int64)
         events, summary = summarize(loc.node, gaps, revisit_gap)
