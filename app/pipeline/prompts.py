@@ -213,31 +213,29 @@ def load_voc_dir(directory: Path, width: int | None = None, height: int | None =
     return sorted(prompts, key=lambda p: (p.frame, p.unique_id or "", p.box))
 
 
-def seed_prompts(prompts: Iterable[Prompt], max_gap: int = 1) -> list[Prompt]:
+def seed_prompts(prompts: Iterable[Prompt], max_gap: int = 1, min_area_share: float = 0.25) -> list[Prompt]:
     """One seed box per appearance: per unique_id (or label when absent), a box whose frame follows the
     previous box of that id by more than `max_gap` frames starts a new appearance; the appearance is
-    seeded with its largest box (the earliest of equals).
+    seeded with its first box whose area is at least `min_area_share` of the appearance's largest.
 
     A VOC directory boxes a lesion on every frame it is visible; tracking each box would give
-    thousands of copies of one track. The first box of an appearance is often a sliver at the edge of
-    the view, where a tracker has almost nothing to hold on to; the largest box is the lesion in full
-    view, and the tracker propagates from it both ways over the whole appearance."""
+    thousands of copies of one track. The very first box of an appearance is often a sliver at the
+    edge of the view, where a tracker has almost nothing to hold on to (share 0 keeps it); the
+    largest box (share 1) is the lesion in full view, but propagating back from there into the
+    shrinking edge view drifts. A box early in the appearance that is already a fair size is the
+    compromise."""
+    area = lambda p: (p.box[2] - p.box[0]) * (p.box[3] - p.box[1])  # noqa: E731
+    runs: dict[str, list[list[Prompt]]] = {}
     last: dict[str, int] = {}
-    best: dict[str, Prompt] = {}
-    seeds: list[Prompt] = []
-
-    def area(p: Prompt) -> float:
-        return (p.box[2] - p.box[0]) * (p.box[3] - p.box[1])
-
     for p in sorted(prompts, key=lambda p: p.frame):
         key = p.unique_id or p.label or f"anon:{p.frame}:{p.box}"
-        prev = last.get(key)
-        if prev is None or p.frame - prev > max_gap:
-            if key in best:
-                seeds.append(best[key])
-            best[key] = p
-        elif area(p) > area(best[key]):
-            best[key] = p
+        if key not in last or p.frame - last[key] > max_gap:
+            runs.setdefault(key, []).append([])
+        runs[key][-1].append(p)
         last[key] = p.frame
-    seeds.extend(best.values())
+    seeds = []
+    for appearances in runs.values():
+        for run in appearances:
+            floor = min_area_share * max(area(p) for p in run)
+            seeds.append(next(p for p in run if area(p) >= floor))
     return sorted(seeds, key=lambda p: (p.frame, p.unique_id or ""))

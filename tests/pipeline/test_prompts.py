@@ -103,10 +103,12 @@ def test_json_all_errors_listed_and_bounds_checked(tmp_path):
         load_prompt_file(tmp_path / "bad.json")
 
 
-def test_seed_prompts_seed_each_appearance_with_its_largest_box():
-    sizes = {10: 4, 11: 12, 12: 8, 40: 6, 41: 6}
+def test_seed_prompts_skip_slivers_at_the_start_of_an_appearance():
+    sizes = {10: 2, 11: 8, 12: 16, 40: 6, 41: 6}  # areas 4, 64, 256: the first box >= 25% is frame 11
     ps = [make_prompt(f, [0, 0, s, s], "lesion", "voc", "a") for f, s in sizes.items()]
     assert [p.frame for p in seed_prompts(ps)] == [11, 40]
+    assert [p.frame for p in seed_prompts(ps, min_area_share=0)] == [10, 40]
+    assert [p.frame for p in seed_prompts(ps, min_area_share=1)] == [12, 40]
 
 
 def test_seed_prompts_keep_the_first_box_of_each_appearance_among_equals():
