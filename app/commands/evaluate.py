@@ -183,6 +183,7 @@ def run(args: argparse.Namespace) -> int:
                   f"nodes {r['distinct_revisit_nodes']}  max gap {r['max_gap']}")
         for r in s["revisit"]["localization"]:
             print(f"localize {r['variant']:14s} precision {r['precision']}  recall {r['recall']}  "
+                  f"withdrawal precision {r.get('returning_precision')}  recall {r.get('returning_recall')}  "
                   f"re-pass recall {r['repass_recall']} (tolerance {r['tolerance']} mm)")
     if "mean_iou" in s["tracking"]:
         t = s["tracking"]

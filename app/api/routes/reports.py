@@ -31,7 +31,7 @@ def summarize(report: dict[str, Any], figure_url: str) -> dict[str, Any]:
         out["revisit_variants"] = _pick(s["revisit"]["rows"], ("method", "localized_fraction", "events",
                                                                "distinct_revisit_nodes", "max_gap"))
         out["localization_vs_ground_truth"] = _pick(s["revisit"]["localization"], (
-            "variant", "precision", "recall", "repass_recall", "tolerance"))
+            "variant", "precision", "recall", "returning_precision", "returning_recall", "repass_recall", "tolerance"))
     if "mean_iou" in s.get("tracking", {}):
         out["tracking_vs_ground_truth"] = {k: v for k, v in s["tracking"].items() if not isinstance(v, (dict, list))}
     if "table" in s.get("identity", {}):

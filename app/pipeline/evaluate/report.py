@@ -56,6 +56,7 @@ class GroundTruth:
     frame_count: int
     insertion_end: int | None = None
     meta: dict[str, Any] = field(default_factory=dict)
+    returning: np.ndarray | None = None             # (frames,) bool: withdrawal or re-pass (not insertion)
 
     @staticmethod
     def from_truth(truth: Any) -> GroundTruth:
@@ -64,7 +65,8 @@ class GroundTruth:
             boxes={i: truth.boxes(i) for i in range(truth.frame_count)},
             lesion_ids=list(truth.lesion_ids), frame_count=int(truth.frame_count),
             insertion_end=int(truth.insertion_end),
-            meta={"root": str(truth.root), "config": truth.manifest.get("config")})
+            meta={"root": str(truth.root), "config": truth.manifest.get("config")},
+            returning=np.asarray(truth.phase) != "insertion")
 
     def boxes_on(self, frames: Sequence[int]) -> dict[int, list[tuple[str, Box]]]:
         return {int(f): self.boxes.get(int(f), []) for f in frames}
@@ -131,9 +133,9 @@ def revisit_section(topology_doc: dict[str, Any], gt: GroundTruth, params: Evalu
                      "events": s["events"], "distinct_revisit_nodes": s["distinct_revisit_nodes"],
                      "max_gap": s["max_gap"], "map_nodes": v.get("map_nodes"), "map": v.get("map"),
                      "gate": v.get("gate"), "stored": "computed_by" not in v})
-        loc.append(evaluate_variant(doc, name, gt.arc_length, params.arc_tolerance_mm).to_json())
+        loc.append(evaluate_variant(doc, name, gt.arc_length, params.arc_tolerance_mm, gt.returning).to_json())
     adopted = topology_doc.get("adopted_variant")
-    sweep = [evaluate_variant(doc, adopted, gt.arc_length, tol).to_json()
+    sweep = [evaluate_variant(doc, adopted, gt.arc_length, tol, gt.returning).to_json()
              for tol in params.tolerance_sweep_mm] if adopted in variants else []
     return {"gap_threshold_registry_frames": gap, "arc_tolerance_mm": params.arc_tolerance_mm,
             "adopted_variant": topology_doc.get("adopted_variant"), "nodes": len(topology_doc["nodes"]),
