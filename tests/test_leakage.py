@@ -44,3 +44,25 @@ def test_demo_reads_only_boxes_and_video_from_the_generator():
     boxes); the boxes' lesion ids are stored for display and never read by a stage."""
     stages = (APP / "workers" / "stages").rglob("*.py")
     assert not any("unique_id" in p.read_text() for p in stages)
+
+
+def _top_level_imports(path: Path) -> set[str]:
+    names = set()
+    for node in ast.parse(path.read_text(), str(path)).body:
+        if isinstance(node, ast.Import):
+            names.update(a.name for a in node.names)
+        elif isinstance(node, ast.ImportFrom) and node.module:
+            names.add(node.module)
+    return names
+
+
+def test_pipeline_is_pure_at_module_level():
+    """app/pipeline: numpy and dataclasses in and out; no database, HTTP or GPU framework at import."""
+    forbidden = ("torch", "viser", "sqlmodel", "sqlalchemy", "fastapi", "starlette", "httpx", "huey",
+                 "app.db", "app.models", "app.workers", "app.api")
+    files = list((APP / "pipeline").rglob("*.py"))
+    assert len(files) > 30
+    offenders = [(p.relative_to(APP).as_posix(), sorted(m for m in _top_level_imports(p)
+                                                        if m.split(".")[0] in forbidden or m.startswith(forbidden)))
+                 for p in files]
+    assert [o for o in offenders if o[1]] == []
