@@ -12,9 +12,8 @@ from collections.abc import Iterable, Iterator
 import numpy as np
 
 from app.engines.base import Tracker
+from app.pipeline.boxes import Box, box_iou  # noqa: F401 (re-exported)
 from app.pipeline.tracking import MaskletFrame
-
-Box = tuple[float, float, float, float]
 
 
 class StreamingTracker(Tracker):
@@ -42,9 +41,3 @@ def clip_box(box: Box, width: int, height: int) -> Box:
             min(max(y1, 0.0), height))
 
 
-def box_iou(a: Box, b: Box) -> float:
-    ix = max(0.0, min(a[2], b[2]) - max(a[0], b[0]))
-    iy = max(0.0, min(a[3], b[3]) - max(a[1], b[1]))
-    inter = ix * iy
-    union = (a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - inter
-    return inter / union if union > 0 else 0.0

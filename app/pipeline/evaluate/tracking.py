@@ -15,15 +15,7 @@ from typing import Any
 
 import numpy as np
 
-Box = tuple[float, float, float, float]
-
-
-def box_iou(a: Box, b: Box) -> float:
-    ix = max(0.0, min(a[2], b[2]) - max(a[0], b[0]))
-    iy = max(0.0, min(a[3], b[3]) - max(a[1], b[1]))
-    inter = ix * iy
-    union = (a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - inter
-    return inter / union if union > 0 else 0.0
+from app.pipeline.boxes import Box, box_iou  # noqa: F401 (re-exported)
 
 
 def _frames_of(track: Any) -> list[tuple[int, Box]]:
