@@ -127,14 +127,19 @@ def _uv_sphere(centre, radii, axis, n_lat=14, n_lon=24):
     pts = centre + a * (x[..., None] * u + y[..., None] * v) + c * z[..., None] * axis
     nrm = (x[..., None] * u + y[..., None] * v) / a + z[..., None] * axis / c
     nrm /= np.linalg.norm(nrm, axis=-1, keepdims=True)
+    return pts.reshape(-1, 3), nrm.reshape(-1, 3), _ring_triangles(n_lat, n_lon)
+
+
+def _ring_triangles(rows: int, n_lon: int) -> np.ndarray:
+    """Two triangles per cell of a (rows + 1) x n_lon grid of vertices closed around its longitude."""
     tris = []
-    for i in range(n_lat):
+    for i in range(rows):
         for k in range(n_lon):
             k1 = (k + 1) % n_lon
             p00, p01, p10, p11 = i * n_lon + k, i * n_lon + k1, (i + 1) * n_lon + k, (i + 1) * n_lon + k1
             tris.append((p00, p10, p11))
             tris.append((p00, p11, p01))
-    return pts.reshape(-1, 3), nrm.reshape(-1, 3), np.array(tris, np.int64)
+    return np.array(tris, np.int64)
 
 
 def _cylinder(p0, p1, radius, n_len=6, n_lon=16):
@@ -153,14 +158,7 @@ def _cylinder(p0, p1, radius, n_len=6, n_lon=16):
     ring = np.cos(lo)[..., None] * u + np.sin(lo)[..., None] * v
     pts = p0 + tt[..., None] * length * axis + rr[..., None] * ring
     nrm = ring
-    tris = []
-    for i in range(n_len):
-        for k in range(n_lon):
-            k1 = (k + 1) % n_lon
-            p00, p01, p10, p11 = i * n_lon + k, i * n_lon + k1, (i + 1) * n_lon + k, (i + 1) * n_lon + k1
-            tris.append((p00, p10, p11))
-            tris.append((p00, p11, p01))
-    return pts.reshape(-1, 3), nrm.reshape(-1, 3), np.array(tris, np.int64)
+    return pts.reshape(-1, 3), nrm.reshape(-1, 3), _ring_triangles(n_len, n_lon)
 
 
 def build_lesion_mesh(cfg: SynthConfig, colon: Colon, lesions: list[Lesion]) -> LesionMesh:
