@@ -28,7 +28,7 @@ from app.pipeline.tracking import MaskletFrame
 class ClassicalParams:
     work_width: int = 320
     context: float = 0.6  # crop margin around the box, as a fraction of its size (min context_px)
-    context_px: int = 16
+    context_px: int = 48
     grabcut_iters_init: int = 4
     grabcut_iters_step: int = 2
     init_min_fill: float = 0.15  # GrabCut mask below this share of the box -> inscribed ellipse instead
@@ -41,6 +41,7 @@ class ClassicalParams:
     surround_value: int = 15  # grey below this, touching the image edge in every frame: outside the optics
     box_mask_weight: float = 0.8  # box = w * (mask box + prompt padding) + (1 - w) * flow-moved box
     min_area_px: int = 25
+    warp_collapse: float = 0.5  # warped area below this share of the previous mask, not at the border
     out_of_view_flow_share: float = 0.6  # share of mask pixels whose flow leaves the frame
     out_of_view_shrink: float = 0.2  # visible area / largest area, when touching the border
     fb_tolerance_px: float = 2.0
@@ -58,6 +59,7 @@ class ClassicalParams:
     patience: int = 2
     rng_seed: int = 0  # GrabCut's k-means draws from OpenCV's global RNG: seeded so a rerun is identical
     dis_preset: int = cv2.DISOPTICAL_FLOW_PRESET_MEDIUM
+    hist_sat_centre: float = 96.0  # the view's median saturation maps here in the appearance histogram
 
 
 class ClassicalTracker(StreamingTracker):
@@ -87,7 +89,8 @@ class ClassicalTracker(StreamingTracker):
             return
         hsv = cv2.cvtColor(first, cv2.COLOR_RGB2HSV)
         self._surround = self._dark_at_edge(cv2.cvtColor(first, cv2.COLOR_RGB2GRAY))
-        # A lesion far down the lumen is itself dim: "dark" is relative to the lesion's own brightness.
+        # A lesion far down the lumen is itself dim: "dark" is relative to the lesion's own brightness,
+        # and follows it as the lesion recedes into the lumen.
         bx0, by0, bx1, by1 = (int(round(v)) for v in box)
         lesion_v = float(np.percentile(hsv[by0:max(by0 + 1, by1), bx0:max(bx0 + 1, bx1), 2], 75))
         self._dark = min(float(p.dark_value), p.dark_relative * lesion_v)
@@ -132,6 +135,7 @@ class ClassicalTracker(StreamingTracker):
             max_area = max(max_area, float(new_mask.sum()))
             reference = (1 - p.reference_update) * reference + p.reference_update * hist
             self._specular += p.specular_update * (self._washed(hsv) - self._specular)
+            self._dark = min(float(p.dark_value), p.dark_relative * float(np.percentile(hsv[..., 2][new_mask], 75)))
 
     def _step(self, dis, prev_gray, gray, rgb, hsv, prev_mask, prev_box, reference, max_area, pad):
         p = self.params
@@ -139,6 +143,7 @@ class ClassicalTracker(StreamingTracker):
         x0, y0, x1, y1 = self._crop(prev_box, w, h)
         cur_c = np.ascontiguousarray(gray[y0:y1, x0:x1])
         prev_c = np.ascontiguousarray(prev_gray[y0:y1, x0:x1])
+        cur_c = self._match_levels(cur_c, prev_c)
         flow_b = dis.calc(cur_c, prev_c, None)  # current -> previous
         flow_f = dis.calc(prev_c, cur_c, None)  # previous -> current
         pm = prev_mask[y0:y1, x0:x1]
@@ -157,6 +162,7 @@ class ClassicalTracker(StreamingTracker):
         gx, gy = np.meshgrid(np.arange(x1 - x0, dtype=np.float32), np.arange(y1 - y0, dtype=np.float32))
         warped_crop = cv2.remap(pm.astype(np.uint8), gx + flow_b[..., 0], gy + flow_b[..., 1],
                                 cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT, borderValue=0) > 0
+        warped_crop &= self._splat(xs, ys, flow_f, pm.shape)
         warped = np.zeros_like(prev_mask)
         warped[y0:y1, x0:x1] = warped_crop
         lit = hsv[..., 2] >= self._dark
@@ -169,6 +175,17 @@ class ClassicalTracker(StreamingTracker):
             return MaskletFrame(moved, None, 0.0, True, "out_of_view"), None, moved, None
         area_w = float(warped.sum())
         touching = self._touches_border(warped, w, h) or self._touches_surround(warped)
+        # A blurred or smeared frame can make the forward and backward flows disagree over a small
+        # lesion, and their intersection collapses although nothing left the view: carry the previous
+        # mask by the median motion instead, as a failing frame that the patience rule judges.
+        collapsed = not touching and area_w < p.warp_collapse * xs.size
+        if collapsed:
+            shift = np.float32([[1, 0, (moved[0] + moved[2] - prev_box[0] - prev_box[2]) / 2],
+                                [0, 1, (moved[1] + moved[3] - prev_box[1] - prev_box[3]) / 2]])
+            warped = cv2.warpAffine(prev_mask.astype(np.uint8), shift, (w, h), flags=cv2.INTER_NEAREST) > 0
+            warped &= lit
+            area_w = float(warped.sum())
+            revealed = np.zeros_like(warped)
         if area_w < p.min_area_px:
             return MaskletFrame(moved, None, 0.0, True, "too_small"), None, moved, None
         if touching and area_w < p.out_of_view_shrink * max_area:
@@ -193,7 +210,9 @@ class ClassicalTracker(StreamingTracker):
         washed = washed if washed - self._specular > p.washed_jump else 0.0
         score = float(np.clip(min(appearance, 1.0) * (0.5 + 0.5 * fb), 0.0, 1.0))
         reason = None
-        if washed > p.washed_fraction:
+        if collapsed:
+            reason = "warp_collapsed"
+        elif washed > p.washed_fraction:
             reason = "washed_out"
         elif fb < p.min_fb_consistency:
             reason = "flow_inconsistent"
@@ -291,7 +310,7 @@ class ClassicalTracker(StreamingTracker):
         gc[wm > 0] = cv2.GC_PR_FGD
         gc[core > 0] = cv2.GC_FGD
         if maybe is not None:
-            gc[maybe[y0:y1, x0:x1] & (wm == 0)] = cv2.GC_PR_FGD
+            gc[maybe[y0:y1, x0:x1] & (wm == 0)] = cv2.GC_PR_BGD
         if not (gc == cv2.GC_FGD).any() or (gc == cv2.GC_BGD).sum() < 16:
             return warped
         crop = cv2.cvtColor(rgb[y0:y1, x0:x1], cv2.COLOR_RGB2BGR)
@@ -328,6 +347,30 @@ class ClassicalTracker(StreamingTracker):
         return float((err < np.maximum(p.fb_tolerance_px, p.fb_tolerance_rel * speed)).mean())
 
     @staticmethod
+    def _match_levels(cur: np.ndarray, prev: np.ndarray) -> np.ndarray:
+        """The current crop with the previous crop's mean and contrast. DIS assumes constant brightness;
+        fluid clearing, a flare fading or the light's automatic gain change it over the whole view at once,
+        and the flow would then lock on nothing."""
+        mc, sc = cv2.meanStdDev(cur)
+        mp, sp = cv2.meanStdDev(prev)
+        gain = float(sp[0, 0]) / max(float(sc[0, 0]), 1.0)
+        return cv2.convertScaleAbs(cur, alpha=gain, beta=float(mp[0, 0]) - gain * float(mc[0, 0]))
+
+    @staticmethod
+    def _splat(xs, ys, flow_f, shape) -> np.ndarray:
+        """Where the previous mask's pixels land by the forward flow, holes closed. DIS smooths the flow
+        across the lesion's outline, so under fast motion the backward lookup also pulls in the wall the
+        lesion uncovered; the wall's own pixels never land there going forward."""
+        hc, wc = shape
+        cx = np.round(xs + flow_f[ys, xs, 0]).astype(int)
+        cy = np.round(ys + flow_f[ys, xs, 1]).astype(int)
+        ok = (cx >= 0) & (cx < wc) & (cy >= 0) & (cy < hc)
+        out = np.zeros(shape, np.uint8)
+        out[cy[ok], cx[ok]] = 1
+        k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (5, 5))
+        return cv2.morphologyEx(cv2.dilate(out, k), cv2.MORPH_CLOSE, k) > 0
+
+    @staticmethod
     def _largest_component(fg: np.ndarray) -> np.ndarray:
         n, labels, stats, _ = cv2.connectedComponentsWithStats(fg.astype(np.uint8), connectivity=8)
         if n <= 1:
@@ -335,9 +378,14 @@ class ClassicalTracker(StreamingTracker):
         best = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
         return labels == best
 
-    @staticmethod
-    def _hist(hsv: np.ndarray, mask: np.ndarray) -> np.ndarray:
-        hist = cv2.calcHist([hsv], [0, 1], mask.astype(np.uint8), [16, 8], [0, 180, 0, 256])
+    def _hist(self, hsv: np.ndarray, mask: np.ndarray) -> np.ndarray:
+        """H-S histogram of the mask, saturation taken relative to the view's median: fluid, haze or a
+        change of light desaturate lesion and wall alike, and must not read as a change of lesion."""
+        small = hsv[::4, ::4]
+        lit = (small[..., 2] >= self._dark) & ~self._surround[::4, ::4]
+        median_s = float(np.median(small[..., 1][lit])) if lit.any() else 128.0
+        sat = cv2.convertScaleAbs(hsv[..., 1], alpha=self.params.hist_sat_centre / max(median_s, 8.0))
+        hist = cv2.calcHist([hsv[..., 0], sat], [0, 1], mask.astype(np.uint8), [16, 8], [0, 180, 0, 256])
         total = float(hist.sum())
         return hist / total if total > 0 else hist
 

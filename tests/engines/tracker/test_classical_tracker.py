@@ -99,3 +99,23 @@ def test_a_small_target_that_vanishes_ends_without_carried_frames():
     tracked = [i for i, o in enumerate(out) if not o.lost]
     assert tracked and all(i in boxes for i in tracked)
     assert len(out) <= 20
+
+
+def test_haze_over_the_whole_view_does_not_end_the_track():
+    # fluid or fog desaturates and brightens lesion and wall alike for a dozen frames: the appearance
+    # check reads saturation relative to the view, and the flow sees level-matched crops
+    frames, boxes = render_blob(n=30)
+    hazy = [(f * 0.45 + 110).astype(np.uint8) if 10 <= i < 22 else f for i, f in enumerate(frames)]
+    out = _run(hazy, boxes[0])
+    assert len(out) == 30 and not any(o.lost for o in out)
+    assert np.mean([box_iou(o.box, boxes[i]) for i, o in enumerate(out)]) > 0.8
+
+
+def test_a_lesion_dimming_as_it_recedes_keeps_its_mask():
+    # far down the lumen the lesion gets darker than the prompt frame's "dark" level: that level
+    # follows the lesion's own brightness instead of ending the track as too small
+    frames, boxes = render_blob(n=30)
+    dim = [(f * (1.0 - 0.88 * i / 29)).astype(np.uint8) for i, f in enumerate(frames)]
+    out = _run(dim, boxes[0])
+    assert len(out) == 30 and not out[-1].lost
+    assert box_iou(out[-1].box, boxes[29]) > 0.8
