@@ -59,6 +59,10 @@ class Settings(BaseSettings):
     identity_weight_appearance: float = Field(default=0.6, ge=0)
     identity_weight_node: float = Field(default=0.25, ge=0)
     identity_weight_temporal: float = Field(default=0.15, ge=0)
+    # Auto-merge gates (place agreement, app/pipeline/identity/score.py place_disagreement).
+    identity_node_merge_min: float = Field(default=0.5, ge=0, le=1)
+    identity_size_ratio_max: float = Field(default=3.0, ge=1)
+    identity_fragment_gap: int = Field(default=25, ge=0)
 
     @model_validator(mode="after")
     def _check(self) -> Settings:

@@ -78,7 +78,7 @@ def _same(p: PairScore, gt: Mapping[int, Any]) -> bool:
 
 def grid_row(pairs: list[PairScore], gt: Mapping[int, Any], threshold: float, reject: float,
              track_ids: Iterable[int] | None = None, params: IdentityParams | None = None) -> GridRow:
-    # `params` supplies the proposal rules other than the thresholds (the node veto level).
+    # `params` supplies the proposal rules other than the thresholds (the place-agreement levels).
     params = replace(params or IdentityParams(), merge_threshold=threshold, reject_threshold=min(reject, threshold))
     classified = reclassify(pairs, params)
     counts = Counter(p.proposal for p in classified)

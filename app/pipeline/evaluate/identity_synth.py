@@ -1,7 +1,8 @@
 """Layer 4 on a synthetic procedure with GT-DERIVED tracks (so identity numbers need not wait for Layer 2).
 
 Tracks: one per GT observation of a lesion (a run of frames in which its box exists, gaps <= the
-generator's observation_gap_frames not splitting it); `outside` = the frames of that run without a box.
+generator's observation_gap_frames not splitting it); `outside` = the frames of that run without a box;
+`boxes` = the GT box per frame (what Layer 2 hands over; NaN where outside).
 Views: largest-box, first and last frame of the run, then the largest box in each of equal slices of
 the run's boxed frames up to `--views` (8), cropped from the DECODED video (H.264, as the
 pipeline sees it) with the lesion's rendered pixel mask. Nodes: Layer 1 (`run_topology`) on the same
@@ -65,7 +66,8 @@ def gt_observation_tracks(truth: Any, world: Any, max_views: int = 8, min_visibl
         views = spread_view_frames(np.asarray(seen), np.array([area[f] for f in seen]), n=max_views)
         uniq = [(f, boxes[f], role) for f, role in views]
         picks[tid] = uniq
-        frames_of[tid] = (frames, outside)
+        frames_of[tid] = (frames, outside, np.array([boxes[f] if boxes[f] is not None else (np.nan,) * 4
+                                                     for f in frames], np.float64))
         gt[tid] = uid
     wanted = sorted({f for v in picks.values() for f, _, _ in v})
     rgb = read_frames(truth.video_path, wanted)
@@ -74,8 +76,8 @@ def gt_observation_tracks(truth: Any, world: Any, max_views: int = 8, min_visibl
     for tid, views in picks.items():
         uid = gt[tid]
         tv = [make_view(rgb[f], f, box, objmaps[f] == index_of[uid], role) for f, box, role in views]
-        frames, outside = frames_of[tid]
-        tracks.append(TrackInput(track_id=tid, frames=frames, outside=outside, views=tv))
+        frames, outside, track_boxes = frames_of[tid]
+        tracks.append(TrackInput(track_id=tid, frames=frames, outside=outside, views=tv, boxes=track_boxes))
     return tracks, gt
 
 

@@ -63,24 +63,59 @@ def candidate_pairs(tracks: list[TrackInput], stride: int = 1) -> list[Candidate
     return out
 
 
-def node_coassignment(nodes_a: np.ndarray, nodes_b: np.ndarray, hops: int) -> float | None:
-    """Symmetric share of each track's placed frames that lie near the other track's nodes.
+def node_coassignment(nodes_a: np.ndarray, nodes_b: np.ndarray, hops: int,
+                      support_share: float = 0.0) -> float | None:
+    """Share of each track's placed frames that lie near the other track's place, the weaker direction.
 
-    Per frame of a: closeness = 1 if some node of b is within `hops` hops, falling linearly to 0 at
-    hops + 2; the component is the mean of a's and b's frame-weighted closeness. Node ids are positions
-    on Layer 1's chain (forward-only mapping grows a linear chain), so hop distance is |i - j|.
-    None when either track has no placed frame: there is no node evidence then."""
+    A track's place is the set of its nodes that hold at least `support_share` of its placed frames: a
+    node holding fewer is a mislocalized frame, not where the lesion is, and one stray frame must not
+    make a whole neighbourhood "near" (app.synth seed 23: 1 of 45 frames at node 11 made a lesion
+    200 mm away look co-located). Per frame of a: closeness = 1 if a node of b's place is within
+    `hops` hops, else 0 (no half credit further out: one node of the coarse classical map spans a few
+    centimetres, and half credit at two hops let a Layer 2 track of a lesion 126 mm away score 0.64).
+    The component is the smaller of a's and b's frame-weighted closeness, not their mean: a short
+    track lying wholly near a long track's few stray frames would otherwise score half-way although
+    most of the long track is elsewhere (0.59 for lesions 168 mm apart on seed 11). Node ids are
+    positions on Layer 1's chain (forward-only mapping grows a linear chain), so hop distance is
+    |i - j|. None when either track has no placed frame: there is no node evidence then."""
     pa = nodes_a[nodes_a >= 0]
     pb = nodes_b[nodes_b >= 0]
     if pa.size == 0 or pb.size == 0:
         return None
     ua, ca = np.unique(pa, return_counts=True)
     ub, cb = np.unique(pb, return_counts=True)
+    # The most frequent node is always part of the place (a track spread thinly over many nodes).
+    place_a = ca >= min(support_share * ca.sum(), ca.max())
+    place_b = cb >= min(support_share * cb.sum(), cb.max())
     dist = np.abs(ua[:, None] - ub[None, :])
-    near = np.clip((hops + 2 - dist) / 2.0, 0.0, 1.0)  # 1 within `hops`, 0.5 at hops+1, 0 beyond
-    a_close = float((near.max(axis=1) * ca).sum() / ca.sum())
-    b_close = float((near.max(axis=0) * cb).sum() / cb.sum())
-    return 0.5 * (a_close + b_close)
+    near = (dist <= hops).astype(np.float64)
+    a_close = float((near[:, place_b].max(axis=1) * ca).sum() / ca.sum())
+    b_close = float((near[place_a, :].max(axis=0) * cb).sum() / cb.sum())
+    return min(a_close, b_close)
+
+
+def node_sizes(track: TrackInput) -> dict[int, float]:
+    """Median apparent size (sqrt of box area, px) of the lesion per Layer 1 node, over the visible
+    placed frames with a box; empty without nodes or boxes."""
+    if track.nodes is None or track.boxes is None:
+        return {}
+    boxes = np.asarray(track.boxes, dtype=np.float64).reshape(-1, 4)
+    side = np.sqrt(np.clip(boxes[:, 2] - boxes[:, 0], 0, None) * np.clip(boxes[:, 3] - boxes[:, 1], 0, None))
+    ok = (~track.outside) & (track.nodes >= 0) & np.isfinite(side) & (side > 0)
+    return {int(n): float(np.median(side[ok & (track.nodes == n)])) for n in np.unique(track.nodes[ok])}
+
+
+def size_ratio(sizes_a: dict[int, float], sizes_b: dict[int, float]) -> float | None:
+    """How differently large the two lesions look from the same place: the larger / smaller median
+    apparent size at the node where they agree best. From one camera place one lesion looks as large
+    on every pass, while two lesions a few centimetres apart (one node of the coarse map) look several
+    times apart in size. The best node, not the mean: a mislocalized frame lands at a node where the
+    lesion looks larger or smaller, and only agreement somewhere is asked for. None without a shared
+    node."""
+    shared = sorted(set(sizes_a) & set(sizes_b))
+    if not shared:
+        return None
+    return min(max(sizes_a[n], sizes_b[n]) / min(sizes_a[n], sizes_b[n]) for n in shared)
 
 
 def temporal_component(gap_registry: int, scale: float) -> float:

@@ -1,8 +1,9 @@
 """The pair score and the proposal it makes.
 
 score = (w_app * appearance + w_node * node + w_temp * temporal) / (sum of the weights whose component
-has evidence). Proposal: auto-merge if score >= merge_threshold, reject if < reject_threshold, review
-otherwise; a cannot-link pair is rejected whatever its score.
+has evidence), in [0, 1]. Proposal: auto-merge if score >= merge_threshold and Layer 1 puts the two
+tracks at one place (`place_disagreement`), reject if < reject_threshold, review otherwise; a
+cannot-link pair is rejected whatever its score.
 
 Proposals are then made consistent as a set (`resolve_conflicts`): auto-merges are taken by descending
 score into a union-find, and one that would put two co-visible tracks into one lesion (checked over the
@@ -14,7 +15,13 @@ from __future__ import annotations
 from typing import Any
 
 from app.pipeline.identity.appearance import AppearanceIndex, Verifier, appearance_terms
-from app.pipeline.identity.candidates import Candidate, node_coassignment, temporal_component
+from app.pipeline.identity.candidates import (
+    Candidate,
+    node_coassignment,
+    node_sizes,
+    size_ratio,
+    temporal_component,
+)
 from app.pipeline.identity.types import IdentityParams, PairScore, TrackInput, pair_key
 
 
@@ -34,14 +41,38 @@ def combine(components: dict[str, float | None], params: IdentityParams) -> floa
     return num / den if den > 0 else 0.0
 
 
+def place_disagreement(node: float | None, size: float | None, gap_registry: int | None,
+                       params: IdentityParams) -> str | None:
+    """Why Layer 1's evidence does not put the two tracks at one place (None when it does).
+
+    Place agreement: the node component is at least node_merge_min and, at a node both were seen
+    from, they look alike in size (size ratio <= size_ratio_max; None = no shared node or no boxes,
+    not checked). Where Layer 1 placed either track nowhere, only a track lost and restarted
+    (gap <= fragment_gap; None = unknown) counts as one place."""
+    if node is None:
+        if gap_registry is not None and gap_registry <= params.fragment_gap:
+            return None
+        gap = "unknown" if gap_registry is None else f"{gap_registry} registry frames"
+        return f"Layer 1 placed one of them nowhere and the gap ({gap}) exceeds {params.fragment_gap}"
+    if node < params.node_merge_min:
+        return f"Layer 1 places them apart (node {node:.3f} < {params.node_merge_min})"
+    if size is not None and size > params.size_ratio_max:
+        return f"from the same node one looks {size:.1f}x the size of the other (> {params.size_ratio_max})"
+    return None
+
+
 def propose(score: float, cannot_link_frame: int | None, params: IdentityParams,
-            node: float | None = None) -> tuple[str, str]:
+            node: float | None = None, gap_registry: int | None = None,
+            size: float | None = None) -> tuple[str, str]:
+    """Auto-merge needs the score AND place agreement (`place_disagreement`): appearance alone cannot
+    auto-merge, because lesions of one colour and type look alike and a wrong merge costs more than a
+    pair sent to review."""
     if cannot_link_frame is not None:
         return "reject", f"cannot-link: co-visible in frame {cannot_link_frame}"
     if score >= params.merge_threshold:
-        if node is not None and node < params.node_merge_min:
-            return "review", (f"score {score:.3f} >= merge threshold {params.merge_threshold}, but Layer 1 "
-                              f"places them apart (node {node:.3f} < {params.node_merge_min})")
+        apart = place_disagreement(node, size, gap_registry, params)
+        if apart is not None:
+            return "review", f"score {score:.3f} >= merge threshold {params.merge_threshold}, but {apart}"
         return "auto-merge", f"score {score:.3f} >= merge threshold {params.merge_threshold}"
     if score < params.reject_threshold:
         return "reject", f"score {score:.3f} < reject threshold {params.reject_threshold}"
@@ -96,7 +127,8 @@ def score_pair(cand: Candidate, ta: TrackInput, tb: TrackInput, index: Appearanc
     terms: dict[str, Any] = appearance_terms(index, cand.a, cand.b, params, verifier)
     node = None
     if ta.nodes is not None and tb.nodes is not None:
-        node = node_coassignment(ta.nodes[~ta.outside], tb.nodes[~tb.outside], params.node_hops)
+        node = node_coassignment(ta.nodes[~ta.outside], tb.nodes[~tb.outside], params.node_hops,
+                                 params.node_support_share)
     components: dict[str, float | None] = {
         "appearance": terms["appearance"],
         "node": node,
@@ -107,9 +139,11 @@ def score_pair(cand: Candidate, ta: TrackInput, tb: TrackInput, index: Appearanc
         "shape": terms["shape"],
         "match": terms["match"],
         "inliers": float(terms["inliers"]),
+        "size_ratio": size_ratio(node_sizes(ta), node_sizes(tb)),
     }
     score = combine(components, params)
-    proposal, reason = propose(score, cand.cannot_link_frame, params, node)
+    proposal, reason = propose(score, cand.cannot_link_frame, params, node, cand.gap_registry,
+                               components["size_ratio"])
     return PairScore(
         a=cand.a,
         b=cand.b,
@@ -130,6 +164,7 @@ def reclassify(pairs: list[PairScore], params: IdentityParams) -> list[PairScore
     """The same scores under other thresholds (the threshold grid re-uses the scores, never re-scores)."""
     out = []
     for p in pairs:
-        proposal, reason = propose(p.score, p.cannot_link_frame, params, p.components.get("node"))
+        proposal, reason = propose(p.score, p.cannot_link_frame, params, p.components.get("node"),
+                                   p.gap_registry, p.components.get("size_ratio"))
         out.append(PairScore(**{**p.__dict__, "proposal": proposal, "reason": reason}))
     return resolve_conflicts(out)

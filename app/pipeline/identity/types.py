@@ -45,10 +45,13 @@ class IdentityParams:
     # because many geometric inliers are strong evidence while their absence (viewpoint change) is weak.
     match_min_inliers: int = 12
     match_saturation: int = 40
-    # Node co-assignment: a node of one track counts in full if the other track has a node within
-    # `node_hops` hops, half at one hop more, not at all beyond. 1, not the filter's 2: the classical
-    # Layer 1 map is coarse (about a dozen nodes per procedure), and 2 hops would cover most of it.
+    # Node co-assignment: a node of one track counts if the other track's place has a node within
+    # `node_hops` hops, not at all beyond. 1, not the filter's 2: the classical Layer 1 map is coarse
+    # (about a dozen nodes per procedure), and 2 hops would cover most of it.
     node_hops: int = 1
+    # A node holding fewer than this share of a track's placed frames is not part of its place (a
+    # mislocalized frame); see candidates.node_coassignment.
+    node_support_share: float = 0.05
     # Temporal separation: exp(-gap / temporal_scale), gap in registry frames between the two tracks'
     # visible intervals. Short gaps are track fragmentation (the masklet was lost and restarted).
     temporal_scale: float = 150.0
@@ -61,6 +64,19 @@ class IdentityParams:
     # Node veto: a pair whose node component (when there is one) is below `node_merge_min` is not
     # auto-merged whatever its score, but reviewed: Layer 1 places most of their frames apart.
     node_merge_min: float = 0.5
+    # Place agreement for a pair without node evidence (Layer 1 placed one of the tracks nowhere): only
+    # a track lost and restarted, visible intervals at most `fragment_gap` registry frames apart (1 s
+    # at 25 fps, stride 1), may auto-merge; any other such pair is reviewed (see score.propose). On
+    # app.synth seed 11 such pairs of different lesions scored up to 0.61 on colour and a 31-frame gap
+    # (the camera had moved 56 mm); the same lesion restarted after 19 frames.
+    fragment_gap: int = 25
+    # Size veto: two tracks seen from a shared Layer 1 node whose median apparent sizes there (box
+    # side, px) differ by more than this factor at every shared node are not auto-merged but reviewed
+    # (see candidates.size_ratio). Measured with GT boxes on app.synth seeds 7, 11, 13, 17, 23, 37, 41:
+    # same-lesion pairs <= 1.35 but one 2.49 (its only shared node was where the camera came closest,
+    # where size changes fastest with distance); the wrong merge it removes (seed 41, two pale sessile
+    # polyps 78 mm apart, one node) 5.3.
+    size_ratio_max: float = 3.0
 
     def __post_init__(self) -> None:
         if self.reject_threshold > self.merge_threshold:
@@ -71,6 +87,12 @@ class IdentityParams:
             raise ValueError("hist_ceiling must exceed hist_floor")
         if self.shape_limit <= self.shape_tolerance:
             raise ValueError("shape_limit must exceed shape_tolerance")
+        if self.size_ratio_max < 1:
+            raise ValueError("size_ratio_max is a ratio of the larger to the smaller size: at least 1")
+        if not 0 <= self.node_support_share < 1:
+            raise ValueError("node_support_share must lie in [0, 1)")
+        if self.fragment_gap < 0:
+            raise ValueError("fragment_gap must be non-negative")
 
     @classmethod
     def from_settings(cls, settings: Any, **overrides: Any) -> IdentityParams:
@@ -80,6 +102,9 @@ class IdentityParams:
             weight_temporal=settings.identity_weight_temporal,
             merge_threshold=settings.identity_merge_threshold,
             reject_threshold=settings.identity_reject_threshold,
+            node_merge_min=settings.identity_node_merge_min,
+            size_ratio_max=settings.identity_size_ratio_max,
+            fragment_gap=settings.identity_fragment_gap,
         )
         values.update(overrides)
         return cls(**values)

@@ -37,10 +37,11 @@ def test_gap_is_counted_in_registry_frames():
 def test_node_coassignment_same_near_far_and_missing():
     same = node_coassignment(np.array([4, 4, 5]), np.array([5, 5]), hops=2)
     far = node_coassignment(np.array([4, 4, 5]), np.array([40, 41]), hops=2)
-    edge = node_coassignment(np.array([10]), np.array([13]), hops=2)  # 3 hops: half
+    edge = node_coassignment(np.array([10]), np.array([12]), hops=2)  # 2 hops: near
+    beyond = node_coassignment(np.array([10]), np.array([13]), hops=2)  # 3 hops: no credit
     assert same == pytest.approx(1.0)
     assert far == pytest.approx(0.0)
-    assert edge == pytest.approx(0.5)
+    assert edge == pytest.approx(1.0) and beyond == pytest.approx(0.0)
     assert node_coassignment(np.array([-1, -1]), np.array([3]), hops=2) is None
 
 

@@ -4,8 +4,9 @@ from app.pipeline.identity import DecisionEvent, IdentityParams, PairScore, clus
 def pair(a, b, score):
     params = IdentityParams()
     from app.pipeline.identity import propose
-    proposal, reason = propose(score, None, params)
-    return PairScore(a=a, b=b, score=score, components={"appearance": score}, proposal=proposal, reason=reason,
+    proposal, reason = propose(score, None, params, node=1.0)
+    return PairScore(a=a, b=b, score=score, components={"appearance": score, "node": 1.0}, proposal=proposal,
+                     reason=reason,
                      gap_registry=10, shared_nodes=[3])
 
 

@@ -46,7 +46,9 @@ def test_shape_agreement_ramps_between_tolerance_and_limit():
 def test_node_veto_sends_a_high_score_between_far_apart_places_to_review():
     p = IdentityParams()
     assert propose(0.8, None, p, node=0.9)[0] == "auto-merge"
-    assert propose(0.8, None, p, node=None)[0] == "auto-merge"  # no node evidence is not negative evidence
+    # Without node evidence the score still counts (no negative evidence), but only a restarted track
+    # auto-merges on it (tests/pipeline/identity/test_identity_place.py).
+    assert propose(0.8, None, p, node=None, gap_registry=5)[0] == "auto-merge"
     proposal, reason = propose(0.8, None, p, node=0.2)
     assert proposal == "review" and "places them apart" in reason
     assert propose(0.2, None, p, node=0.2)[0] == "reject"
