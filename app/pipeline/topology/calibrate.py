@@ -8,15 +8,24 @@ its own scale on frames of the same procedure, without any ground truth:
   view, so frames that close must nearly always be 'redundant'; the percentile sets how often the
   camera's motion (or water, or a wall) may break that. (The '90-95th percentile' of the reference
   notes reads as: 90-95 % of such pairs are redundant.)
-- min_inliers: a low percentile of inlier counts between frames `inlier_lag` apart (the distance of the
-  first forced check), floored well above what RANSAC fits to random matches.
+- min_inliers: a high percentile of inlier counts between frames far apart in time and unlike each
+  other (other places: what RANSAC fits to chance matches on this texture), plus a margin. It was a
+  low percentile of counts between frames `inlier_lag` apart, which failed that share of the checks
+  whatever the verifier: a better verifier only raised the bar. Counts `inlier_lag` apart are still
+  recorded.
+- max_skipped: how many redundant frames pass before a forced check (ColonMapper: 7 on Endomapper, 10
+  on C3VD; it depends on frame rate, stride and speed). A proto-node becomes a node at its third view,
+  the second check against its reference view, 2 * max_skipped frames on; so it is the largest value
+  in `skip_range` at which at least `skip_pass_rate` of frame pairs that far apart verify (else the
+  range's lower end). Too large and most proto-nodes end as rejects; the map then has holes wherever
+  the scope moved fast.
 - sim_lo / sim_hi: the median similarity of frames far apart in time (mostly other places) and of
   consecutive frames; localization rescales top-K similarities into [0.2, 1] between them."""
 
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import numpy as np
@@ -29,12 +38,15 @@ class CalibrationParams:
     tau_s_percentile: float = 10.0
     tau_s_bounds: tuple[float, float] = (0.3, 0.995)
     inlier_lag: int = 7
-    inlier_percentile: float = 20.0
-    # just above the median inlier count of frame pairs > 300 apart (13 on a 1500-frame app.synth
-    # procedure): at 20 a third of the 7-apart checks failed and 62 of 93 proto-nodes became rejects
-    inlier_floor: int = 14
+    # far-apart pairs: their 95th percentile + 2 (re-passes of one place are a few percent of them)
+    inlier_percentile: float = 95.0
+    inlier_margin: int = 2
+    inlier_floor: int = 10          # below this RANSAC's 8-point fits pass on chance alone
     inlier_ceiling: int = 80
     inlier_pairs: int = 300
+    skip_range: tuple[int, int] = (4, 10)
+    skip_pass_rate: float = 0.85
+    skip_pairs: int = 100
     far_lag: int = 300              # registry frames: 'far apart in time'
     far_pairs: int = 5000
     far_percentile: float = 50.0    # sim_lo: this percentile of far-apart similarities
@@ -48,12 +60,17 @@ class Calibration:
     sim_lo: float
     sim_hi: float
     consecutive_sim_median: float
-    inlier_median: float
+    inlier_median: float            # frames inlier_lag apart
     source: str                     # "recalibrated" or "defaults"
+    chance_inliers: float = float("nan")   # the inlier_percentile of far-apart pairs
+    max_skipped: int | None = None          # None: the mapping's default was kept
+    pass_rates: dict[int, float] = field(default_factory=dict)   # lag sampled -> share that verify
 
     def to_json(self) -> dict[str, Any]:
         # exact values: they are the thresholds the run used, repeated in params
-        return {k: (None if isinstance(v, float) and v != v else v) for k, v in asdict(self).items()}
+        d = {k: (None if isinstance(v, float) and v != v else v) for k, v in asdict(self).items()}
+        d["pass_rates"] = {str(k): v for k, v in self.pass_rates.items()}
+        return d
 
 
 def calibrate(descriptors: np.ndarray, inliers: Callable[[int, int], int], params: CalibrationParams,
@@ -81,13 +98,31 @@ def calibrate(descriptors: np.ndarray, inliers: Callable[[int, int], int], param
         sim_lo = float(np.percentile(consecutive, 1)) - 0.1
     sim_lo = min(sim_lo, sim_hi - 1e-3)
 
-    lag = min(params.inlier_lag, size - 1)
-    starts = rng.choice(size - lag, size=min(params.inlier_pairs, size - lag), replace=False)
-    counts = np.array([inliers(int(s + lag), int(s)) for s in starts])
-    min_inl = int(np.clip(np.percentile(counts, params.inlier_percentile), params.inlier_floor,
-                          params.inlier_ceiling))
+    def counts_apart(lag: int, pairs: int) -> np.ndarray:
+        starts = rng.choice(size - lag, size=min(pairs, size - lag), replace=False)
+        return np.array([inliers(int(s + lag), int(s)) for s in starts])
+
+    counts = counts_apart(min(params.inlier_lag, size - 1), params.skip_pairs)
+    # far apart in time and below the median far-apart similarity: other places. Time alone is not
+    # enough: in a short procedure most far-apart pairs are the withdrawal passing the insertion's
+    # places (on 400 app.synth frames their 95th percentile was 32 inliers, against 16 on 1500)
+    far_sim = np.einsum("ij,ij->i", descriptors[a], descriptors[b])
+    pairs = np.flatnonzero(keep & (far_sim <= sim_lo))[:params.inlier_pairs]
+    chance = np.array([inliers(int(a[k]), int(b[k])) for k in pairs]) if pairs.size else np.zeros(1)
+    chance_hi = float(np.percentile(chance, params.inlier_percentile))
+    min_inl = int(np.clip(np.ceil(chance_hi) + params.inlier_margin, params.inlier_floor, params.inlier_ceiling))
+    # the pass rate falls with the distance, so a bisection needs ~3 samples of skip_pairs, not 7
+    pass_rates: dict[int, float] = {}
+    lo, hi = params.skip_range
+    hi = min(hi, (size - 1) // 2)
+    while lo < hi:
+        skip = (lo + hi + 1) // 2
+        rate = float(np.mean(counts_apart(2 * skip, params.skip_pairs) >= min_inl))
+        pass_rates[2 * skip] = round(rate, 3)
+        lo, hi = (skip, hi) if rate >= params.skip_pass_rate else (lo, skip - 1)
+    max_skipped = lo
     return Calibration(tau_s, min_inl, sim_lo, sim_hi, float(np.median(consecutive)),
-                       float(np.median(counts)), "recalibrated")
+                       float(np.median(counts)), "recalibrated", chance_hi, max_skipped, pass_rates)
 
 
 def calibration_params_json(p: CalibrationParams) -> dict[str, Any]:

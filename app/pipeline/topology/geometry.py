@@ -12,9 +12,13 @@ import numpy as np
 @dataclass(frozen=True)
 class GeometryParams:
     orb_features: int = 300
-    orb_scale: float = 1.2
+    # Patch 31 (ORB's own default) and scale steps of 1.4: on app.synth, frames 7 apart beat the 95th
+    # percentile of far-apart pairs' inliers in 0.78 of pairs (14 apart: 0.54) against 0.59 (0.27)
+    # with 15-pixel patches and steps of 1.2, at the same extraction time
+    orb_scale: float = 1.4
     orb_levels: int = 4
     fast_threshold: int = 8        # mucosa is low-contrast: lower finds corners where 20 finds few
+    patch_size: int = 31           # ORB's descriptor patch (and edge margin), working pixels
     ratio: float = 0.8
     ransac_px: float = 2.0          # at working resolution
     ransac_confidence: float = 0.99
@@ -35,7 +39,7 @@ class OrbExtractor:
     def __init__(self, params: GeometryParams = GeometryParams()):
         self.params = params
         self._orb = cv2.ORB_create(nfeatures=params.orb_features, scaleFactor=params.orb_scale,
-                                   nlevels=params.orb_levels, edgeThreshold=15, patchSize=15,
+                                   nlevels=params.orb_levels, edgeThreshold=params.patch_size, patchSize=params.patch_size,
                                    fastThreshold=params.fast_threshold)
         self._mask_for: int | None = None
         self._mask_u8: np.ndarray | None = None

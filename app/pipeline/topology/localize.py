@@ -17,7 +17,11 @@ import numpy as np
 class LocalizationParams:
     alpha: float = 0.95             # mass kept within the neighbourhood by the prediction
     radius: int = 2                 # hops of the neighbourhood (including the node itself)
-    top_k: int = 7
+    # ColonMapper's 7 suits its nodes; with calibrated forced checks (4 frames apart on app.synth) nodes
+    # are shorter, 7 of them reach past the place and the filter drifted to look-alike places. Withdrawal
+    # precision/recall at 10 mm, K = 4 / 3 / 2 / 1: 0.89/0.83, 0.92/0.87, 0.95/0.88, 0.94/0.85 (app.synth
+    # seed 7, 1500 frames; seed 13 and a 400-frame procedure alike)
+    top_k: int = 2
     tau_l: float = 0.5              # rescaled similarity below which a top-K node gets l_weak
     l_weak: float = 0.3
     l_other: float = 0.2            # likelihood of nodes outside the top-K
@@ -25,6 +29,9 @@ class LocalizationParams:
     start_prior: float = 0.9        # prior mass on the known start node (node 0: the scope enters there)
     query_step: int = 1             # localize every n-th registry frame
     use_rejects: bool = True        # 'diffusion' strategy: frames that look like rejected views are N
+    # ... unless that reject lies within this many nodes of the chain of where the filter is: a reject between two nodes is a stretch the map nearly covers, and diffusing there
+    # cost most of the recall. Diffusion is meant for places the map lacks. -1: always diffuse.
+    reject_hops: int = 0
     sim_lo: float = 0.0             # similarity rescaling to [0.2, 1]: lo -> 0.2, hi -> 1 (recalibrated)
     sim_hi: float = 1.0
     # Sequence matching (SeqSLAM-style) of the likelihood input: the similarity of query q to view v is
@@ -114,7 +121,9 @@ def _likelihood_inputs(descriptors: np.ndarray, query: np.ndarray, views: np.nda
                        n_nodes: int, params: LocalizationParams, reject_views: np.ndarray | None,
                        view_rows: np.ndarray | None, reject_rows: np.ndarray | None
                        ) -> tuple[np.ndarray, np.ndarray]:
-    """(Q, N) query-to-node similarity and the per-query reject ('diffusion') flag."""
+    """(Q, N) query-to-node similarity and, per query, -1 or (when it looks more like the rejects than
+    like the nodes: 'diffusion') the chain position of its best reject: the number of nodes whose
+    first view precedes it, so the reject lies between positions p - 1 and p."""
     q_count = query.size
     if params.seq_half > 0 and view_rows is not None:
         per_view = sequence_similarity(descriptors, query, np.asarray(view_rows, np.int64), params.seq_half,
@@ -129,7 +138,7 @@ def _likelihood_inputs(descriptors: np.ndarray, query: np.ndarray, views: np.nda
                 sims[:, k] = per_view[:, owner == k].max(axis=1)
     else:
         sims = node_similarity(descriptors[query], views, owner, n_nodes)
-    diffuse = np.zeros(q_count, bool)
+    reject_at = np.full(q_count, -1, np.int64)
     if params.use_rejects and reject_views is not None and reject_views.shape[0] > 0:
         r3 = min(3, reject_views.shape[0])
         if params.seq_half > 0 and reject_rows is not None and view_rows is not None:
@@ -141,7 +150,14 @@ def _likelihood_inputs(descriptors: np.ndarray, query: np.ndarray, views: np.nda
         rs = np.sort(rsim, axis=1)[:, -r3:].mean(axis=1)
         m3 = np.sort(sims, axis=1)[:, -min(3, n_nodes):].mean(axis=1)
         diffuse = rs > m3
-    return sims, diffuse
+        if reject_rows is not None and view_rows is not None:
+            firsts = np.full(n_nodes, np.iinfo(np.int64).max, np.int64)
+            np.minimum.at(firsts, owner, np.asarray(view_rows, np.int64))
+            gap = np.searchsorted(np.sort(firsts), np.asarray(reject_rows, np.int64))
+            reject_at[diffuse] = gap[np.argmax(rsim[diffuse], axis=1)]
+        else:
+            reject_at[diffuse] = np.iinfo(np.int32).max      # no chain position known: never near
+    return sims, reject_at
 
 
 def localize(descriptors: np.ndarray, views: np.ndarray, owner: np.ndarray, n_nodes: int,
@@ -165,12 +181,12 @@ def localize(descriptors: np.ndarray, views: np.ndarray, owner: np.ndarray, n_no
         key = (np.asarray(view_rows).tobytes(), None if reject_rows is None else np.asarray(reject_rows).tobytes(),
                reject_views is None)
     if key is not None and key in cache:
-        sims, diffuse = cache[key]
+        sims, reject_at = cache[key]
     else:
-        sims, diffuse = _likelihood_inputs(descriptors, query, views, owner, n_nodes, params, reject_views,
-                                           view_rows, reject_rows)
+        sims, reject_at = _likelihood_inputs(descriptors, query, views, owner, n_nodes, params, reject_views,
+                                             view_rows, reject_rows)
         if key is not None:
-            cache[key] = (sims, diffuse)
+            cache[key] = (sims, reject_at)
     k = min(params.top_k, n_nodes)
     top = np.argpartition(-sims, k - 1, axis=1)[:, :k]
     like = np.full((q_count, n_nodes), params.l_other, np.float64)
@@ -187,8 +203,15 @@ def localize(descriptors: np.ndarray, views: np.ndarray, owner: np.ndarray, n_no
     best = np.zeros(q_count, np.int64)
     mass = np.zeros(q_count, np.float32)
     for q in range(q_count):
+        # where the filter is: the last posterior's mode (the prediction spreads a peak evenly over its
+        # neighbourhood, so its own argmax is the neighbourhood's first node)
+        at = int(np.argmax(p))
         p = p @ trans
-        if not diffuse[q]:
+        diffuse = False
+        if reject_at[q] >= 0:
+            g = int(reject_at[q])
+            diffuse = params.reject_hops < 0 or (g - 1 - at if at < g else at - g) > params.reject_hops
+        if not diffuse:
             p = p * like[q]
             total = p.sum()
             p = p / total if total > 0 else np.full(n_nodes, 1.0 / n_nodes)
@@ -199,6 +222,6 @@ def localize(descriptors: np.ndarray, views: np.ndarray, owner: np.ndarray, n_no
         lo_, hi_ = max(0, w - half), min(n_nodes, w + half + 1)
         b = lo_ + int(np.argmax(p[lo_:hi_]))
         best[q], mass[q] = ids[b], a[w]
-        if a[w] > gate and not diffuse[q]:
+        if a[w] > gate and not diffuse:
             node[q] = ids[b]
     return Localization(query, node, mass, best, gate)

@@ -56,6 +56,10 @@ class TopologyParams:
                 kwargs[k] = v
         return TopologyParams(**kwargs)
 
-    def with_calibration(self, tau_s: float, sim_lo: float, sim_hi: float) -> TopologyParams:
-        return replace(self, mapping=replace(self.mapping, tau_s=tau_s),
+    def with_calibration(self, tau_s: float, sim_lo: float, sim_hi: float,
+                         max_skipped: int | None = None) -> TopologyParams:
+        mapping = replace(self.mapping, tau_s=tau_s)
+        if max_skipped is not None:
+            mapping = replace(mapping, max_skipped=max_skipped)
+        return replace(self, mapping=mapping,
                        localization=replace(self.localization, sim_lo=sim_lo, sim_hi=sim_hi))

@@ -79,3 +79,37 @@ def test_sequence_similarity_follows_a_backward_pass():
     truth = 119 - query
     assert (views[seq.argmax(1)] == truth).mean() > (views[single.argmax(1)] == truth).mean()
     assert (views[seq.argmax(1)] == truth).mean() >= 0.9
+
+
+def test_a_frame_like_a_reject_beside_the_filter_is_localized_one_far_away_is_not():
+    """Insertion passes places 0..9; place 4 became a reject (chain position 4, between the nodes of
+    places 3 and 5). The withdrawal jumps to place 4 while at place 8 (far: diffusion, N), then passes
+    it again coming from place 5 (beside the filter: localized at a neighbour node)."""
+    rng = np.random.default_rng(0)
+    walk = rng.normal(size=(11, 64))
+    centres = walk[:-1] + walk[1:]                # a colon: each place like its neighbours only
+    centres /= np.linalg.norm(centres, axis=1, keepdims=True)
+    seq = list(np.repeat(np.arange(10), 10))
+    withdrawal = [9] * 10 + [8] * 10 + [4] * 5 + [8] * 5 + [7] * 10 + [6] * 10 + [5] * 10 + [4] * 10 + [3] * 10
+    places = np.array(seq + withdrawal)
+    d = centres[places] + rng.normal(scale=0.05, size=(places.size, 64))
+    d = (d / np.linalg.norm(d, axis=1, keepdims=True)).astype(np.float32)
+    node_places = [0, 1, 2, 3, 5, 6, 7, 8, 9]
+    rows = np.array([10 * p + k for p in node_places for k in (2, 5, 8)])
+    owner = np.repeat(np.arange(len(node_places)), 3)
+    reject_rows = np.array([42, 46])
+    far = np.arange(120, 125)                     # the jump to place 4 from place 8
+    near = np.arange(160, 170)                    # place 4 again, right after place 5
+    base = LocalizationParams(seq_half=0, sim_lo=0.0, sim_hi=1.0)
+
+    def run(hops: int):
+        from dataclasses import replace
+        return localize(d, d[rows], owner, len(node_places), replace(base, reject_hops=hops), 0.5,
+                        d[reject_rows], view_rows=rows, reject_rows=reject_rows)
+
+    kept = run(0)
+    assert (kept.node[far] == -1).all()
+    assert (kept.node[near] >= 0).mean() >= 0.8
+    assert set(kept.node[near][kept.node[near] >= 0]) <= {3, 4}    # the nodes of places 3 and 5
+    always = run(-1)                              # ColonMapper's rule: every such frame diffuses
+    assert (always.node[near] == -1).all() and (always.node[far] == -1).all()

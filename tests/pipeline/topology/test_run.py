@@ -67,6 +67,7 @@ def test_document_matches_its_schema_and_uses_video_frames(strip_result):
     assert len(a["video_frame"]) == len(a["node"]) == len(a["mass"]) == strip_result.registry.size
     assert doc["params"]["mapping"]["tau_s"] == doc["calibration"]["tau_s"]
     assert doc["params"]["min_inliers"] == doc["calibration"]["min_inliers"]
+    assert doc["params"]["mapping"]["max_skipped"] == doc["calibration"]["max_skipped"]
 
 
 def test_node_of_frame_gives_mapping_and_localization(strip_result):
