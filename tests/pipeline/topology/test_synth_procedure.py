@@ -44,3 +44,32 @@ def test_entry_map_localizes_the_withdrawal_and_repasses(procedure):
     assert s.returning_precision >= 0.9
     assert s.returning_recall >= 0.7
     assert s.true_repasses > 0 and s.found_repasses > 0
+
+
+# A full-size procedure as `lesionmap synth OUT --frames 1500 --size 320x280 --lesions 5 --seed 7` makes
+# it (about 2 minutes to render on 2 cores). 20 mm: the tolerance at which every seed measured in
+# docs/topology-format.md reaches the target; this seed also does at 10 mm (0.94 / 0.90).
+LONG_TOLERANCE_MM = 20.0
+
+
+@pytest.fixture(scope="module")
+def long_procedure(tmp_path_factory: pytest.TempPathFactory):
+    from app.synth import SynthConfig, generate
+
+    truth = generate(SynthConfig(frames=1500, width=320, height=280, lesions=5, seed=7),
+                     Path(tmp_path_factory.mktemp("synth_long")))
+    return truth, run_topology(truth.video_path, TopologyParams(stride=1))
+
+
+def test_a_full_size_procedure_meets_the_target_with_a_dense_entry_map(long_procedure):
+    truth, result = long_procedure
+    assert mapping_revisits(result.node_map) == 0
+    # forced checks as far apart as the verifier still passes keep most proto-nodes: rejects were 51
+    # of 83 with ColonMapper's fixed 7 and a threshold from neighbouring frames' inliers
+    assert len(result.node_map.rejects) < len(result.node_map.nodes)
+    s = evaluate_variant(result.to_json(), ADOPTED, truth.arc_length, LONG_TOLERANCE_MM,
+                         truth.phase != "insertion")
+    assert s.returning_covered > 600
+    assert s.returning_precision >= 0.9
+    assert s.returning_recall >= 0.7
+    assert s.found_repasses >= 0.5 * s.true_repasses
