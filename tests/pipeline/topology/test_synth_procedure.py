@@ -19,13 +19,16 @@ TOLERANCE_MM = 10.0
 pytestmark = pytest.mark.slow      # rendering the procedure takes about a minute on 2 cores
 
 
-@pytest.fixture(scope="module")
-def procedure(tmp_path_factory: pytest.TempPathFactory):
+def rendered_and_run(tmp_path_factory: pytest.TempPathFactory, **config):
     from app.synth import SynthConfig, generate
 
-    truth = generate(SynthConfig(frames=400, width=192, height=168, lesions=1, seed=7),
-                     Path(tmp_path_factory.mktemp("synth")))
+    truth = generate(SynthConfig(**config), Path(tmp_path_factory.mktemp("synth")))
     return truth, run_topology(truth.video_path, TopologyParams(stride=1))
+
+
+@pytest.fixture(scope="module")
+def procedure(tmp_path_factory: pytest.TempPathFactory):
+    return rendered_and_run(tmp_path_factory, frames=400, width=192, height=168, lesions=1, seed=7)
 
 
 def test_mapping_alone_yields_zero_revisits(procedure):
@@ -54,11 +57,7 @@ LONG_TOLERANCE_MM = 20.0
 
 @pytest.fixture(scope="module")
 def long_procedure(tmp_path_factory: pytest.TempPathFactory):
-    from app.synth import SynthConfig, generate
-
-    truth = generate(SynthConfig(frames=1500, width=320, height=280, lesions=5, seed=7),
-                     Path(tmp_path_factory.mktemp("synth_long")))
-    return truth, run_topology(truth.video_path, TopologyParams(stride=1))
+    return rendered_and_run(tmp_path_factory, frames=1500, width=320, height=280, lesions=5, seed=7)
 
 
 def test_a_full_size_procedure_meets_the_target_with_a_dense_entry_map(long_procedure):
