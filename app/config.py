@@ -63,6 +63,7 @@ class Settings(BaseSettings):
     identity_node_merge_min: float = Field(default=0.5, ge=0, le=1)
     identity_size_ratio_max: float = Field(default=3.0, ge=1)
     identity_fragment_gap: int = Field(default=25, ge=0)
+    identity_ambiguity_margin: float = Field(default=0.05, ge=0)
 
     @model_validator(mode="after")
     def _check(self) -> Settings:

@@ -80,11 +80,19 @@ def propose(score: float, cannot_link_frame: int | None, params: IdentityParams,
                       f"and merge {params.merge_threshold}")
 
 
-def resolve_conflicts(pairs: list[PairScore]) -> list[PairScore]:
-    """Demote (in place) auto-merge proposals that would join cannot-linked tracks; returns `pairs`.
+def resolve_conflicts(pairs: list[PairScore], params: IdentityParams | None = None) -> list[PairScore]:
+    """Demote (in place) auto-merge proposals that are ambiguous or would join cannot-linked tracks;
+    returns `pairs`. Greedy in descending score (ties by pair), as the clustering joins them.
 
-    Greedy in descending score (ties by pair), as the clustering joins them, so the weaker of two
-    mutually inconsistent merges is the one sent to review."""
+    Rivals of a-b: the pairings of b with a's co-visible neighbours and of a with b's. Two look-alike
+    lesions seen side by side are at one place, so neither the node component nor the size cue can
+    say which of them b is. A rival that outscores a-b by more than `ambiguity_margin` beats it; one
+    within the margin makes both ambiguous (app.synth seed 7, degraded rendering: two hyperaemic
+    pedunculated polyps 20 mm apart, the wrong pairing 0.702 / 0.657 against the right 0.674 / 0.691).
+    A beaten pairing, or one refused by a conflict, is no rival to others any more.
+    Conflict: a merge that would put two co-visible tracks into one lesion, checked over the two
+    clusters it joins; the weaker of two mutually inconsistent merges is the one sent to review."""
+    margin = (params or IdentityParams()).ambiguity_margin
     against: dict[int, set[int]] = {}
     for p in pairs:
         against.setdefault(p.a, set())
@@ -102,7 +110,30 @@ def resolve_conflicts(pairs: list[PairScore]) -> list[PairScore]:
         return x
 
     cannot = {pair_key(p.a, p.b): p.cannot_link_frame for p in pairs if p.cannot_link_frame is not None}
-    for p in sorted((p for p in pairs if p.proposal == "auto-merge"), key=lambda p: (-p.score, pair_key(p.a, p.b))):
+    merges = {pair_key(p.a, p.b): p for p in pairs if p.proposal == "auto-merge"}
+    dead: set[tuple[int, int]] = set()
+
+    def rivals_of(p: PairScore) -> list[tuple[int, int, PairScore]]:
+        return [(x, c, q) for x, y in ((p.a, p.b), (p.b, p.a)) for c in sorted(against[x])
+                if (q := merges.get(pair_key(c, y))) is not None]
+
+    def is_beaten(q: PairScore) -> bool:
+        # Any rival that beats q scores above every pair q could tie with, so it was decided before.
+        return any(r.score > q.score + margin and pair_key(r.a, r.b) not in dead for _, _, r in rivals_of(q))
+
+    for p in sorted(merges.values(), key=lambda p: (-p.score, pair_key(p.a, p.b))):
+        rivals = [(x, c, q) for x, c, q in rivals_of(p)
+                  if q.score >= p.score - margin and pair_key(q.a, q.b) not in dead and not is_beaten(q)]
+        if rivals:
+            x, c, q = max(rivals, key=lambda r: r[2].score)
+            beaten = q.score > p.score + margin
+            if beaten:
+                dead.add(pair_key(p.a, p.b))
+            p.proposal = "review"
+            p.reason = (f"{'beaten' if beaten else 'ambiguous'}: score {p.score:.3f} >= merge threshold, but "
+                        f"track {q.b if q.a == c else q.a} matches {c}, co-visible with {x}, "
+                        f"{'better' if beaten else 'nearly as well'} ({q.score:.3f})")
+            continue
         ra, rb = find(p.a), find(p.b)
         if ra == rb:
             continue
@@ -110,6 +141,7 @@ def resolve_conflicts(pairs: list[PairScore]) -> list[PairScore]:
         hit = next(((x, min(against[x] & large)) for x in sorted(small) if against[x] & large), None)
         if hit is not None:
             x, y = pair_key(*hit)
+            dead.add(pair_key(p.a, p.b))
             p.proposal = "review"
             p.reason = (f"conflict: score {p.score:.3f} >= merge threshold, but the merge would join tracks "
                         f"{x} and {y} (co-visible in frame {cannot[(x, y)]})")
@@ -167,4 +199,4 @@ def reclassify(pairs: list[PairScore], params: IdentityParams) -> list[PairScore
         proposal, reason = propose(p.score, p.cannot_link_frame, params, p.components.get("node"),
                                    p.gap_registry, p.components.get("size_ratio"))
         out.append(PairScore(**{**p.__dict__, "proposal": proposal, "reason": reason}))
-    return resolve_conflicts(out)
+    return resolve_conflicts(out, params)

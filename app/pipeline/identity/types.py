@@ -77,6 +77,11 @@ class IdentityParams:
     # where size changes fastest with distance); the wrong merge it removes (seed 41, two pale sessile
     # polyps 78 mm apart, one node) 5.3.
     size_ratio_max: float = 3.0
+    # Ambiguity: an auto-merge a-b whose rival pairing (b with a's co-visible neighbour, or a with b's)
+    # is also an auto-merge proposal scoring at least its score minus this margin goes to review (see
+    # score.resolve_conflicts). On the clean app.synth procedures the right pairing of such neighbours
+    # led the rival by 0.075-0.18; on a degraded one the wrong pairing led by 0.03.
+    ambiguity_margin: float = 0.05
 
     def __post_init__(self) -> None:
         if self.reject_threshold > self.merge_threshold:
@@ -91,6 +96,8 @@ class IdentityParams:
             raise ValueError("size_ratio_max is a ratio of the larger to the smaller size: at least 1")
         if not 0 <= self.node_support_share < 1:
             raise ValueError("node_support_share must lie in [0, 1)")
+        if self.ambiguity_margin < 0:
+            raise ValueError("ambiguity_margin must be non-negative")
         if self.fragment_gap < 0:
             raise ValueError("fragment_gap must be non-negative")
 
@@ -105,6 +112,7 @@ class IdentityParams:
             node_merge_min=settings.identity_node_merge_min,
             size_ratio_max=settings.identity_size_ratio_max,
             fragment_gap=settings.identity_fragment_gap,
+            ambiguity_margin=settings.identity_ambiguity_margin,
         )
         values.update(overrides)
         return cls(**values)
