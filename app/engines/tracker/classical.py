@@ -40,7 +40,8 @@ class ClassicalParams:
     dark_relative: float = 0.5  # ... nor below this share of the 75th percentile of V in the prompt box
     surround_value: int = 15  # grey below this, touching the image edge in every frame: outside the optics
     box_mask_weight: float = 0.8  # box = w * (mask box + prompt padding) + (1 - w) * flow-moved box
-    min_area_px: int = 25
+    min_area_px: int = 16  # a lesion far down the lumen is followed down to about 4 x 4 working pixels
+    warp_fb_px: float = 2.0  # a warped pixel whose flow round trip misses by more (or fb_tolerance_rel) is dropped
     warp_collapse: float = 0.5  # warped area below this share of the previous mask, not at the border
     out_of_view_flow_share: float = 0.6  # share of mask pixels whose flow leaves the frame
     out_of_view_shrink: float = 0.2  # visible area / largest area, when touching the border
@@ -163,6 +164,9 @@ class ClassicalTracker(StreamingTracker):
         warped_crop = cv2.remap(pm.astype(np.uint8), gx + flow_b[..., 0], gy + flow_b[..., 1],
                                 cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT, borderValue=0) > 0
         warped_crop &= self._splat(xs, ys, flow_f, pm.shape)
+        consistent = warped_crop & self._round_trip(gx, gy, flow_f, flow_b)
+        if consistent.sum() >= 0.5 * warped_crop.sum():
+            warped_crop = consistent
         warped = np.zeros_like(prev_mask)
         warped[y0:y1, x0:x1] = warped_crop
         lit = hsv[..., 2] >= self._dark
@@ -308,6 +312,9 @@ class ClassicalTracker(StreamingTracker):
         gc = np.full(wm.shape, cv2.GC_BGD, np.uint8)
         gc[ring > 0] = cv2.GC_PR_BGD
         gc[wm > 0] = cv2.GC_PR_FGD
+        # The pixel ring just outside is the outline's mixed lesion/wall pixels, which the warp tends to
+        # lose (they sit on the motion boundary): GrabCut decides them afresh instead of presuming wall.
+        gc[(cv2.dilate(wm, np.ones((3, 3), np.uint8)) > 0) & (wm == 0)] = cv2.GC_PR_FGD
         gc[core > 0] = cv2.GC_FGD
         if maybe is not None:
             gc[maybe[y0:y1, x0:x1] & (wm == 0)] = cv2.GC_PR_BGD
@@ -345,6 +352,15 @@ class ClassicalTracker(StreamingTracker):
         err = np.hypot(back[:, 0] + flow_f[ys[ok], xs[ok], 0], back[:, 1] + flow_f[ys[ok], xs[ok], 1])
         speed = np.hypot(flow_f[ys[ok], xs[ok], 0], flow_f[ys[ok], xs[ok], 1])
         return float((err < np.maximum(p.fb_tolerance_px, p.fb_tolerance_rel * speed)).mean())
+
+    def _round_trip(self, gx, gy, flow_f, flow_b) -> np.ndarray:
+        """Current pixels whose backward flow, followed forward again, comes back to them. Near the view's
+        edge and across a fold DIS has no data and fills in, and that filling smears the mask into a
+        trail along the lesion's path; where half the mask fails (a blurred frame) the test is skipped."""
+        p = self.params
+        ff = cv2.remap(flow_f, gx + flow_b[..., 0], gy + flow_b[..., 1], cv2.INTER_LINEAR)
+        err = np.hypot(ff[..., 0] + flow_b[..., 0], ff[..., 1] + flow_b[..., 1])
+        return err < np.maximum(p.warp_fb_px, p.fb_tolerance_rel * np.hypot(flow_b[..., 0], flow_b[..., 1]))
 
     @staticmethod
     def _match_levels(cur: np.ndarray, prev: np.ndarray) -> np.ndarray:
