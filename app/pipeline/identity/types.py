@@ -66,21 +66,22 @@ class IdentityParams:
     node_merge_min: float = 0.5
     # Place agreement for a pair without node evidence (Layer 1 placed one of the tracks nowhere): only
     # a track lost and restarted, visible intervals at most `fragment_gap` registry frames apart (1 s
-    # at 25 fps, stride 1), may auto-merge; any other such pair is reviewed (see score.propose). On
+    # at 25 fps, stride 1), may auto-merge; any other such pair is reviewed (score.place_disagreement). On
     # app.synth seed 11 such pairs of different lesions scored up to 0.61 on colour and a 31-frame gap
     # (the camera had moved 56 mm); the same lesion restarted after 19 frames.
     fragment_gap: int = 25
     # Size veto: two tracks seen from a shared Layer 1 node whose median apparent sizes there (box
     # side, px) differ by more than this factor at every shared node are not auto-merged but reviewed
-    # (see candidates.size_ratio). Measured with GT boxes on app.synth seeds 7, 11, 13, 17, 23, 37, 41:
-    # same-lesion pairs <= 1.35 but one 2.49 (its only shared node was where the camera came closest,
-    # where size changes fastest with distance); the wrong merge it removes (seed 41, two pale sessile
-    # polyps 78 mm apart, one node) 5.3.
+    # (see candidates.size_ratio). Measured with GT boxes on app.synth seeds 7-47: same-lesion pairs
+    # <= 2.49 on the coarser Layer 1 map (a shared node only where the camera came closest, where size
+    # changes fastest with distance) and <= 1.68 on the denser one, 3.03 once on a degraded render (a
+    # 3-frame track, score 0.41); different lesions it sends to review 3.6-5.3 (seed 41: two pale
+    # sessile polyps 78 mm apart within one node, 5.3).
     size_ratio_max: float = 3.0
     # Ambiguity: an auto-merge a-b whose rival pairing (b with a's co-visible neighbour, or a with b's)
-    # is also an auto-merge proposal scoring at least its score minus this margin goes to review (see
-    # score.resolve_conflicts). On the clean app.synth procedures the right pairing of such neighbours
-    # led the rival by 0.075-0.18; on a degraded one the wrong pairing led by 0.03.
+    # is also an auto-merge proposal within this margin of its score goes to review, and so does the
+    # rival (score.resolve_conflicts). On the clean app.synth procedures the right pairing of such
+    # neighbours led its rival by 0.074 or more; on a degraded one the wrong pairing led by 0.028.
     ambiguity_margin: float = 0.05
 
     def __post_init__(self) -> None:
