@@ -70,7 +70,7 @@ def test_tracking_attributes_tracks_by_overlap_and_counts_drift():
 def test_identity_grid_on_stored_scores_with_gt_from_overlap():
     lesion_of = {1: "A", 2: "B", 3: "A", 4: "B"}
     doc = {"params": {"merge_threshold": 0.5, "reject_threshold": 0.35},
-           "pairs": [_pair(1, 3, 0.8), _pair(2, 4, 0.47), _pair(1, 2, 0.42), _pair(3, 4, 0.2),
+           "pairs": [_pair(1, 3, 0.8), _pair(2, 4, 0.47), _pair(1, 2, 0.41), _pair(3, 4, 0.2),
                      _pair(1, 4, 0.9, cannot=5), _pair(2, 3, 0.3)],
            "lesions": [{"lesion_id": t, "tracks": [t]} for t in (1, 2, 3, 4)]}
     sec = identity_section(doc, lesion_of, EvaluationParams())
@@ -80,7 +80,8 @@ def test_identity_grid_on_stored_scores_with_gt_from_overlap():
     assert rows[0.45]["merged"] == 2 and rows[0.45]["recall"] == 1.0 and rows[0.45]["gt_mixed_clusters"] == 0
     # At 0.40 the A/B pair 1-2 passes the threshold, but joining {1, 3} with {2, 4} would put the
     # cannot-linked 1 and 4 together: whether Layer 4 refuses it in the clustering or demotes it to
-    # review, no cluster mixes lesions and only the two same-lesion merges are accepted.
+    # review, no cluster mixes lesions and only the two same-lesion merges are accepted. (1-2 trails
+    # its rival 2-4 by more than the ambiguity margin, so 2-4 is not left ambiguous by it.)
     assert rows[0.4]["merged_same"] == 2 and rows[0.4]["merged"] in (2, 3)
     assert rows[0.4]["accepted"] == 2 and rows[0.4]["gt_mixed_clusters"] == 0
     # The cannot-link pair stays rejected whatever the threshold.
