@@ -40,7 +40,8 @@ class ClassicalParams:
     dark_relative: float = 0.5  # ... nor below this share of the 75th percentile of V in the prompt box
     surround_value: int = 15  # grey below this, touching the image edge in every frame: outside the optics
     box_mask_weight: float = 0.8  # box = w * (mask box + prompt padding) + (1 - w) * flow-moved box
-    min_area_px: int = 16  # a lesion far down the lumen is followed down to about 4 x 4 working pixels
+    min_area_px: int = 16  # a lesion far down the lumen is followed down to about 4 x 4 working pixels ...
+    min_prompt_px: int = 25  # ... but a prompt box smaller than this (pixels) is not propagated at all
     warp_fb_px: float = 2.0  # a warped pixel whose flow round trip misses by more (or fb_tolerance_rel) is dropped
     warp_collapse: float = 0.5  # warped area below this share of the previous mask, not at the border
     out_of_view_flow_share: float = 0.6  # share of mask pixels whose flow leaves the frame
@@ -107,6 +108,12 @@ class ClassicalTracker(StreamingTracker):
         self._specular = self._washed(hsv)
         max_area = float(mask.sum())
         yield MaskletFrame(box, mask, 1.0)
+        if (box[2] - box[0]) * (box[3] - box[1]) < p.min_prompt_px:
+            # a few pixels far down the lumen carry no outline or texture to follow: the prompt frame
+            # is recorded, and the next frame ends the masklet before it wanders onto the wall
+            if next(it, None) is not None:
+                yield MaskletFrame(box, None, 0.0, True, "too_small")
+            return
 
         dis = cv2.DISOpticalFlow.create(p.dis_preset)
         prev_gray = cv2.cvtColor(first, cv2.COLOR_RGB2GRAY)

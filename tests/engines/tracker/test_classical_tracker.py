@@ -119,3 +119,13 @@ def test_a_lesion_dimming_as_it_recedes_keeps_its_mask():
     out = _run(dim, boxes[0])
     assert len(out) == 30 and not out[-1].lost
     assert box_iou(out[-1].box, boxes[29]) > 0.8
+
+
+def test_a_prompt_of_a_few_pixels_is_recorded_but_not_propagated():
+    # a lesion a few pixels across far down the lumen has nothing to follow; carried on, its masklet
+    # would settle on whatever speck of wall is nearest
+    frames, boxes = render_blob(n=10, radius=3)
+    x0, y0 = boxes[0][:2]
+    out = _run(frames, (x0, y0, x0 + 3, y0 + 8))  # 24 px: its inscribed ellipse would pass min_area_px
+    assert len(out) == 2 and not out[0].lost
+    assert out[1].lost and out[1].reason == "too_small"
