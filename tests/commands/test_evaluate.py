@@ -94,6 +94,21 @@ def test_identity_grid_on_stored_scores_with_gt_from_overlap():
     assert "0.50 (adopted)" in markdown_identity(sec)
 
 
+def test_identity_grid_uses_the_rules_the_run_recorded():
+    # One same-lesion pair Layer 1 places mostly apart (node 0.3): under the default node veto (0.5) it
+    # is reviewed, under the 0.2 this run recorded it is an auto-merge at 0.5.
+    pair = {**_pair(1, 2, 0.8), "components": {"appearance": 0.9, "node": 0.3, "temporal": 0.5}}
+    doc = {"pairs": [pair], "lesions": [{"lesion_id": 1, "tracks": [1, 2]}]}
+    rows = {}
+    for node_merge_min in (0.5, 0.2):
+        doc["params"] = {"merge_threshold": 0.5, "reject_threshold": 0.35, "node_merge_min": node_merge_min,
+                         "a_constant_from_a_later_version": 1}
+        sec = identity_section(doc, {1: "A", 2: "A"}, EvaluationParams())
+        rows[node_merge_min] = {r["threshold"]: r for r in sec["table"]}[0.5]
+    assert rows[0.5]["merged"] == 0 and rows[0.5]["queue"] == 1
+    assert rows[0.2]["merged"] == 1 and rows[0.2]["recall"] == 1.0
+
+
 def test_quality_counts_flags_and_local3d_feasibility():
     tracks = {"tracks": [_track(1, range(3), (0, 0, 5, 5)), _track(2, range(3), (0, 0, 5, 5), ["blur", "drift"]),
                          _track(3, range(3), (0, 0, 5, 5), ["drift"])]}

@@ -263,13 +263,17 @@ def identity_section(identity_doc: dict[str, Any], lesion_of_track: Mapping[int,
     """The paper's identity table on the run's stored scores (never re-scored), with GT lesion ids of
     tracks from box overlap."""
     pairs = pairs_from_json(identity_doc["pairs"])
-    ip = identity_doc.get("params", {})
-    reject = float(ip.get("reject_threshold", 0.35))
-    adopted = float(ip.get("merge_threshold", 0.5))
+    from app.pipeline.identity.types import IdentityParams
+
+    # The grid re-proposes under the run's own rules (node veto, size veto, ambiguity margin...), not
+    # today's defaults, so it grades what the run would have proposed at each threshold.
+    run_params = IdentityParams.from_dict(identity_doc.get("params", {}))
+    reject, adopted = run_params.reject_threshold, run_params.merge_threshold
     track_ids = sorted({int(t) for les in identity_doc.get("lesions", []) for t in les["tracks"]}
                        | {t for p in pairs for t in (p.a, p.b)})
     ev = evaluate_identity(pairs, lesion_of_track, reject=reject, thresholds=params.identity_thresholds,
-                           sweep_step=params.identity_sweep_step, track_ids=track_ids).to_dict()
+                           sweep_step=params.identity_sweep_step, track_ids=track_ids,
+                           params=run_params).to_dict()
     dist = ev["distributions"]
     medians = {c: {g: _r(dist[c][g]["median"]) for g in ("same", "different")} for c in dist}
     cannot = sum(p.cannot_link_frame is not None for p in pairs)
