@@ -7,7 +7,10 @@ Guards, each a recorded constant (ClassicalParams):
   largest it has been while touching the border;
 - occluded / lost: forward-backward flow consistency over the mask collapses, or the colour histogram
   of the mask no longer resembles the lesion's (running) reference;
-- washed out: specular / saturated pixels suddenly fill the view (water jet, light flare).
+- washed out: specular / saturated pixels suddenly fill the view (water jet, light flare);
+- too small: the mask falls below min_area_px, or the prompt box itself is under min_prompt_px;
+- warp collapsed: the carried mask shrinks to a fraction of the last one away from the border (a
+  smeared frame), and the previous mask is carried on by the median motion instead.
 A frame failing a guard is tolerated `patience - 1` times in a row (motion blur of one frame should not
 end a track); on the patience-th failure the first failing frame is reported lost and the masklet ends.
 """
