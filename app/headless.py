@@ -61,7 +61,7 @@ def load_prompts(video_info: Any, prompts: Path | None, voc: Path | None) -> lis
     if prompts is not None:
         return load_prompt_file(prompts, **size)
     if voc is not None:
-        return seed_prompts(load_voc_dir(voc, **size))
+        return seed_prompts(load_voc_dir(voc, **size), width=video_info.width, height=video_info.height)
     return []
 
 

@@ -141,7 +141,7 @@ def bench_accuracy(args: argparse.Namespace) -> dict:
             gt = {i: truth.boxes(i) for i in range(0, truth.frame_count, stride)}
             w, h = truth.size
             voc = [p for p in load_voc_dir(truth.voc_dir, w, h, truth.frame_count) if p.frame % stride == 0]
-            prompts = seed_prompts(voc, max_gap=gap * stride) if args.seed == "import" else \
+            prompts = seed_prompts(voc, max_gap=gap * stride, width=w, height=h) if args.seed == "import" else \
                 first_boxes(voc, max_gap=gap * stride)
             t0 = time.perf_counter()
             tracks = [track_prompt(truth.video_path, p, tracker, stride=stride) for p in prompts]

@@ -89,7 +89,7 @@ def prepare(args: argparse.Namespace) -> int:
         # The dataset's boxes are the prompts, as the paper used REAL-Colon's: the first box of each
         # appearance seeds a track (the ids in the files are never read by a stage).
         prompts = seed_prompts(load_voc_dir(truth.voc_dir, procedure.width, procedure.height,
-                                            procedure.frame_count))
+                                            procedure.frame_count), width=procedure.width, height=procedure.height)
         session.add_all(LesionPrompt(procedure_id=procedure.id, frame=p.frame, x0=p.box[0], y0=p.box[1],
                                      x1=p.box[2], y1=p.box[3], label="polyp", source="voc", unique_id=p.unique_id,
                                      created_by=user.id) for p in prompts)

@@ -213,7 +213,9 @@ def load_voc_dir(directory: Path, width: int | None = None, height: int | None =
     return sorted(prompts, key=lambda p: (p.frame, p.unique_id or "", p.box))
 
 
-def seed_prompts(prompts: Iterable[Prompt], max_gap: int = 1, min_area_share: float = 0.25) -> list[Prompt]:
+def seed_prompts(prompts: Iterable[Prompt], max_gap: int = 1, min_area_share: float = 0.25,
+                 width: int | None = None, height: int | None = None,
+                 border_px: float = 2.0) -> list[Prompt]:
     """One seed box per appearance: per unique_id (or label when absent), a box whose frame follows the
     previous box of that id by more than `max_gap` frames starts a new appearance; the appearance is
     seeded with its first box whose area is at least `min_area_share` of the appearance's largest.
@@ -223,8 +225,19 @@ def seed_prompts(prompts: Iterable[Prompt], max_gap: int = 1, min_area_share: fl
     edge of the view, where a tracker has almost nothing to hold on to (share 0 keeps it); the
     largest box (share 1) is the lesion in full view, but propagating back from there into the
     shrinking edge view drifts. A box early in the appearance that is already a fair size is the
-    compromise."""
+    compromise.
+
+    With the frame size given, boxes within `border_px` of the image edge are passed over when the
+    appearance has any box clear of it (share and largest then count among those only). A box cut by
+    the edge is a lesion sliding in or out of view, usually fast: its outline is the frame's, not the
+    lesion's, and the flow there has no data on one side, so a track seeded on it is lost within a
+    few frames; a physician draws the box where the lesion is in view."""
     area = lambda p: (p.box[2] - p.box[0]) * (p.box[3] - p.box[1])  # noqa: E731
+
+    def clear(p: Prompt) -> bool:
+        x0, y0, x1, y1 = p.box
+        return (x0 > border_px and y0 > border_px and x1 < width - border_px and y1 < height - border_px)
+
     runs: dict[str, list[list[Prompt]]] = {}
     last: dict[str, int] = {}
     for p in sorted(prompts, key=lambda p: p.frame):
@@ -236,6 +249,8 @@ def seed_prompts(prompts: Iterable[Prompt], max_gap: int = 1, min_area_share: fl
     seeds = []
     for appearances in runs.values():
         for run in appearances:
+            if width is not None and height is not None:
+                run = [p for p in run if clear(p)] or run
             floor = min_area_share * max(area(p) for p in run)
             seeds.append(next(p for p in run if area(p) >= floor))
     return sorted(seeds, key=lambda p: (p.frame, p.unique_id or ""))

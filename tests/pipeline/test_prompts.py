@@ -121,3 +121,14 @@ def test_seed_prompts_keep_the_first_box_of_each_appearance_among_equals():
 def test_prompt_json_round_trip():
     p = make_prompt(5, [1, 2, 3, 4], "x", "api", "u")
     assert Prompt.from_json(json.loads(json.dumps(p.to_json()))) == p
+
+
+def test_seed_prompts_pass_over_boxes_cut_by_the_image_edge_when_the_size_is_known():
+    # a lesion sliding in from the right edge (x1 = 320): its first big boxes are cut by the frame; the
+    # seed is the first box clear of the edge, sized against the clear boxes only
+    boxes = {10: [300, 50, 320, 90], 11: [280, 50, 320, 90], 12: [262, 50, 317, 90], 13: [250, 50, 300, 90],
+             14: [250, 50, 290, 80], 40: [0, 0, 30, 30], 41: [0, 0, 20, 20]}
+    ps = [make_prompt(f, b, "lesion", "voc", "a") for f, b in boxes.items()]
+    assert [p.frame for p in seed_prompts(ps)] == [10, 40]  # size unknown: the area rule alone
+    assert [p.frame for p in seed_prompts(ps, width=320, height=280)] == [12, 40]  # 40: none clear
+    assert [p.frame for p in seed_prompts(ps, width=320, height=280, border_px=3)] == [13, 40]

@@ -153,7 +153,7 @@ async def import_prompts_voc(procedure: ProcedureDep, files: list[UploadFile], s
             problems = [[p[0].split("/", 1)[-1], p[1]] for p in exc.problems]
             raise HTTPException(status_code=422, detail={"message": "nothing imported",
                                                          "problems": problems}) from exc
-    prompts = boxes if every_box else seed_prompts(boxes)
+    prompts = boxes if every_box else seed_prompts(boxes, width=procedure.width, height=procedure.height)
     saved = _save(session, procedure, prompts, user.id, "prompt_import_voc")
     return ImportResult(boxes_read=len(boxes), prompts_created=len(saved), prompts=saved)
 
