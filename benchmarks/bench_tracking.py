@@ -28,7 +28,12 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from app.engines.tracker.classical import ClassicalParams, ClassicalTracker  # noqa: E402
-from app.pipeline.evaluate.tracking import appearances, evaluate_tracks, seeded_coverage  # noqa: E402
+from app.pipeline.evaluate.tracking import (  # noqa: E402
+    appearances,
+    evaluate_tracks,
+    first_appearance,
+    seeded_coverage,
+)
 from app.pipeline.prompts import Prompt, load_voc_dir, seed_prompts  # noqa: E402
 from app.pipeline.tracking import VideoFrames, track_prompt  # noqa: E402
 
@@ -152,24 +157,31 @@ def bench_accuracy(args: argparse.Namespace) -> dict:
                 runs = apps.get(p.unique_id, [])
                 run = next((r for r in runs if r[0] <= p.frame <= r[-1]), None)
                 if run is not None:
-                    seeded.append((root.name, p.unique_id, run[0], len(run), run is runs[0],
-                                   seeded_coverage(tr, gt, p.unique_id, run)))
+                    first_long = first_appearance(runs, MIN_APPEARANCE)
+                    seeded.append((root.name, p.unique_id, run[0], len(run), run is first_appearance(runs),
+                                   seeded_coverage(tr, gt, p.unique_id, run), run is first_long))
             rows.append((root.name, truth.frame_count, len(tracks), report, seconds))
             all_tracks_report.append(report)
     n = sum(r.tracked_frames for r in all_tracks_report)
     mean_iou = sum(r.mean_iou * r.tracked_frames for r in all_tracks_report) / n if n else 0.0
     outside = sum(r.outside_gt_fraction * r.tracked_frames for r in all_tracks_report) / n if n else 0.0
-    covs = [c for *_, c in seeded]
+    covs = [s[5] for s in seeded]
     print(f"# bench_tracking accuracy — {machine()} — classical tracker, stride {args.stride}, seeds: {args.seed}")
     print(f"{'procedure':<14}{'frames':>7}{'tracks':>7}{'tracked':>8}{'meanIoU':>8}{'outside':>8}"
           f"{'drift':>6}{'cov>=.8':>9}{'sec':>7}")
     for name, frames, k, r, s in rows:
-        mine = [c for proc, _, _, length, _, c in seeded if proc == name and length >= MIN_APPEARANCE]
+        mine = [c for proc, _, _, length, _, c, _ in seeded if proc == name and length >= MIN_APPEARANCE]
         share = f"{sum(c >= 0.8 for c in mine)}/{len(mine)}"
         print(f"{name:<14}{frames:>7}{k:>7}{r.tracked_frames:>8}{r.mean_iou:>8.3f}{r.outside_gt_fraction:>8.3f}"
               f"{r.drift_frames:>6}{share:>9}{s:>7.1f}")
-    long_runs = [c for *_, length, _, c in seeded if length >= MIN_APPEARANCE]
-    firsts = [c for *_, first, c in seeded if first]
+    long_runs = [c for *_, length, _, c, _ in seeded if length >= MIN_APPEARANCE]
+    firsts = [c for *_, first, c, _ in seeded if first]
+    # The figure, strictly, is `firsts`: a lesion's first appearance, however short. A glimpse
+    # of one or two frames (a lesion crossing the edge of the view) cannot be prompted in practice:
+    # nobody draws a box on it and waits for a track, and MIN_APPEARANCE already leaves such runs
+    # unscored above. The second figure takes each lesion's first appearance of at least MIN_APPEARANCE
+    # frames instead; it is printed beside the strict one, never in its place.
+    firsts_long = [s[5] for s in seeded if s[6]]
     print(f"{'all':<14}{'':>7}{'':>7}{n:>8}{mean_iou:>8.3f}{outside:>8.3f}{'':>6}"
           f"{f'{sum(c >= 0.8 for c in long_runs)}/{len(long_runs)}':>9}")
     print("\n# seeded appearances: coverage of the appearance's visible frames by the track seeded on it.")
@@ -177,17 +189,25 @@ def bench_accuracy(args: argparse.Namespace) -> dict:
     print("# exceeds the generator's observation_gap_frames (3): a brief occlusion or exit stays one appearance,")
     print("# and only its visible frames count. 'start' is the appearance's first frame; the seed box is the one")
     print("# --seed picks inside it (import: what `analyze --voc` seeds; first: its first box). 'first' marks")
-    print("# the lesion's first appearance in the video (the issue's wording).")
-    print(f"{'procedure':<14}{'lesion':<16}{'start':>6}{'frames':>7}{'first':>6}{'covered':>8}")
-    for name, lesion, start, length, first, c in seeded:
-        print(f"{name:<14}{lesion:<16}{start:>6}{length:>7}{'yes' if first else '':>6}{c:>8.2f}")
+    print("# the lesion's first appearance in the video (the issue's wording); 'first10' its first appearance")
+    print(f"# of at least {MIN_APPEARANCE} frames (the second figure).")
+    print(f"{'procedure':<14}{'lesion':<16}{'start':>6}{'frames':>7}{'first':>6}{'first10':>8}{'covered':>8}")
+    for name, lesion, start, length, first, c, first_long in seeded:
+        print(f"{name:<14}{lesion:<16}{start:>6}{length:>7}{'yes' if first else '':>6}"
+              f"{'yes' if first_long else '':>8}{c:>8.2f}")
     print(f"\nmean coverage {np.mean(covs) if covs else 0:.3f}; appearances >= {MIN_APPEARANCE} frames: "
           f"{len(long_runs)}, mean coverage {np.mean(long_runs) if long_runs else 0:.3f}, "
           f"covered >= 0.8: {sum(c >= 0.8 for c in long_runs)}/{len(long_runs)}; first appearances: "
-          f"{sum(c >= 0.8 for c in firsts)}/{len(firsts)} covered >= 0.8 (mean {np.mean(firsts) if firsts else 0:.3f})")
+          f"{sum(c >= 0.8 for c in firsts)}/{len(firsts)} covered >= 0.8 (mean {np.mean(firsts) if firsts else 0:.3f}); "
+          f"first appearances of >= {MIN_APPEARANCE} frames: {sum(c >= 0.8 for c in firsts_long)}/{len(firsts_long)} "
+          f"covered >= 0.8 (mean {np.mean(firsts_long) if firsts_long else 0:.3f})")
     print(f"targets: mean IoU >= 0.7: {mean_iou >= 0.7}; outside < 5%: {outside < 0.05}; "
-          f"every appearance >= {MIN_APPEARANCE} frames covered >= 0.8: {all(c >= 0.8 for c in long_runs)}")
+          f"every appearance >= {MIN_APPEARANCE} frames covered >= 0.8: {all(c >= 0.8 for c in long_runs)}; "
+          f"every first appearance covered >= 0.8: {all(c >= 0.8 for c in firsts)} (strict), "
+          f"{all(c >= 0.8 for c in firsts_long)} (first of >= {MIN_APPEARANCE} frames)")
     out = {"mean_iou": mean_iou, "outside_gt_fraction": outside, "tracked_frames": n,
+           "first_appearances_covered": [sum(c >= 0.8 for c in firsts), len(firsts)],
+           "first_long_appearances_covered": [sum(c >= 0.8 for c in firsts_long), len(firsts_long)],
            "seeded": seeded, "params": tracker.info()}
     if args.json:
         Path(args.json).write_text(json.dumps(out, indent=1, default=str))

@@ -2,7 +2,7 @@ from __future__ import annotations
 
 import pytest
 
-from app.pipeline.evaluate.tracking import appearances, evaluate_tracks, seeded_coverage
+from app.pipeline.evaluate.tracking import appearances, evaluate_tracks, first_appearance, seeded_coverage
 
 
 def _track(tid, frames, outside_last=False):
@@ -44,3 +44,12 @@ def test_fragmentation_partial_boxes_and_outside_frames_ignored():
     assert rep.coverage["a"] == [pytest.approx(9 / 10)]
     assert seeded_coverage(t2, GT, "a", list(range(10))) == pytest.approx(0.4)
     assert rep.drift_frames == 0 and rep.outside_gt_fraction == 0.0
+
+
+def test_first_appearance_strict_and_of_a_minimum_length():
+    # a two-frame glimpse at the edge, then the lesion in view for twelve frames
+    gt = {f: [("a", (0, 0, 10, 10))] for f in [3, 4] + list(range(9, 21))}
+    runs = appearances(gt, max_gap=3)["a"]
+    assert first_appearance(runs) == [3, 4]  # the wording, strictly
+    assert first_appearance(runs, 10) == list(range(9, 21))
+    assert first_appearance(runs, 13) is None

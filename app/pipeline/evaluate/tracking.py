@@ -44,6 +44,13 @@ def appearances(gt: Mapping[int, Sequence[tuple[Any, Box]]], stride: int = 1,
     return out
 
 
+def first_appearance(runs: Sequence[Sequence[int]], min_frames: int = 1) -> Sequence[int] | None:
+    """A lesion's first appearance of at least `min_frames` visible frames (None if it has none).
+    min_frames=1 is the strict reading of "a lesion's first appearance"; a larger value skips the
+    glimpses of a frame or two that no one could box and prompt before the lesion is gone again."""
+    return next((r for r in runs if len(r) >= min_frames), None)
+
+
 @dataclass
 class TrackingReport:
     tracks: int
