@@ -32,16 +32,18 @@ class AppearanceIndex:
     features: list[Any] | None
     pixels: np.ndarray  # mask pixels per view
     solidity: np.ndarray | None = None  # mask solidity per view (nan: empty mask)
+    cut: np.ndarray | None = None  # per view: outline cut by the frame edge / scope border (TrackView.cut)
 
     @classmethod
     def build(cls, tracks: list[TrackInput], embedder: Any, verifier: Verifier | None = None) -> AppearanceIndex:
-        crops, masks, frames, slices = [], [], [], {}
+        crops, masks, frames, cut, slices = [], [], [], [], {}
         for t in tracks:
             start = len(crops)
             for v in t.views:
                 crops.append(v.crop)
                 masks.append(v.mask)
                 frames.append(int(v.frame))
+                cut.append(bool(v.cut))
             slices[t.track_id] = slice(start, len(crops))
         emb = np.asarray(embedder.embed(crops, masks), dtype=np.float32) if crops else np.zeros((0, 1), np.float32)
         if emb.shape[0] != len(crops):
@@ -49,7 +51,7 @@ class AppearanceIndex:
         feats = [verifier.features(c, m) for c, m in zip(crops, masks, strict=True)] if verifier else None
         pixels = np.array([int(np.count_nonzero(m)) for m in masks], dtype=np.int64)
         sol = np.array([np.nan if (v := solidity(m)) is None else v for m in masks], dtype=np.float64)
-        return cls([t.track_id for t in tracks], slices, frames, emb, feats, pixels, sol)
+        return cls([t.track_id for t in tracks], slices, frames, emb, feats, pixels, sol, np.array(cut, dtype=bool))
 
     def usable(self, track_id: int, min_pixels: int) -> np.ndarray:
         """Indices (into the index) of a track's views large enough to compare; the largest if none is."""
@@ -59,9 +61,18 @@ class AppearanceIndex:
         return ok if ok.size else idx[[int(np.argmax(self.pixels[idx]))]]
 
     def track_solidity(self, views: np.ndarray) -> float | None:
-        """Median mask solidity over the given views (a view cut by a fold or the frame edge is outvoted)."""
+        """Median mask solidity over the given views whose outline is whole (not cut by the frame edge or
+        the scope border), over all of them if none is; a view cut by a fold is outvoted by the median.
+        A track entering or leaving the frame has most of its large views cut, and their straight cut
+        edge would outvote the whole outlines (app.synth seed 101: one polyp's two tracks 0.948 against
+        0.845 with the cut views, 0.906 against 0.845 without)."""
         if self.solidity is None:
             return None
+        views = np.asarray(views)
+        if self.cut is not None and views.size:
+            whole = views[~self.cut[views]]
+            if whole.size:
+                views = whole
         vals = self.solidity[views]
         vals = vals[np.isfinite(vals)]
         return float(np.median(vals)) if vals.size else None

@@ -27,9 +27,11 @@ def solidity(mask: np.ndarray) -> float | None:
 
 
 def track_solidity(views: list[TrackView], min_pixels: int) -> float | None:
-    """Median solidity over the views whose mask has at least `min_pixels` pixels (None if none has)."""
-    vals = [s for v in views if int(np.count_nonzero(v.mask)) >= min_pixels
-            for s in [solidity(v.mask)] if s is not None]
+    """Median solidity over the views whose mask has at least `min_pixels` pixels (None if none has),
+    leaving out those whose outline is cut by the frame edge (TrackView.cut) unless all are."""
+    big = [v for v in views if int(np.count_nonzero(v.mask)) >= min_pixels]
+    big = [v for v in big if not v.cut] or big
+    vals = [s for v in big for s in [solidity(v.mask)] if s is not None]
     return float(np.median(vals)) if vals else None
 
 

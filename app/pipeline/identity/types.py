@@ -137,6 +137,9 @@ class TrackView:
     crop: np.ndarray  # RGB uint8 (h, w, 3)
     mask: np.ndarray  # bool (h, w): the lesion inside the crop
     role: str = "representative"  # first | representative | last | other
+    # The lesion's outline is cut by the frame edge or the scope's black border (views.outline_cut): its
+    # solidity is that of the cut, not of the lesion, so the shape cue skips such a view when it can.
+    cut: bool = False
 
 
 @dataclass

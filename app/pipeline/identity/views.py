@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 
 from app.pipeline.identity.types import TrackView
@@ -20,6 +21,29 @@ def crop_box(box: tuple[float, float, float, float], shape: tuple[int, ...],
     return ix0, iy0, ix1, iy1
 
 
+# 8-bit max channel at or below which a pixel is the scope's never-lit border (app.pipeline.fov uses 12).
+BORDER_LEVEL = 12
+# Share of a mask's one-pixel outer rim on that border (or beyond the frame) from which the outline
+# counts as cut. A lesion next to a dark lumen touches a few such pixels; one cut by the border a run.
+CUT_RIM_SHARE = 0.05
+
+
+def outline_cut(frame_rgb: np.ndarray, mask: np.ndarray) -> bool:
+    """Whether the full-frame `mask` meets the frame edge or the black scope border along its outline.
+
+    A lesion sliding out of view keeps a straight (convex) cut edge: a pedunculated polyp whose stalk
+    is out of frame reads as a sessile dome (solidity 0.95-0.97 against 0.80-0.91 inside the frame on
+    the held-out analyze run of app.synth seed 101), so such a view says nothing about its outline."""
+    m = np.asarray(mask, dtype=bool)
+    if not m.any():
+        return False
+    padded = np.pad(m, 1).astype(np.uint8)
+    rim = cv2.dilate(padded, np.ones((3, 3), np.uint8)).astype(bool) & ~padded.astype(bool)
+    dark = np.pad(np.asarray(frame_rgb).max(axis=2) <= BORDER_LEVEL, 1, constant_values=True)
+    total = int(rim.sum())
+    return total > 0 and int((rim & dark).sum()) >= CUT_RIM_SHARE * total
+
+
 def make_view(frame_rgb: np.ndarray, frame_index: int, box: tuple[float, float, float, float],
               mask: np.ndarray | None = None, role: str = "representative", margin: float = 0.25) -> TrackView:
     """A TrackView from a full RGB frame, the track's box there and its full-frame mask (box if None)."""
@@ -29,8 +53,9 @@ def make_view(frame_rgb: np.ndarray, frame_index: int, box: tuple[float, float, 
         bx0, by0, bx1, by1 = (int(round(v)) for v in box)
         mask[max(by0, 0):by1, max(bx0, 0):bx1] = True
     crop = np.ascontiguousarray(frame_rgb[y0:y1, x0:x1])
-    sub = np.ascontiguousarray(np.asarray(mask, dtype=bool)[y0:y1, x0:x1])
-    return TrackView(frame=int(frame_index), crop=crop, mask=sub, role=role)
+    full = np.asarray(mask, dtype=bool)
+    sub = np.ascontiguousarray(full[y0:y1, x0:x1])
+    return TrackView(frame=int(frame_index), crop=crop, mask=sub, role=role, cut=outline_cut(frame_rgb, full))
 
 
 def spread_view_frames(frames: np.ndarray, sizes: np.ndarray, representative: int | None = None,

@@ -71,3 +71,70 @@ def test_same_colour_with_a_different_outline_gets_no_colour_credit():
     assert pairs[(1, 2)].components["shape"] == 1.0 and pairs[(1, 2)].components["hist"] > 0.5
     assert pairs[(1, 3)].components["shape"] == 0.0 and pairs[(1, 3)].components["hist"] == 0.0
     assert pairs[(1, 3)].components["hist_raw"] > 0.9  # the colours alone would have matched
+
+
+def _frame(size=120, seed=0):
+    rng = np.random.default_rng(seed)
+    return np.clip(rng.normal((200, 90, 90), 4, (size, size, 3)), 0, 255).astype(np.uint8)
+
+
+def _paint(frame, mask, colour=(235, 160, 150)):
+    out = frame.copy()
+    out[mask] = colour
+    return out
+
+
+def _place(small, size=120, x0=28, y0=28):
+    m = np.zeros((size, size), bool)
+    h, w = small.shape
+    m[y0:y0 + h, x0:x0 + w] = small
+    return m
+
+
+def test_outline_cut_flags_the_frame_edge_and_the_black_scope_border_not_a_dark_neighbour():
+    from app.pipeline.identity.views import outline_cut
+
+    frame = _frame()
+    inside = _place(disc())
+    assert not outline_cut(_paint(frame, inside), inside)
+    at_edge = _place(disc()[:, 20:], x0=0)  # the left of the disc is out of frame
+    assert outline_cut(_paint(frame, at_edge), at_edge)
+    scoped = frame.copy()
+    yy, xx = np.mgrid[:120, :120]
+    scoped[xx + yy < 60] = 0  # the octagon's black corner
+    corner = ((xx - 30) ** 2 + (yy - 30) ** 2 <= 20 ** 2) & (xx + yy >= 60)
+    assert outline_cut(_paint(scoped, corner), corner)
+    lumen = frame.copy()
+    lumen[60, 50:53] = 0  # a few black lumen pixels beside a whole outline
+    assert not outline_cut(_paint(lumen, inside), inside)
+    assert not outline_cut(frame, np.zeros((120, 120), bool))
+
+
+def test_shape_of_a_track_sliding_out_of_frame_comes_from_its_whole_outlines():
+    """A stalked polyp seen whole in one track, and in another mostly while leaving the frame with its
+    stalk cut off (a convex remainder): the cut views must not outvote the whole ones, or the two
+    tracks of one polyp lose their colour credit (shape 0)."""
+    from app.engines.embedder.classical import ClassicalEmbedder
+    from app.pipeline.identity import TrackInput, make_view, score_tracks
+
+    frame = _frame()
+    stalked = _place(head_on_stalk())
+    leaving = _place(head_on_stalk()[:34, 24:50], x0=0, y0=20)  # the head cut by the left edge, no stalk
+    box = lambda m: (float(np.nonzero(m)[1].min()), float(np.nonzero(m)[0].min()),  # noqa: E731
+                     float(np.nonzero(m)[1].max() + 1), float(np.nonzero(m)[0].max() + 1))
+
+    def views(masks, start):
+        return [make_view(_paint(frame, m), start + i, box(m), m) for i, m in enumerate(masks)]
+
+    a_views = views([stalked] * 3, 0)
+    b_views = views([leaving, leaving, leaving, stalked, stalked], 100)
+    assert not any(v.cut for v in a_views)
+    assert [v.cut for v in b_views] == [True, True, True, False, False]
+    assert solidity(b_views[0].mask) - solidity(a_views[0].mask) > 0.12  # cut views alone: no agreement
+    assert abs(track_solidity(b_views, 50) - track_solidity(a_views, 50)) < 1e-9
+    pair = score_tracks([TrackInput(1, np.arange(0, 3), np.zeros(3, bool), a_views),
+                         TrackInput(2, np.arange(100, 105), np.zeros(5, bool), b_views)],
+                        ClassicalEmbedder(), IdentityParams())[0]
+    assert pair.components["shape"] == 1.0 and pair.components["hist"] > 0.5
+    # With every view cut the track keeps a value (the cut outlines are all there is).
+    assert track_solidity(b_views[:3], 50) == solidity(b_views[0].mask)
