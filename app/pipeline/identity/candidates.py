@@ -1,6 +1,9 @@
 """Candidate pairs: every pair of tracks, with the facts that need no appearance model.
 
-Two tracks visible in the same frame show two different lesions by construction (a cannot-link)."""
+Two tracks visible in the same frame show two different lesions by construction (a cannot-link),
+unless they are at the same place in that frame: two prompts on one lesion whose tracks reach into
+each other's frames (boxes overlapping by at least `same_object_iou`) are one lesion tracked twice,
+and a cannot-link there would forbid the one merge that is certain."""
 
 from __future__ import annotations
 
@@ -9,6 +12,7 @@ from itertools import combinations
 
 import numpy as np
 
+from app.pipeline.boxes import box_iou
 from app.pipeline.identity.types import TrackInput
 
 
@@ -22,9 +26,15 @@ class Candidate:
     shared_nodes: tuple[int, ...]
 
 
-def co_visible_frame(a: TrackInput, b: TrackInput) -> int | None:
+def co_visible_frame(a: TrackInput, b: TrackInput, same_object_iou: float = 0.5) -> int | None:
+    """First frame in which both are visible at different places (None: never)."""
     both = np.intersect1d(a.visible_frames, b.visible_frames, assume_unique=False)
-    return int(both[0]) if both.size else None
+    if not both.size or a.boxes is None or b.boxes is None:
+        return int(both[0]) if both.size else None
+    box_a = dict(zip(a.frames.tolist(), np.asarray(a.boxes, dtype=np.float64).reshape(-1, 4), strict=True))
+    box_b = dict(zip(b.frames.tolist(), np.asarray(b.boxes, dtype=np.float64).reshape(-1, 4), strict=True))
+    apart = [f for f in both.tolist() if box_iou(tuple(box_a[f]), tuple(box_b[f])) < same_object_iou]
+    return int(apart[0]) if apart else None
 
 
 def temporal_gap(a: TrackInput, b: TrackInput) -> int:
@@ -39,7 +49,7 @@ def temporal_gap(a: TrackInput, b: TrackInput) -> int:
     return 0
 
 
-def candidate_pairs(tracks: list[TrackInput], stride: int = 1) -> list[Candidate]:
+def candidate_pairs(tracks: list[TrackInput], stride: int = 1, same_object_iou: float = 0.5) -> list[Candidate]:
     """All pairs (a < b by track id), in id order."""
     if stride < 1:
         raise ValueError("stride must be >= 1")
@@ -54,7 +64,7 @@ def candidate_pairs(tracks: list[TrackInput], stride: int = 1) -> list[Candidate
             Candidate(
                 a=ta.track_id,
                 b=tb.track_id,
-                cannot_link_frame=co_visible_frame(ta, tb),
+                cannot_link_frame=co_visible_frame(ta, tb, same_object_iou),
                 gap_frames=gap,
                 gap_registry=gap // stride,
                 shared_nodes=tuple(int(n) for n in np.intersect1d(ta.node_set, tb.node_set)),

@@ -45,7 +45,7 @@ def score_tracks(tracks: list[TrackInput], embedder: Any, params: IdentityParams
     by_id = {t.track_id: t for t in tracks}
     index = AppearanceIndex.build(tracks, embedder, verifier)
     return resolve_conflicts([score_pair(c, by_id[c.a], by_id[c.b], index, params, verifier, fps)
-                              for c in candidate_pairs(tracks, stride)], params)
+                              for c in candidate_pairs(tracks, stride, params.same_object_iou)], params)
 
 
 def apply_decisions(track_ids: Iterable[int], pairs: list[PairScore], params: IdentityParams,

@@ -83,6 +83,10 @@ class IdentityParams:
     # rival (score.resolve_conflicts). On the clean app.synth procedures the right pairing of such
     # neighbours led its rival by 0.074 or more; on a degraded one the wrong pairing led by 0.028.
     ambiguity_margin: float = 0.05
+    # Cannot-link: two tracks co-visible with boxes overlapping at least this much (IoU) in every shared
+    # frame follow one lesion (two prompts on it whose tracks run into each other), not two; app.synth
+    # seed 101 had such a pair. Neighbouring lesions' boxes touch, they do not overlap by half.
+    same_object_iou: float = 0.5
 
     def __post_init__(self) -> None:
         if self.reject_threshold > self.merge_threshold:
@@ -99,6 +103,8 @@ class IdentityParams:
             raise ValueError("node_support_share must lie in [0, 1)")
         if self.ambiguity_margin < 0:
             raise ValueError("ambiguity_margin must be non-negative")
+        if not 0 < self.same_object_iou <= 1:
+            raise ValueError("same_object_iou must lie in (0, 1]")
         if self.fragment_gap < 0:
             raise ValueError("fragment_gap must be non-negative")
 

@@ -19,6 +19,27 @@ def test_co_visible_tracks_are_a_cannot_link_at_the_first_shared_frame():
     assert c.gap_frames == 0
 
 
+def _with_boxes(track, box_of):
+    track.boxes = np.array([box_of(int(f)) for f in track.frames], dtype=np.float64)
+    return track
+
+
+def test_co_visible_at_the_same_place_is_one_lesion_tracked_twice_not_a_cannot_link():
+    # Two prompts on one lesion whose tracks run into each other's frames: same box (IoU ~0.8) there.
+    a = _with_boxes(make_track(1, 0, 50, lesion=0), lambda f: (10 + f, 10, 40 + f, 40))
+    b = _with_boxes(make_track(2, 40, 90, lesion=0), lambda f: (12 + f, 12, 42 + f, 42))
+    (c,) = candidate_pairs([a, b])
+    assert c.cannot_link_frame is None and c.gap_frames == 0
+    # Two lesions side by side in the same frames stay a cannot-link, from the first frame they are apart.
+    far = _with_boxes(make_track(3, 40, 90, lesion=1), lambda f: (10 + f, 10, 40 + f, 40) if f < 45
+                      else (60 + f, 10, 90 + f, 40))
+    (c,) = candidate_pairs([a, far])
+    assert c.cannot_link_frame == 45
+    far.boxes = None  # without boxes, co-visible is enough
+    (c,) = candidate_pairs([a, far])
+    assert c.cannot_link_frame == 40
+
+
 def test_overlap_only_in_outside_frames_is_not_a_cannot_link():
     # b's tracked frames 40..49 overlap a, but a has lost the target there: not co-visible.
     a = make_track(1, 0, 50, lesion=0, outside=list(range(40, 50)))
