@@ -56,10 +56,6 @@ class ClassicalParams:
     min_textured_share: float = 0.05  # fewer textured pixels than this share: no FB evidence either way
     min_appearance: float = 0.35  # 1 - Bhattacharyya distance of H-S histograms to the reference
     reference_update: float = 0.15  # running reference = (1 - u) * ref + u * current on good frames
-    refocus_ratio: float = 3.0  # view sharpness (Laplacian variance) changing by more than this factor
-    # from one frame to the next: motion blur set in or cleared. A small lesion's H-S histogram shifts
-    # then (its outline mixes with the wall or stops mixing) although the lesion is the same, so the
-    # appearance guard is not judged on that frame and the reference restarts from it.
     washed_fraction: float = 0.4  # washed out: specular share of the whole view above this ...
     washed_jump: float = 0.25  # ... and this far above its running level (a flare, not a slow approach)
     specular_update: float = 0.2
@@ -148,10 +144,7 @@ class ClassicalTracker(StreamingTracker):
             yield result
             prev_mask, prev_box = new_mask, new_box
             max_area = max(max_area, float(new_mask.sum()))
-            if self._refocused:
-                reference = hist
-            else:
-                reference = (1 - p.reference_update) * reference + p.reference_update * hist
+            reference = (1 - p.reference_update) * reference + p.reference_update * hist
             self._specular += p.specular_update * (self._washed(hsv) - self._specular)
             self._dark = min(float(p.dark_value), p.dark_relative * float(np.percentile(hsv[..., 2][new_mask], 75)))
 
@@ -161,11 +154,6 @@ class ClassicalTracker(StreamingTracker):
         x0, y0, x1, y1 = self._crop(prev_box, w, h)
         cur_c = np.ascontiguousarray(gray[y0:y1, x0:x1])
         prev_c = np.ascontiguousarray(prev_gray[y0:y1, x0:x1])
-        # Sharpness of the view around the crop, not of the crop: motion blur smears the whole frame,
-        # whereas a fold or wall sliding over the lesion changes the crop's texture alone, and that
-        # must stay judged by the appearance guard.
-        sharp_prev, sharp_cur = (self._sharpness_outside(g, (x0, y0, x1, y1)) for g in (prev_gray, gray))
-        self._refocused = max(sharp_prev, sharp_cur) > p.refocus_ratio * max(min(sharp_prev, sharp_cur), 1e-3)
         cur_c = self._match_levels(cur_c, prev_c)
         flow_b = dis.calc(cur_c, prev_c, None)  # current -> previous
         flow_f = dis.calc(prev_c, cur_c, None)  # previous -> current
@@ -242,7 +230,7 @@ class ClassicalTracker(StreamingTracker):
             reason = "washed_out"
         elif fb < p.min_fb_consistency:
             reason = "flow_inconsistent"
-        elif appearance < p.min_appearance and not self._refocused:
+        elif appearance < p.min_appearance:
             reason = "appearance"
         if reason:
             return MaskletFrame(box, mask, score, True, reason), mask, box, hist
@@ -383,16 +371,6 @@ class ClassicalTracker(StreamingTracker):
         ff = cv2.remap(flow_f, gx + flow_b[..., 0], gy + flow_b[..., 1], cv2.INTER_LINEAR)
         err = np.hypot(ff[..., 0] + flow_b[..., 0], ff[..., 1] + flow_b[..., 1])
         return err < np.maximum(p.warp_fb_px, p.fb_tolerance_rel * np.hypot(flow_b[..., 0], flow_b[..., 1]))
-
-    @staticmethod
-    def _sharpness_outside(gray: np.ndarray, crop: tuple[int, int, int, int]) -> float:
-        """Variance of the Laplacian over the view outside the crop (the whole view when the crop
-        covers it): how sharp the wall is, whatever happens to the lesion."""
-        lap = cv2.Laplacian(gray, cv2.CV_32F)
-        keep = np.ones(gray.shape, bool)
-        x0, y0, x1, y1 = crop
-        keep[y0:y1, x0:x1] = False
-        return float(lap[keep].var()) if keep.sum() >= 64 else float(lap.var())
 
     @staticmethod
     def _match_levels(cur: np.ndarray, prev: np.ndarray) -> np.ndarray:

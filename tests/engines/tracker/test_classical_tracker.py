@@ -1,6 +1,5 @@
 from __future__ import annotations
 
-import cv2
 import numpy as np
 import pytest
 from tracker_scene import render_blob
@@ -130,16 +129,3 @@ def test_a_prompt_of_a_few_pixels_is_recorded_but_not_propagated():
     out = _run(frames, (x0, y0, x0 + 3, y0 + 8))  # 24 px: its inscribed ellipse would pass min_area_px
     assert len(out) == 2 and not out[0].lost
     assert out[1].lost and out[1].reason == "too_small"
-
-
-def test_a_small_lesion_prompted_on_a_blurred_frame_is_followed_once_the_blur_clears():
-    # motion blur mixes a small lesion's outline with the wall: its colour histogram on the blurred
-    # prompt frame differs from the sharp one, and without the refocus rule (sharpness jump -> no
-    # appearance verdict, reference restarts) the track ends where the view sharpens again
-    frames, boxes = render_blob(n=30, radius=8, speed=1.5)
-    blurred = [cv2.GaussianBlur(f, (0, 0), 6) if i < 10 else f for i, f in enumerate(frames)]
-    out = _run(blurred[5:], boxes[5])
-    assert len(out) == 25 and not any(o.lost for o in out)
-    assert np.mean([box_iou(o.box, boxes[i + 5]) for i, o in enumerate(out)]) > 0.75
-    strict = _run(blurred[5:], boxes[5], refocus_ratio=1e9)
-    assert strict[-1].lost and strict[-1].reason == "appearance" and len(strict) < 10
