@@ -5,9 +5,12 @@ output of the project uses; timestamps come from the stream's pts, not from inde
 
 from __future__ import annotations
 
+import queue
+import threading
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TypeVar
 
 import av
 import numpy as np
@@ -143,6 +146,56 @@ def iter_decoded(path: Path, stride: int = 1, width: int | None = None) -> Itera
                 yield DecodedFrame(index, time_s, _resized(frame, width), frame.width, frame.height)
     finally:
         container.close()
+
+
+T = TypeVar("T")
+_DONE = object()
+
+
+def prefetched(items: Iterator[T], depth: int = 16) -> Iterator[T]:
+    """`items` produced by a background thread up to `depth` ahead of the consumer.
+
+    PyAV decodes and rescales with the GIL released, and so does OpenCV, so a per-frame consumer
+    (features) and the decoder overlap on two cores instead of taking turns. An error in the producer
+    is raised in the consumer; closing the consumer early stops the producer."""
+    q: queue.Queue = queue.Queue(maxsize=max(1, depth))
+    stop = threading.Event()
+
+    def put(item: object) -> bool:
+        while not stop.is_set():
+            try:
+                q.put(item, timeout=0.1)
+                return True
+            except queue.Full:
+                continue
+        return False
+
+    def produce() -> None:
+        try:
+            for item in items:
+                if not put(item):
+                    return
+            put(_DONE)
+        except BaseException as exc:  # noqa: BLE001 - handed to the consumer, raised there
+            put(exc)
+        finally:
+            close = getattr(items, "close", None)
+            if close is not None:
+                close()
+
+    worker = threading.Thread(target=produce, name="prefetch", daemon=True)
+    worker.start()
+    try:
+        while True:
+            item = q.get()
+            if item is _DONE:
+                return
+            if isinstance(item, BaseException):
+                raise item
+            yield item
+    finally:
+        stop.set()
+        worker.join()
 
 
 def read_frames(path: Path, indices: Iterable[int], width: int | None = None) -> dict[int, np.ndarray]:

@@ -86,7 +86,7 @@ def decode_features(video_path: Path, params: TopologyParams, descriptor: Any,
     store = FeatureStore(descriptor, params)
     buffered: list[np.ndarray] = []
     fov: FovMask | None = None
-    for frame in video.iter_decoded(Path(video_path), stride=stride, width=params.work_width):
+    for frame in video.prefetched(video.iter_decoded(Path(video_path), stride=stride, width=params.work_width)):
         r = builder.add(frame.index, frame.time_s, (frame.source_width, frame.source_height), frame.rgb.shape)
         if fov is None:
             buffered.append(frame.rgb)
