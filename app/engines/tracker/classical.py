@@ -69,7 +69,7 @@ class ClassicalParams:
 
 class ClassicalTracker(StreamingTracker):
     name = "classical"
-    version = "1"
+    version = "2"
 
     def __init__(self, params: ClassicalParams | None = None, **_: object):
         self.params = params or ClassicalParams()
@@ -380,7 +380,9 @@ class ClassicalTracker(StreamingTracker):
         mc, sc = cv2.meanStdDev(cur)
         mp, sp = cv2.meanStdDev(prev)
         gain = float(sp[0, 0]) / max(float(sc[0, 0]), 1.0)
-        return cv2.convertScaleAbs(cur, alpha=gain, beta=float(mp[0, 0]) - gain * float(mc[0, 0]))
+        # addWeighted saturates to 0..255; convertScaleAbs would reflect negative values (|a*x + b|) and
+        # turn the dark lumen bright exactly when the gain is above 1 (haze, blur).
+        return cv2.addWeighted(cur, gain, cur, 0.0, float(mp[0, 0]) - gain * float(mc[0, 0]))
 
     @staticmethod
     def _splat(xs, ys, flow_f, shape) -> np.ndarray:
