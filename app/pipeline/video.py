@@ -152,6 +152,11 @@ T = TypeVar("T")
 _DONE = object()
 
 
+@dataclass(frozen=True)
+class _Failed:
+    error: BaseException
+
+
 def prefetched(items: Iterator[T], depth: int = 16) -> Iterator[T]:
     """`items` produced by a background thread up to `depth` ahead of the consumer.
 
@@ -177,7 +182,7 @@ def prefetched(items: Iterator[T], depth: int = 16) -> Iterator[T]:
                     return
             put(_DONE)
         except BaseException as exc:  # noqa: BLE001 - handed to the consumer, raised there
-            put(exc)
+            put(_Failed(exc))
         finally:
             close = getattr(items, "close", None)
             if close is not None:
@@ -190,8 +195,8 @@ def prefetched(items: Iterator[T], depth: int = 16) -> Iterator[T]:
             item = q.get()
             if item is _DONE:
                 return
-            if isinstance(item, BaseException):
-                raise item
+            if isinstance(item, _Failed):
+                raise item.error
             yield item
     finally:
         stop.set()

@@ -19,6 +19,7 @@ import numpy as np
 from app.pipeline.evaluate.identity import PAPER_THRESHOLDS, evaluate_identity
 from app.pipeline.evaluate.topology import evaluate_variant
 from app.pipeline.evaluate.tracking import appearances, box_iou, evaluate_tracks, seeded_coverage
+from app.pipeline.identity.types import IdentityParams
 
 Box = tuple[float, float, float, float]
 
@@ -263,8 +264,6 @@ def identity_section(identity_doc: dict[str, Any], lesion_of_track: Mapping[int,
     """The paper's identity table on the run's stored scores (never re-scored), with GT lesion ids of
     tracks from box overlap."""
     pairs = pairs_from_json(identity_doc["pairs"])
-    from app.pipeline.identity.types import IdentityParams
-
     # The grid re-proposes under the run's own rules (node veto, size veto, ambiguity margin...), not
     # today's defaults, so it grades what the run would have proposed at each threshold.
     run_params = IdentityParams.from_dict(identity_doc.get("params", {}))

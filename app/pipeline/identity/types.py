@@ -172,6 +172,10 @@ class TrackInput:
             self.nodes = np.asarray(self.nodes, dtype=np.int64)
             if self.nodes.shape != self.frames.shape:
                 raise ValueError(f"track {self.track_id}: nodes and frames differ in length")
+        if self.boxes is not None:
+            self.boxes = np.asarray(self.boxes, dtype=np.float64).reshape(-1, 4)
+            if self.boxes.shape[0] != self.frames.shape[0]:
+                raise ValueError(f"track {self.track_id}: boxes and frames differ in length")
         if not self.views:
             raise ValueError(f"track {self.track_id}: at least one view (crop + mask) is needed")
 

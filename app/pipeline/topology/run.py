@@ -6,6 +6,7 @@ per-procedure codebook is learnt after the pass, from the features of the whole 
 
 from __future__ import annotations
 
+import contextlib
 import time
 from collections.abc import Callable
 from dataclasses import replace
@@ -86,22 +87,25 @@ def decode_features(video_path: Path, params: TopologyParams, descriptor: Any,
     store = FeatureStore(descriptor, params)
     buffered: list[np.ndarray] = []
     fov: FovMask | None = None
-    for frame in video.prefetched(video.iter_decoded(Path(video_path), stride=stride, width=params.work_width)):
-        r = builder.add(frame.index, frame.time_s, (frame.source_width, frame.source_height), frame.rgb.shape)
-        if fov is None:
-            buffered.append(frame.rgb)
-            if len(buffered) < params.fov.sample_frames:
-                continue
-            fov = detect_fov(buffered, params.fov)
-            for rgb in buffered:
-                store.add(rgb, fov.mask)
-            buffered = []
-        else:
-            store.add(frame.rgb, fov.mask)
-        if r % 256 == 0:
-            _check(cancelled, "decoding")
-            if progress is not None:
-                progress(0.8 * min(r / expected, 1.0), f"decoded {r} of ~{expected} registry frames")
+    # closing: a cancel raised in the loop stops the decoder thread now, not when the generator is collected
+    with contextlib.closing(video.prefetched(video.iter_decoded(Path(video_path), stride=stride,
+                                                               width=params.work_width))) as frames:
+        for frame in frames:
+            r = builder.add(frame.index, frame.time_s, (frame.source_width, frame.source_height), frame.rgb.shape)
+            if fov is None:
+                buffered.append(frame.rgb)
+                if len(buffered) < params.fov.sample_frames:
+                    continue
+                fov = detect_fov(buffered, params.fov)
+                for rgb in buffered:
+                    store.add(rgb, fov.mask)
+                buffered = []
+            else:
+                store.add(frame.rgb, fov.mask)
+            if r % 256 == 0:
+                _check(cancelled, "decoding")
+                if progress is not None:
+                    progress(0.8 * min(r / expected, 1.0), f"decoded {r} of ~{expected} registry frames")
     if fov is None:
         if not buffered:
             raise video.VideoError("no frames decoded")

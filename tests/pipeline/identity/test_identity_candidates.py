@@ -73,3 +73,9 @@ def test_assignments_prefer_localization_and_drop_withdrawal_mapping_nodes():
     assert out.tolist() == [0, 0, 1, 2, 1, -1]
     frames = np.array([0, 1, 8, 9, 11, 100])
     assert nodes_for_frames(frames, out, stride=2).tolist() == [0, 0, 1, 1, -1, -1]
+
+
+def test_boxes_must_match_the_frames():
+    a = make_track(1, 0, 10, lesion=0)
+    with pytest.raises(ValueError, match="boxes and frames differ"):
+        type(a)(track_id=1, frames=a.frames, outside=a.outside, views=a.views, boxes=np.zeros((9, 4)))
