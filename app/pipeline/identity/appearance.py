@@ -11,7 +11,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from app.pipeline.identity.shape import shape_agreement, solidity
+from app.pipeline.identity.shape import shape_agreement, solidity, whole_outline_median
 from app.pipeline.identity.types import IdentityParams, TrackInput
 
 
@@ -61,21 +61,11 @@ class AppearanceIndex:
         return ok if ok.size else idx[[int(np.argmax(self.pixels[idx]))]]
 
     def track_solidity(self, views: np.ndarray) -> float | None:
-        """Median mask solidity over the given views whose outline is whole (not cut by the frame edge or
-        the scope border), over all of them if none is; a view cut by a fold is outvoted by the median.
-        A track entering or leaving the frame has most of its large views cut, and their straight cut
-        edge would outvote the whole outlines (app.synth seed 101: one polyp's two tracks 0.948 against
-        0.845 with the cut views, 0.906 against 0.845 without)."""
+        """Solidity of a track over the given views (shape.whole_outline_median of their stored values)."""
         if self.solidity is None:
             return None
-        views = np.asarray(views)
-        if self.cut is not None and views.size:
-            whole = views[~self.cut[views]]
-            if whole.size:
-                views = whole
-        vals = self.solidity[views]
-        vals = vals[np.isfinite(vals)]
-        return float(np.median(vals)) if vals.size else None
+        views = np.asarray(views, dtype=np.int64)
+        return whole_outline_median(self.solidity[views], None if self.cut is None else self.cut[views])
 
 
 def appearance_terms(index: AppearanceIndex, a: int, b: int, params: IdentityParams,

@@ -26,13 +26,26 @@ def solidity(mask: np.ndarray) -> float | None:
     return float(np.clip(cv2.contourArea(c) / hull, 0.0, 1.0))
 
 
+def whole_outline_median(solidities: np.ndarray, cut: np.ndarray | None) -> float | None:
+    """Median of the views' solidities (nan: empty mask) over those whose outline is whole, over all of
+    them if none is. A track entering or leaving the frame has most of its large views cut, and their
+    straight cut edge would outvote the whole outlines (app.synth seed 101: one polyp's two tracks 0.948
+    against 0.845 with the cut views, 0.906 against 0.845 without); a fold is outvoted by the median."""
+    vals = np.asarray(solidities, dtype=np.float64)
+    if cut is not None and vals.size:
+        whole = ~np.asarray(cut, dtype=bool)
+        if whole.any():
+            vals = vals[whole]
+    vals = vals[np.isfinite(vals)]
+    return float(np.median(vals)) if vals.size else None
+
+
 def track_solidity(views: list[TrackView], min_pixels: int) -> float | None:
-    """Median solidity over the views whose mask has at least `min_pixels` pixels (None if none has),
-    leaving out those whose outline is cut by the frame edge (TrackView.cut) unless all are."""
+    """`whole_outline_median` over the views whose mask has at least `min_pixels` pixels (None if none
+    has)."""
     big = [v for v in views if int(np.count_nonzero(v.mask)) >= min_pixels]
-    big = [v for v in big if not v.cut] or big
-    vals = [s for v in big for s in [solidity(v.mask)] if s is not None]
-    return float(np.median(vals)) if vals else None
+    vals = np.array([np.nan if (s := solidity(v.mask)) is None else s for v in big], dtype=np.float64)
+    return whole_outline_median(vals, np.array([bool(v.cut) for v in big], dtype=bool))
 
 
 def shape_agreement(sa: float | None, sb: float | None, tolerance: float, limit: float) -> float | None:
