@@ -138,7 +138,10 @@ class ClassicalDescriptor(Descriptor):
         p = self.params
         pw, ph = self._polar_size
         small = cv2.resize(rgb, (pw, ph), interpolation=cv2.INTER_AREA).astype(np.float32)
-        grey = small.mean(axis=2)
+        # channel sums by hand: numpy's reduction over a length-3 axis cost more than the rest of the
+        # ring spectrum (the same values: a sum of three is sequential either way)
+        total = small[:, :, 0] + small[:, :, 1] + small[:, :, 2]
+        grey = total / np.float32(3.0)
         inside = self._polar_mask
         blur = cv2.GaussianBlur(grey, (0, 0), p.lumen_blur * pw)
         vals = blur[inside]
@@ -152,7 +155,7 @@ class ClassicalDescriptor(Descriptor):
         ym = (cy + self._radii[:, None] * self._sin[None, :]).astype(np.float32)
         valid = cv2.remap(inside.astype(np.float32), xm, ym, cv2.INTER_NEAREST, borderValue=0) > 0.5
         weight = valid.astype(np.float32)
-        total = small.sum(axis=2) + 1e-3
+        total = total + 1e-3
         out = []
         for chan in (np.log(grey + 8.0), small[:, :, 0] / total, small[:, :, 1] / total):
             ring = cv2.remap(chan.astype(np.float32), xm, ym, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
