@@ -88,105 +88,150 @@ def sequence_similarity(descriptors: np.ndarray, query: np.ndarray, view_rows: n
     Frames around a view need not belong to its node: they are the stretch of colon the view was taken
     in, and their descriptors are stored anyway. Errors of single frames (a fold seen from another
     angle, a blurred frame) are mostly independent along a sequence; the place is not."""
+    return sequence_similarities(descriptors, query, [np.asarray(view_rows, np.int64)], half, slopes, block)[0]
+
+
+def sequence_similarities(descriptors: np.ndarray, query: np.ndarray, view_sets: list[np.ndarray], half: int,
+                          slopes: tuple[float, ...], block: int = 1024) -> list[np.ndarray]:
+    """sequence_similarity for several view sets (the variants' maps and rejects) in one pass.
+
+    The query-to-frame products are the cost (seconds on a 45,000-frame procedure), and the sets share
+    most of their frames, so each block of queries is multiplied once with the union of their columns.
+    Slopes and offsets map onto few column shifts (round(slope * d) spans -half..half), so each set
+    gathers one matrix per shift and the slopes add row slices of those."""
     size = descriptors.shape[0]
     offsets = np.arange(-half, half + 1)
-    span = int(np.ceil(max(abs(s) for s in slopes) * half))
-    cols = np.unique(np.clip(view_rows[:, None] + np.arange(-span, span + 1)[None, :], 0, size - 1))
+    shifts = {s: [int(round(s * d)) for d in offsets] for s in slopes}
+    distinct = sorted({e for per in shifts.values() for e in per})
+    all_rows = np.concatenate([np.asarray(r, np.int64) for r in view_sets]) if view_sets else np.zeros(0, np.int64)
+    cols = np.unique(np.clip(all_rows[:, None] + np.asarray(distinct)[None, :], 0, size - 1))
     pos = np.full(size, -1, np.int64)
     pos[cols] = np.arange(cols.size)
     col_desc = descriptors[cols]
-    shifted = [[pos[np.clip(view_rows + int(round(s * d)), 0, size - 1)] for d in offsets] for s in slopes]
-    out = np.empty((query.size, view_rows.size), np.float32)
+    gathers = [{e: pos[np.clip(np.asarray(r, np.int64) + e, 0, size - 1)] for e in distinct} for r in view_sets]
+    outs = [np.empty((query.size, len(r)), np.float32) for r in view_sets]
+    if query.size == 0 or cols.size == 0:
+        return outs
     contiguous = query.size < 2 or bool(np.all(np.diff(query) == 1))
     for s0 in range(0, query.size, block):
         qb = query[s0:s0 + block]
         lo = max(0, int(qb.min()) - half)
         hi = min(size, int(qb.max()) + half + 1)
         sims = descriptors[lo:hi] @ col_desc.T
-        best = None
-        for per_slope in shifted:
-            acc = np.zeros((qb.size, view_rows.size), np.float32)
-            for d, ci in zip(offsets, per_slope, strict=True):
-                rows = np.clip(qb + d, 0, size - 1) - lo
-                if contiguous and rows[0] + rows.size - 1 == rows[-1]:
-                    acc += np.take(sims[rows[0]:rows[-1] + 1], ci, axis=1)   # a view, then one gather
-                else:
-                    acc += sims[rows[:, None], ci[None, :]]
-            best = acc if best is None else np.maximum(best, acc)
-        out[s0:s0 + block] = best / offsets.size
+        row_sel = []
+        for d in offsets:
+            rows = np.clip(qb + d, 0, size - 1) - lo
+            row_sel.append(slice(rows[0], rows[-1] + 1) if contiguous and rows[0] + rows.size - 1 == rows[-1]
+                           else rows)
+        for gather, out in zip(gathers, outs, strict=True):
+            if out.shape[1] == 0:
+                continue
+            shifted = {e: np.take(sims, ci, axis=1) for e, ci in gather.items()}
+            best = None
+            for per_slope in shifts.values():
+                acc = np.zeros((qb.size, out.shape[1]), np.float32)
+                for sel, e in zip(row_sel, per_slope, strict=True):
+                    acc += shifted[e][sel]
+                best = acc if best is None else np.maximum(best, acc)
+            out[s0:s0 + block] = best / offsets.size
+    return outs
+
+
+@dataclass(frozen=True)
+class MapSpec:
+    """What a localization runs against: view descriptors, their node position (owner) and registry
+    rows, and the rejects' descriptors and rows (None: no rejects)."""
+    views: np.ndarray
+    owner: np.ndarray
+    n_nodes: int
+    view_rows: np.ndarray | None = None
+    reject_views: np.ndarray | None = None
+    reject_rows: np.ndarray | None = None
+
+
+def likelihood_inputs(descriptors: np.ndarray, query: np.ndarray, specs: list[MapSpec],
+                      params: LocalizationParams) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Per spec: the (Q, N) query-to-node similarity and, per query, -1 or (when it looks more like the
+    rejects than like the nodes: 'diffusion') the chain position of its best reject: the number of
+    nodes whose first view precedes it, so the reject lies between positions p - 1 and p.
+
+    With sequence matching, every spec's sequence scores come from one shared pass."""
+    seq = params.seq_half > 0
+    wanted: list[np.ndarray] = []
+    if seq:
+        for spec in specs:
+            if spec.view_rows is not None:
+                wanted.append(np.asarray(spec.view_rows, np.int64))
+            if spec.view_rows is not None and spec.reject_rows is not None and _has_rejects(spec, params):
+                wanted.append(np.asarray(spec.reject_rows, np.int64))
+    scores = iter(sequence_similarities(descriptors, query, wanted, params.seq_half, tuple(params.seq_slopes))
+                  if wanted else [])
+    out = []
+    for spec in specs:
+        n_nodes, owner = spec.n_nodes, spec.owner
+        if seq and spec.view_rows is not None:
+            per_view = next(scores)
+            sims = np.full((query.size, n_nodes), -1.0, np.float32)
+            if np.all(np.diff(owner) >= 0):
+                present = np.bincount(owner, minlength=n_nodes) > 0
+                starts = np.searchsorted(owner, np.flatnonzero(present))
+                sims[:, present] = np.maximum.reduceat(per_view, starts, axis=1)
+            else:
+                for k in range(n_nodes):
+                    sims[:, k] = per_view[:, owner == k].max(axis=1)
+        else:
+            sims = node_similarity(descriptors[query], spec.views, owner, n_nodes)
+        reject_at = np.full(query.size, -1, np.int64)
+        if _has_rejects(spec, params):
+            r3 = min(3, spec.reject_views.shape[0])
+            if seq and spec.reject_rows is not None and spec.view_rows is not None:
+                # the same sequence scores as the nodes get: a per-frame score would lose to them by design
+                rsim = next(scores)
+            else:
+                rsim = descriptors[query] @ spec.reject_views.T
+            rs = np.sort(rsim, axis=1)[:, -r3:].mean(axis=1)
+            m3 = np.sort(sims, axis=1)[:, -min(3, n_nodes):].mean(axis=1)
+            diffuse = rs > m3
+            if spec.reject_rows is not None and spec.view_rows is not None:
+                firsts = np.full(n_nodes, np.iinfo(np.int64).max, np.int64)
+                np.minimum.at(firsts, owner, np.asarray(spec.view_rows, np.int64))
+                gap = np.searchsorted(np.sort(firsts), np.asarray(spec.reject_rows, np.int64))
+                reject_at[diffuse] = gap[np.argmax(rsim[diffuse], axis=1)]
+            else:
+                reject_at[diffuse] = np.iinfo(np.int32).max      # no chain position known: never near
+        out.append((sims, reject_at))
     return out
 
 
-def _likelihood_inputs(descriptors: np.ndarray, query: np.ndarray, views: np.ndarray, owner: np.ndarray,
-                       n_nodes: int, params: LocalizationParams, reject_views: np.ndarray | None,
-                       view_rows: np.ndarray | None, reject_rows: np.ndarray | None
-                       ) -> tuple[np.ndarray, np.ndarray]:
-    """(Q, N) query-to-node similarity and, per query, -1 or (when it looks more like the rejects than
-    like the nodes: 'diffusion') the chain position of its best reject: the number of nodes whose
-    first view precedes it, so the reject lies between positions p - 1 and p."""
-    q_count = query.size
-    if params.seq_half > 0 and view_rows is not None:
-        per_view = sequence_similarity(descriptors, query, np.asarray(view_rows, np.int64), params.seq_half,
-                                       tuple(params.seq_slopes))
-        sims = np.full((q_count, n_nodes), -1.0, np.float32)
-        if np.all(np.diff(owner) >= 0):
-            present = np.bincount(owner, minlength=n_nodes) > 0
-            starts = np.searchsorted(owner, np.flatnonzero(present))
-            sims[:, present] = np.maximum.reduceat(per_view, starts, axis=1)
-        else:
-            for k in range(n_nodes):
-                sims[:, k] = per_view[:, owner == k].max(axis=1)
-    else:
-        sims = node_similarity(descriptors[query], views, owner, n_nodes)
-    reject_at = np.full(q_count, -1, np.int64)
-    if params.use_rejects and reject_views is not None and reject_views.shape[0] > 0:
-        r3 = min(3, reject_views.shape[0])
-        if params.seq_half > 0 and reject_rows is not None and view_rows is not None:
-            # the same sequence scores as the nodes get: a per-frame score would lose to them by design
-            rsim = sequence_similarity(descriptors, query, np.asarray(reject_rows, np.int64), params.seq_half,
-                                       tuple(params.seq_slopes))
-        else:
-            rsim = descriptors[query] @ reject_views.T
-        rs = np.sort(rsim, axis=1)[:, -r3:].mean(axis=1)
-        m3 = np.sort(sims, axis=1)[:, -min(3, n_nodes):].mean(axis=1)
-        diffuse = rs > m3
-        if reject_rows is not None and view_rows is not None:
-            firsts = np.full(n_nodes, np.iinfo(np.int64).max, np.int64)
-            np.minimum.at(firsts, owner, np.asarray(view_rows, np.int64))
-            gap = np.searchsorted(np.sort(firsts), np.asarray(reject_rows, np.int64))
-            reject_at[diffuse] = gap[np.argmax(rsim[diffuse], axis=1)]
-        else:
-            reject_at[diffuse] = np.iinfo(np.int32).max      # no chain position known: never near
-    return sims, reject_at
+def _has_rejects(spec: MapSpec, params: LocalizationParams) -> bool:
+    return params.use_rejects and spec.reject_views is not None and spec.reject_views.shape[0] > 0
+
+
+def query_rows(descriptors: np.ndarray, params: LocalizationParams) -> np.ndarray:
+    return np.arange(0, descriptors.shape[0], params.query_step, dtype=np.int64)
 
 
 def localize(descriptors: np.ndarray, views: np.ndarray, owner: np.ndarray, n_nodes: int,
              params: LocalizationParams, gate: float, reject_views: np.ndarray | None = None,
              node_ids: np.ndarray | None = None, view_rows: np.ndarray | None = None,
-             reject_rows: np.ndarray | None = None, cache: dict | None = None) -> Localization:
+             reject_rows: np.ndarray | None = None,
+             inputs: tuple[np.ndarray, np.ndarray] | None = None) -> Localization:
     """Run the filter over registry frames 0, step, 2*step, ... against nodes 0..n_nodes-1 (positions).
 
     views/owner: stacked view descriptors and the node position of each; node_ids maps positions to
     the map's node ids in the output; view_rows (registry index of each view) enables sequence
-    matching when params.seq_half > 0. cache: a dict shared by calls on the same descriptors and params
-    (the variants); the similarity inputs of a map and its rejects are computed once."""
-    query = np.arange(0, descriptors.shape[0], params.query_step, dtype=np.int64)
+    matching when params.seq_half > 0. inputs: this map's likelihood_inputs when the caller computed
+    them already (the variants share one pass)."""
+    query = query_rows(descriptors, params)
     ids = np.arange(n_nodes) if node_ids is None else np.asarray(node_ids)
     q_count = query.size
     if n_nodes == 0 or q_count == 0:
         empty = np.full(q_count, -1, np.int64)
         return Localization(query, empty, np.zeros(q_count, np.float32), empty.copy(), gate)
-    key = None
-    if cache is not None and view_rows is not None:
-        key = (np.asarray(view_rows).tobytes(), None if reject_rows is None else np.asarray(reject_rows).tobytes(),
-               reject_views is None)
-    if key is not None and key in cache:
-        sims, reject_at = cache[key]
-    else:
-        sims, reject_at = _likelihood_inputs(descriptors, query, views, owner, n_nodes, params, reject_views,
-                                             view_rows, reject_rows)
-        if key is not None:
-            cache[key] = (sims, reject_at)
+    if inputs is None:
+        spec = MapSpec(views, owner, n_nodes, view_rows, reject_views, reject_rows)
+        inputs = likelihood_inputs(descriptors, query, [spec], params)[0]
+    sims, reject_at = inputs
     k = min(params.top_k, n_nodes)
     top = np.argpartition(-sims, k - 1, axis=1)[:, :k]
     like = np.full((q_count, n_nodes), params.l_other, np.float64)

@@ -11,7 +11,8 @@ from typing import Any
 
 import numpy as np
 
-from app.pipeline.topology.localize import Localization, LocalizationParams, localize
+from app.pipeline.topology.localize import (Localization, LocalizationParams, MapSpec, likelihood_inputs,
+                                            localize, query_rows)
 from app.pipeline.topology.mapping import NodeMap
 from app.pipeline.topology.revisits import RevisitSummary, assignment_gaps, event_runs, summarize
 
@@ -78,20 +79,27 @@ def relocalize(descriptors: np.ndarray, node_map: NodeMap, cut: int, params: Loc
     """All variants from stored descriptors and map: what runs again when the physician moves the cut."""
     first = np.array([n.first for n in node_map.nodes], np.int64)
     last = np.array([n.last for n in node_map.nodes], np.int64)
-    out: dict[str, VariantResult] = {}
-    cache: dict = {}                    # variants on the same map share its similarity inputs
+    plans = []
     for name, (kind, gate) in (variants or VARIANTS).items():
         ids = entry_node_ids(node_map, cut) if kind == "entry" else [n.id for n in node_map.nodes]
         rejects = [r for r in node_map.rejects if kind == "full" or r.first < cut]
-        reject_rows = [v for r in rejects for v in r.views]
-        reject_views = descriptors[np.asarray(reject_rows, np.int64)] if reject_rows else None
+        reject_rows = np.asarray([v for r in rejects for v in r.views], np.int64)
+        reject_views = descriptors[reject_rows] if reject_rows.size else None
         if ids:
             views, owner = node_map.view_matrix(descriptors, ids)
             rows = np.asarray([v for nid in ids for v in node_map.nodes[nid].views], np.int64)
         else:
             views, owner, rows = descriptors[:0], np.zeros(0, np.int64), np.zeros(0, np.int64)
-        loc = localize(descriptors, views, owner, len(ids), params, gate, reject_views, np.asarray(ids), rows,
-                       np.asarray(reject_rows, np.int64), cache)
+        plans.append((name, kind, gate, ids, MapSpec(views, owner, len(ids), rows, reject_views, reject_rows)))
+    # variants on the same map (entry_tp050 and entry_tp033) share its inputs; all maps share one pass
+    keys = [(tuple(ids), kind) for _, kind, _, ids, _ in plans]
+    distinct = {key: spec for key, (*_, spec) in zip(keys, plans, strict=True) if spec.n_nodes}
+    computed = dict(zip(distinct, likelihood_inputs(descriptors, query_rows(descriptors, params),
+                                                    list(distinct.values()), params), strict=True))
+    out: dict[str, VariantResult] = {}
+    for key, (name, kind, gate, ids, spec) in zip(keys, plans, strict=True):
+        loc = localize(descriptors, spec.views, spec.owner, spec.n_nodes, params, gate, spec.reject_views,
+                       np.asarray(ids), spec.view_rows, spec.reject_rows, computed.get(key))
         gaps = assignment_gaps(loc.query, loc.node, first, last) if len(first) else np.full(
             loc.query.shape[0], -1, np.int64)
         events, summary = summarize(loc.node, gaps, revisit_gap)

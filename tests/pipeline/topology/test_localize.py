@@ -81,6 +81,30 @@ def test_sequence_similarity_follows_a_backward_pass():
     assert (views[seq.argmax(1)] == truth).mean() >= 0.9
 
 
+def test_one_shared_pass_scores_each_view_set_as_a_pass_of_its_own():
+    """The variants' maps and rejects are scored in one pass over the queries; every set must get what
+    a pass over it alone gives, also at the ends of the procedure and for strided queries."""
+    from app.pipeline.topology.localize import sequence_similarities, sequence_similarity
+
+    rng = np.random.default_rng(3)
+    d = rng.normal(size=(230, 12)).astype(np.float32)
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    sets = [np.array([0, 1, 40, 41, 42, 90]), np.array([3, 120, 229]), np.array([], np.int64), np.arange(150, 200, 7)]
+    slopes = (-1.0, -0.5, 0.0, 0.5, 1.0)
+    for query in (np.arange(230), np.arange(0, 230, 3)):
+        together = sequence_similarities(d, query, sets, 4, slopes, block=64)
+        for rows, got in zip(sets, together, strict=True):
+            assert got.shape == (query.size, rows.size)
+            if rows.size:
+                np.testing.assert_allclose(got, sequence_similarity(d, query, rows, 4, slopes, block=50), atol=1e-5)
+    # by hand for one query and view: the best slope's mean over the offsets, clipped at the ends
+    q, v = 2, 41
+    by_slope = [np.mean([d[np.clip(q + k, 0, 229)] @ d[np.clip(v + int(round(s * k)), 0, 229)]
+                         for k in range(-4, 5)]) for s in slopes]
+    got = sequence_similarities(d, np.arange(230), sets[:1], 4, slopes)[0]
+    assert np.isclose(got[q, 3], max(by_slope), atol=1e-5)
+
+
 def test_a_frame_like_a_reject_beside_the_filter_is_localized_one_far_away_is_not():
     """Insertion passes places 0..9; place 4 became a reject (chain position 4, between the nodes of
     places 3 and 5). The withdrawal jumps to place 4 while at place 8 (far: diffusion, N), then passes
