@@ -5,7 +5,6 @@ output of the project uses; timestamps come from the stream's pts, not from inde
 
 from __future__ import annotations
 
-import os
 import queue
 import threading
 from collections.abc import Iterable, Iterator
@@ -135,25 +134,12 @@ class DecodedFrame:
     source_height: int
 
 
-def usable_cores() -> int:
-    """Cores this process may run on (the affinity mask where the OS has one: containers limit it)."""
-    if hasattr(os, "sched_getaffinity"):
-        return max(1, len(os.sched_getaffinity(0)))
-    return max(1, os.cpu_count() or 1)
-
-
-def iter_decoded(path: Path, stride: int = 1, width: int | None = None,
-                 threads: int | None = None) -> Iterator[DecodedFrame]:
-    """Like iter_frames, with each frame's pts time and source size (the frame registry needs both).
-
-    threads: decoder threads (None: as many as FFmpeg chooses for the machine)."""
+def iter_decoded(path: Path, stride: int = 1, width: int | None = None) -> Iterator[DecodedFrame]:
+    """Like iter_frames, with each frame's pts time and source size (the frame registry needs both)."""
     container = _open(path)
     try:
         stream = container.streams.video[0]
-        if threads is None:
-            stream.thread_type = "AUTO"
-        else:
-            stream.thread_count = max(1, threads)
+        stream.thread_type = "AUTO"
         for index, frame in enumerate(container.decode(stream)):
             if index % stride == 0:
                 time_s = float(frame.time) if frame.time is not None else float("nan")

@@ -31,15 +31,6 @@ def test_registry_maps_index_frame_and_time(tmp_path):
     assert doc["stride"] == 3 and doc["size"] == 14
 
 
-def test_one_decoder_thread_decodes_the_same_frames(tmp_path):
-    truth = make_strip_video(tmp_path, frames=40, size=(128, 112))
-    default = list(video.iter_decoded(truth.video_path, stride=2, width=64))
-    single = list(video.iter_decoded(truth.video_path, stride=2, width=64, threads=1))
-    assert [f.index for f in single] == [f.index for f in default] == list(range(0, 40, 2))
-    assert all(np.array_equal(a.rgb, b.rgb) for a, b in zip(default, single, strict=True))
-    assert video.usable_cores() >= 1
-
-
 def test_registry_refuses_a_gap_in_the_sequence():
     b = RegistryBuilder(stride=2, fps=25)
     b.add(0, 0.0, (10, 10), (10, 10, 3))

@@ -88,13 +88,8 @@ def decode_features(video_path: Path, params: TopologyParams, descriptor: Any,
     buffered: list[np.ndarray] = []
     fov: FovMask | None = None
     # closing: a cancel raised in the loop stops the decoder thread now, not when the generator is collected
-    # The features take one core for the whole pass; FFmpeg's own choice (cores + 1 threads) then
-    # oversubscribes it. Leaving that core to them: decode_and_features 12.9 s against 14.5 s for
-    # 9000 frames at 1240x1080 on 2 cores (benchmarks/bench_topology.py's video, mean of 3 runs).
-    decoder_threads = max(1, video.usable_cores() - 1)
     with contextlib.closing(video.prefetched(video.iter_decoded(Path(video_path), stride=stride,
-                                                               width=params.work_width,
-                                                               threads=decoder_threads))) as frames:
+                                                               width=params.work_width))) as frames:
         for frame in frames:
             r = builder.add(frame.index, frame.time_s, (frame.source_width, frame.source_height), frame.rgb.shape)
             if fov is None:
