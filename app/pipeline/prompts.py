@@ -213,7 +213,13 @@ def load_voc_dir(directory: Path, width: int | None = None, height: int | None =
     return sorted(prompts, key=lambda p: (p.frame, p.unique_id or "", p.box))
 
 
-def seed_prompts(prompts: Iterable[Prompt], max_gap: int = 1, min_area_share: float = 0.25,
+# A lesion unboxed for a frame or two (blur, a fold passing over it, a skipped frame) is still the same
+# appearance: a new seed there would start a second track of it. The same gap that app.synth and the
+# tracking evaluation use to tell appearances apart (SynthConfig.observation_gap_frames).
+APPEARANCE_GAP_FRAMES = 3
+
+
+def seed_prompts(prompts: Iterable[Prompt], max_gap: int = APPEARANCE_GAP_FRAMES, min_area_share: float = 0.25,
                  width: int | None = None, height: int | None = None,
                  border_px: float = 2.0) -> list[Prompt]:
     """One seed box per appearance: per unique_id (or label when absent), a box whose frame follows the

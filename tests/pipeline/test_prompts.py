@@ -118,6 +118,12 @@ def test_seed_prompts_keep_the_first_box_of_each_appearance_among_equals():
     assert len(seed_prompts(ps, max_gap=100)) == 2
 
 
+def test_a_lesion_unboxed_for_a_frame_or_two_is_seeded_once():
+    ps = [make_prompt(f, [0, 0, 10, 10], "lesion", "voc", "a") for f in (10, 11, 14, 15, 19)]
+    assert [p.frame for p in seed_prompts(ps)] == [10, 19]        # 11 -> 14 is a gap of 3, 15 -> 19 of 4
+    assert [p.frame for p in seed_prompts(ps, max_gap=1)] == [10, 14, 19]
+
+
 def test_prompt_json_round_trip():
     p = make_prompt(5, [1, 2, 3, 4], "x", "api", "u")
     assert Prompt.from_json(json.loads(json.dumps(p.to_json()))) == p
