@@ -11,8 +11,14 @@ from typing import Any
 
 import numpy as np
 
-from app.pipeline.topology.localize import (Localization, LocalizationParams, MapSpec, likelihood_inputs,
-                                            localize, query_rows)
+from app.pipeline.topology.localize import (
+    Localization,
+    LocalizationParams,
+    MapSpec,
+    likelihood_inputs,
+    localize,
+    query_rows,
+)
 from app.pipeline.topology.mapping import NodeMap
 from app.pipeline.topology.revisits import RevisitSummary, assignment_gaps, event_runs, summarize
 
