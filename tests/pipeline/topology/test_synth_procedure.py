@@ -39,10 +39,14 @@ def test_mapping_alone_yields_zero_revisits(procedure):
     assert np.all(np.diff(members) >= 0)          # node ids only grow with time
 
 
-def test_entry_map_localizes_the_withdrawal_and_repasses(procedure):
+def returning_scores(procedure, tolerance_mm: float):
+    """The adopted variant graded on the frames after insertion (withdrawal and re-passes)."""
     truth, result = procedure
-    returning = truth.phase != "insertion"
-    s = evaluate_variant(result.to_json(), ADOPTED, truth.arc_length, TOLERANCE_MM, returning)
+    return evaluate_variant(result.to_json(), ADOPTED, truth.arc_length, tolerance_mm, truth.phase != "insertion")
+
+
+def test_entry_map_localizes_the_withdrawal_and_repasses(procedure):
+    s = returning_scores(procedure, TOLERANCE_MM)
     assert s.returning_covered > 100
     assert s.returning_precision >= 0.9
     assert s.returning_recall >= 0.7
@@ -61,13 +65,12 @@ def long_procedure(tmp_path_factory: pytest.TempPathFactory):
 
 
 def test_a_full_size_procedure_meets_the_target_with_a_dense_entry_map(long_procedure):
-    truth, result = long_procedure
+    _, result = long_procedure
     assert mapping_revisits(result.node_map) == 0
     # forced checks as far apart as the verifier still passes keep most proto-nodes: rejects were 51
     # of 83 with ColonMapper's fixed 7 and a threshold from neighbouring frames' inliers
     assert len(result.node_map.rejects) < len(result.node_map.nodes)
-    s = evaluate_variant(result.to_json(), ADOPTED, truth.arc_length, LONG_TOLERANCE_MM,
-                         truth.phase != "insertion")
+    s = returning_scores(long_procedure, LONG_TOLERANCE_MM)
     assert s.returning_covered > 600
     assert s.returning_precision >= 0.9
     assert s.returning_recall >= 0.7
