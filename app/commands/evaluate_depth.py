@@ -4,7 +4,12 @@ folders (or synthetic procedures written by `lesionmap synth`, read through the 
 Each folder is one video: its 32 linearly spaced frames are reconstructed by the depth engine as one
 interval; every evaluated frame's predicted depth is written as `.npy` (float32, frame size) so the
 metrics can be recomputed by anyone; metrics.json and metrics.md hold the engine and, computed in the
-same run, two baselines: a constant depth map and the photometric-only depth."""
+same run, two baselines: a constant depth map and the photometric-only depth.
+
+When a video's frames show the scope's black border, its field of view is found from the RGB frames
+(app.pipeline.fov.border_mask), the engines get it, the `.npy` predictions are NaN outside it, and only
+pixels inside it are scored; metrics.json says per video whether the mask was applied and what share
+of the frame it took out (`videos.<video>.fov`). Videos without a border are scored as before."""
 
 from __future__ import annotations
 
@@ -48,11 +53,13 @@ def evaluate_folders(folders: list[Path], out: Path, engine: Any, frames_per_vid
         DepthProtocol,
         constant_depth,
         eval_indices,
+        fov_summary,
         frame_metrics,
         markdown_table,
         report,
     )
     from app.pipeline.evaluate.depth_c3vd import export_synth, is_synth_dir, read_c3vd_folder
+    from app.pipeline.fov import DEPTH_FOV_PARAMS, border_mask, fov_params_json
     from app.pipeline.geometry.intrinsics import default_intrinsics
 
     protocol = DepthProtocol(frames_per_video=frames_per_video)
@@ -77,14 +84,17 @@ def evaluate_folders(folders: list[Path], out: Path, engine: Any, frames_per_vid
         H, W = frames[0].shape[:2]
         K = video.intrinsics if video.intrinsics is not None else default_intrinsics(W, H)
         gts = [video.depth_mm(p) for p in picks]
+        # One field of view per video (the scope does not change within it), from all its evaluated frames.
+        fov = border_mask(frames) if len({f.shape for f in frames}) == 1 else None
         ref = len(frames) // 2
         videos_meta[name] = {"folder": str(source), "evaluated_folder": str(folder), "frames_total": video.n_frames,
                              "evaluated_frame_ids": [video.ids[p] for p in picks], "size": [W, H],
                              "intrinsics": K.tolist(), "intrinsics_source":
-                             "intrinsics.json" if video.intrinsics is not None else "default_intrinsics"}
+                             "intrinsics.json" if video.intrinsics is not None else "default_intrinsics",
+                             "fov": fov_summary(fov)}
         for mname, eng in methods.items():
             t0 = time.perf_counter()
-            res = eng.reconstruct(frames, None, K, ref=ref)
+            res = eng.reconstruct(frames, None, K, ref=ref, fov=fov)
             timings[mname] += time.perf_counter() - t0
             save_dir = out / name / ("depth" if mname == engine_name else f"depth_{mname}")
             if mname == engine_name or save_baselines:
@@ -92,28 +102,48 @@ def evaluate_folders(folders: list[Path], out: Path, engine: Any, frames_per_vid
             rows = []
             for i, p in enumerate(picks):
                 pred = res.depth_at(i, (W, H))
+                if fov is not None:
+                    pred[~fov] = np.nan
                 if mname == engine_name or save_baselines:
                     np.save(save_dir / f"{video.ids[p]:04d}_pred.npy", pred.astype(np.float32))
-                rows.append({"frame": video.ids[p], **frame_metrics(pred, gts[i][0], gts[i][1], protocol)})
+                rows.append({"frame": video.ids[p], **frame_metrics(pred, gts[i][0], gts[i][1], protocol, fov)})
             per_method[mname][name] = rows
             if mname == engine_name:
                 videos_meta[name]["engine_diagnostics"] = _plain(res.diagnostics)
         per_method["constant"][name] = [
-            {"frame": video.ids[p], **frame_metrics(constant_depth((H, W)), g, v, protocol)}
+            {"frame": video.ids[p], **frame_metrics(constant_depth((H, W)), g, v, protocol, fov)}
             for p, (g, v) in zip(picks, gts, strict=True)]
-        log(f"{name}: {len(picks)} frames evaluated")
+        log(f"{name}: {len(picks)} frames evaluated" + (
+            f", FOV mask applied ({100 * videos_meta[name]['fov']['masked_fraction']:.1f} % of pixels masked)"
+            if fov is not None else ""))
     rep = report(per_method, protocol)
     rep.update(engine=engine.info(), engine_params=_plain(getattr(engine, "params", None)),
                videos=videos_meta, seconds=timings, depth_files="<video>/depth/<frame id>_pred.npy",
+               fov={"rule": "when a video's frames show a black scope border, only pixels inside the field of "
+                            "view are scored, and predictions are NaN outside it (videos.<video>.fov)",
+                    "invalid_outside": "NaN", "params": fov_params_json(DEPTH_FOV_PARAMS),
+                    "videos_masked": sorted(n for n, v in videos_meta.items() if v["fov"]["applied"])},
                machine={"python": sys.version.split()[0], "platform": platform.platform()})
     (out / "metrics.json").write_text(json.dumps(rep, indent=1, default=_plain))
     md = [f"# Depth evaluation ({engine_name})", "",
           f"Protocol: {protocol.frames_per_video} linearly spaced frames per video, per-frame median scale "
           "alignment over valid GT pixels; a video's figure is the median over its frames; overall = mean "
           "of per-video medians. Baselines computed in the same run: `constant` (one depth everywhere) and "
-          "`photometric_only` (the classical engine without multi-view).", "", markdown_table(rep)]
+          "`photometric_only` (the classical engine without multi-view).", "", _fov_lines(videos_meta),
+          "", markdown_table(rep)]
     (out / "metrics.md").write_text("\n".join(md))
     return rep
+
+
+def _fov_lines(videos: dict[str, Any]) -> str:
+    masked = {n: v["fov"]["masked_fraction"] for n, v in videos.items() if v["fov"]["applied"]}
+    if not masked:
+        return "FOV mask: not applied (no video shows a black scope border); every valid pixel is scored."
+    parts = ", ".join(f"{n} {100 * f:.1f} %" for n, f in masked.items())
+    return (f"FOV mask applied: only pixels inside the scope's field of view are scored and the `.npy` "
+            f"predictions are NaN outside it. Share of pixels masked: {parts}"
+            + (f"; no border (unmasked): {', '.join(n for n in videos if n not in masked)}."
+               if len(masked) < len(videos) else "."))
 
 
 def _plain(x: Any) -> Any:

@@ -37,10 +37,42 @@ class Tracker(Engine):
 
 
 class DepthEngine(Engine):
+    """Engines implement `estimate`; callers call `reconstruct`, the one place where the field-of-view
+    rule holds for every engine: outside the scope's view (its black border) depth is NaN and
+    confidence 0 (app/pipeline/geometry/fov_depth.py), so no engine can put depth or points there."""
+
+    # Frames are downscaled to this width to find the border (the mask is scaled back): the view's
+    # outline does not need full resolution, and 48 frames at 1240 px would cost seconds.
+    fov_detect_width = 640
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        if "reconstruct" in cls.__dict__:
+            raise TypeError(f"{cls.__name__} overrides DepthEngine.reconstruct, which applies the field-of-view "
+                            "rule for every engine: implement estimate() instead")
+
     @abstractmethod
-    def reconstruct(self, frames: list[np.ndarray], masks: list[np.ndarray | None],
-                    intrinsics: np.ndarray) -> Any:
-        """Depths, poses and a point cloud for one track interval."""
+    def estimate(self, frames: list[np.ndarray], masks: list[np.ndarray | None] | None,
+                 intrinsics: np.ndarray, ref: int = 0) -> Any:
+        """The engine's own DepthResult for one track interval (depths, confidence, poses)."""
+
+    def reconstruct(self, frames: list[np.ndarray], masks: list[np.ndarray | None] | None,
+                    intrinsics: np.ndarray, ref: int = 0, fov: np.ndarray | str | None = "detect") -> Any:
+        """Depths, poses and confidence for one track interval, NaN / 0 outside the field of view.
+
+        fov: "detect" (default) finds the border in these frames (app.pipeline.fov.border_mask);
+        a bool mask (any resolution of these frames) is used as given; None means the frames have
+        no border. The result's diagnostics["fov"] says whether a mask was applied and what share
+        of the working pixels it took out."""
+        from app.pipeline.fov import border_mask
+        from app.pipeline.geometry.fov_depth import restrict_to_fov
+
+        result = self.estimate(frames, masks, intrinsics, ref=ref)
+        if isinstance(fov, str):
+            if fov != "detect":
+                raise ValueError(f"fov must be 'detect', a bool mask or None, got {fov!r}")
+            fov = border_mask(frames, max_width=self.fov_detect_width)
+        return restrict_to_fov(result, fov)
 
 
 class Embedder(Engine):

@@ -71,3 +71,40 @@ def detect_fov(frames: list[np.ndarray], params: FovParams = FovParams()) -> Fov
 
 def fov_params_json(params: FovParams) -> dict[str, Any]:
     return asdict(params)
+
+
+# Depth (Layer 3 and the depth protocol) keeps and scores every pixel the scope shows: only a thin rim
+# (mixed and compression-ringing pixels at the edge of the view) is eroded, not the 2 % of the width
+# that keeps features off the bright rim in Layer 1.
+DEPTH_FOV_PARAMS = FovParams(erode_fraction=0.005)
+
+
+def border_mask(frames: list[np.ndarray], params: FovParams = DEPTH_FOV_PARAMS,
+                max_width: int | None = None) -> np.ndarray | None:
+    """The field of view of frames that show a scope border, as a bool (H, W) mask at the frames' size,
+    or None when they have none (the whole frame is image).
+
+    It is `detect_fov` on the frames (downscaled to `max_width` first when they are wider), then two
+    rules that hold for every scope's view and not for a dark region of a borderless image:
+    - the view is convex (octagon, circle), so the mask is its convex hull: a lumen that is dark at the
+      rim of the view in every sampled frame is image, not border;
+    - a border cuts all four corners of the image: a mask that keeps any corner is the whole frame."""
+    if not frames:
+        raise ValueError("FOV detection needs at least one frame")
+    h, w = frames[0].shape[:2]
+    sample = frames[: params.sample_frames]
+    if max_width is not None and w > max_width:
+        size = (max_width, max(1, round(h * max_width / w)))
+        sample = [cv2.resize(f, size, interpolation=cv2.INTER_AREA) for f in sample]
+    fov = detect_fov(sample, params)
+    if fov.full_frame:
+        return None
+    contours, _ = cv2.findContours(fov.mask.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+    hull = np.zeros(fov.mask.shape, np.uint8)
+    cv2.fillConvexPoly(hull, cv2.convexHull(np.concatenate(contours)), 1)
+    if fov.mask.shape != (h, w):
+        hull = cv2.resize(hull.astype(np.float32), (w, h), interpolation=cv2.INTER_LINEAR) >= 0.5
+    mask = hull.astype(bool)
+    if mask[0, 0] or mask[0, -1] or mask[-1, 0] or mask[-1, -1] or mask.all():
+        return None
+    return mask

@@ -54,3 +54,75 @@ def test_synthetic_procedure_goes_through_the_c3vd_path(tmp_path):
     rep = json.loads((out / "metrics.json").read_text())
     assert set(rep["methods"]) == {"classical", "photometric_only", "constant"}
     assert rep["videos"]["syn"]["folder"] == str(tmp_path / "syn")
+
+
+def _tube_folder(tmp_path, border: bool):
+    """A C3VD-style folder whose depth covers the whole frame (as rendered or registered truth
+    does), with or without the scope's black border in the colour frames."""
+    from tests.engines.depth.tube_scene import octagon_mask, with_scope_border
+
+    frames, depths, K, _, _ = render_tube(n_frames=8, size=(200, 160), step=1.5)
+    view = octagon_mask(200, 160)
+    if border:
+        frames = with_scope_border(frames, view)
+    return write_c3vd_folder(tmp_path / ("bordered" if border else "plain"), frames, depths, K), view
+
+
+def _inside_fov_only(folder, fov):
+    """Per frame, the engine's own prediction (no FOV rule) scored over the FOV pixels alone
+    (fov None: the whole frame), and the same prediction scored over the whole frame."""
+    from app.engines.depth.classical import ClassicalDepth
+
+    fr = read_c3vd_folder(folder)
+    frames = [fr.frame(i) for i in range(fr.n_frames)]
+    raw = ClassicalDepth().estimate(frames, None, fr.intrinsics, ref=len(frames) // 2)
+    H, W = frames[0].shape[:2]
+    inside, whole = {}, {}
+    for i, n in enumerate(fr.ids):
+        gt, valid = fr.depth_mm(i)
+        pred = raw.depth_at(i, (W, H))
+        inside[n] = frame_metrics(pred, gt, valid, fov=fov)["absrel"]
+        whole[n] = frame_metrics(pred, gt, valid)["absrel"]
+    return inside, whole
+
+
+def test_bordered_frames_are_scored_inside_the_field_of_view_only(tmp_path):
+    from app.pipeline.fov import border_mask
+
+    folder, view = _tube_folder(tmp_path, border=True)
+    out = tmp_path / "out"
+    assert main(["evaluate-depth", str(folder), "--out", str(out), "--frames", "8"]) == 0
+    rep = json.loads((out / "metrics.json").read_text())
+    fr = read_c3vd_folder(folder)
+    fov = border_mask([fr.frame(i) for i in range(fr.n_frames)])
+    assert fov is not None and not (fov & ~view).any() and (fov & view).sum() > 0.95 * view.sum()
+    # The output says the mask was applied and how much of the frame it took out.
+    meta = rep["videos"]["bordered"]["fov"]
+    assert meta["applied"] is True and meta["masked_fraction"] == pytest.approx(1 - fov.mean(), abs=1e-5)
+    assert rep["fov"]["videos_masked"] == ["bordered"] and rep["fov"]["invalid_outside"] == "NaN"
+    assert "FOV mask applied" in (out / "metrics.md").read_text()
+    # Predictions are NaN outside the view, finite inside.
+    for p in sorted((out / "bordered" / "depth").glob("*_pred.npy")):
+        arr = np.load(p)
+        assert np.isnan(arr[~fov]).all() and np.isfinite(arr[fov]).all()
+    # The protocol's AbsRel is the AbsRel inside the view alone, frame by frame and overall.
+    inside, whole = _inside_fov_only(folder, fov)
+    rows = {r["frame"]: r["absrel"] for r in rep["methods"]["classical"]["frames"]["bordered"]}
+    assert rows == pytest.approx(inside, rel=1e-6)
+    assert rep["methods"]["classical"]["overall"]["absrel"] == pytest.approx(np.median(list(inside.values())))
+    # Scoring the border as well, as before, multiplies the error.
+    assert np.median(list(whole.values())) > 2 * np.median(list(inside.values()))
+
+
+def test_borderless_frames_are_scored_as_before(tmp_path):
+    folder, _ = _tube_folder(tmp_path, border=False)
+    out = tmp_path / "out"
+    assert main(["evaluate-depth", str(folder), "--out", str(out), "--frames", "8"]) == 0
+    rep = json.loads((out / "metrics.json").read_text())
+    assert rep["videos"]["plain"]["fov"] == {"applied": False, "masked_fraction": 0.0,
+                                             "reason": rep["videos"]["plain"]["fov"]["reason"]}
+    assert rep["fov"]["videos_masked"] == [] and "FOV mask: not applied" in (out / "metrics.md").read_text()
+    _, whole = _inside_fov_only(folder, None)
+    rows = {r["frame"]: r["absrel"] for r in rep["methods"]["classical"]["frames"]["plain"]}
+    assert rows == pytest.approx(whole, rel=1e-6)
+    assert all(np.isfinite(np.load(p)).all() for p in (out / "plain" / "depth").glob("*_pred.npy"))

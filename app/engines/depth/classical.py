@@ -143,8 +143,8 @@ class ClassicalDepth(DepthEngine):
     def info(self) -> dict[str, str]:
         return {"name": self.name, "version": self.version}
 
-    def reconstruct(self, frames: list[np.ndarray], masks: list[np.ndarray | None] | None,
-                    intrinsics: np.ndarray, ref: int = 0) -> DepthResult:
+    def estimate(self, frames: list[np.ndarray], masks: list[np.ndarray | None] | None,
+                 intrinsics: np.ndarray, ref: int = 0) -> DepthResult:
         if not frames:
             raise ValueError("no frames to reconstruct")
         p = self.params

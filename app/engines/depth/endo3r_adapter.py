@@ -71,8 +71,8 @@ class Endo3RDepth(DepthEngine):
             pts, conf = self._model.reconstruct(x)
         return pts.float().cpu().numpy(), conf.float().cpu().numpy()
 
-    def reconstruct(self, frames: list[np.ndarray], masks: list[np.ndarray | None] | None,
-                    intrinsics: np.ndarray, ref: int = 0) -> DepthResult:
+    def estimate(self, frames: list[np.ndarray], masks: list[np.ndarray | None] | None,
+                 intrinsics: np.ndarray, ref: int = 0) -> DepthResult:
         H, W = frames[0].shape[:2]
         w = self.resolution
         h = max(16, int(round(H * w / W / 16)) * 16)  # ViT patch 16

@@ -9,7 +9,8 @@ OpenCV camera-from-world extrinsics (1, S, 3, 4) with the first frame as world. 
 
 Why the model call is not tested here: `vggt` is not on the package registry (only third-party
 wrappers are) and no weights may be downloaded, so only the conversion of its outputs into the
-project's DepthResult (app/engines/depth/convert.py) is tested, with synthetic arrays."""
+project's DepthResult (app/engines/depth/convert.py) is tested, with synthetic arrays; the model call is
+isolated in `VGGTDepth._run_model`."""
 
 from __future__ import annotations
 
@@ -68,20 +69,25 @@ class VGGTDepth(DepthEngine):
         self._dev = dev
         return self._model
 
-    def reconstruct(self, frames: list[np.ndarray], masks: list[np.ndarray | None] | None,
-                    intrinsics: np.ndarray, ref: int = 0) -> DepthResult:
+    def _run_model(self, images: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """images (S, h, w, 3) float [0, 1] -> (depth (S, h, w), conf (S, h, w), cam_from_world (S, 3, 4))."""
         import torch
         from vggt.utils.pose_enc import pose_encoding_to_extri_intri
 
         model = self._load()
-        H, W = frames[0].shape[:2]
-        w, h = vggt_input_size(W, H)
-        imgs = np.stack([cv2.resize(f, (w, h), interpolation=cv2.INTER_AREA) for f in frames]).astype(np.float32)
-        x = torch.from_numpy(imgs / 255.0).permute(0, 3, 1, 2).to(self._dev)
+        h, w = images.shape[1:3]
+        x = torch.from_numpy(images).permute(0, 3, 1, 2).to(self._dev)
         with torch.no_grad():
             out = model(x)
             extr, _ = pose_encoding_to_extri_intri(out["pose_enc"], (h, w))
-        depth = out["depth"][0, ..., 0].float().cpu().numpy()
-        conf = out["depth_conf"][0].float().cpu().numpy()
-        return depth_pose_to_result(depth, conf, extr[0].float().cpu().numpy(), intrinsics, (W, H), ref,
+        return (out["depth"][0, ..., 0].float().cpu().numpy(), out["depth_conf"][0].float().cpu().numpy(),
+                extr[0].float().cpu().numpy())
+
+    def estimate(self, frames: list[np.ndarray], masks: list[np.ndarray | None] | None,
+                 intrinsics: np.ndarray, ref: int = 0) -> DepthResult:
+        H, W = frames[0].shape[:2]
+        w, h = vggt_input_size(W, H)
+        imgs = np.stack([cv2.resize(f, (w, h), interpolation=cv2.INTER_AREA) for f in frames]).astype(np.float32)
+        depth, conf, extr = self._run_model(imgs / 255.0)
+        return depth_pose_to_result(depth, conf, extr, intrinsics, (W, H), ref,
                                     self.info(), {"input_size": [w, h], "checkpoint": str(self.checkpoint)})

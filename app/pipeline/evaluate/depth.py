@@ -3,7 +3,12 @@
 Per video, 32 linearly spaced frames; each predicted depth map is scaled per frame by the ratio of
 medians over the valid ground-truth pixels (monocular depth has no scale); then AbsRel, RMSE (mm)
 and delta < 1.25 per frame; a video's figure is the median over its frames; overall = mean of the
-per-video medians. Ground truth arrives as arrays: nothing here reads files or runs an engine."""
+per-video medians. Ground truth arrives as arrays: nothing here reads files or runs an engine.
+
+When the frames show the scope's black border, only pixels inside its field of view are scored
+(`fov`, found from the RGB frames by app.pipeline.fov.border_mask): the border is not image, and ground
+truth that covers it (rendered or registered depth) would otherwise score whatever an engine writes
+there. Frames without a border are scored over every valid pixel, as before."""
 
 from __future__ import annotations
 
@@ -42,12 +47,17 @@ def median_scale(pred: np.ndarray, gt: np.ndarray, valid: np.ndarray) -> float:
 
 
 def frame_metrics(pred: np.ndarray, gt_mm: np.ndarray, valid: np.ndarray,
-                  protocol: DepthProtocol = DepthProtocol()) -> dict[str, float]:
+                  protocol: DepthProtocol = DepthProtocol(), fov: np.ndarray | None = None) -> dict[str, float]:
     """Metrics of one frame after per-frame median scaling. pred and gt must have the same shape;
-    pixels the prediction leaves empty (<= 0) stay in and count as maximally wrong."""
+    pixels the prediction leaves empty (<= 0 or NaN) stay in and count as maximally wrong.
+    fov (bool, same shape): the scope's field of view; pixels outside it are not scored (None: all)."""
     if pred.shape != gt_mm.shape:
         raise ValueError(f"prediction {pred.shape} and ground truth {gt_mm.shape} differ in size")
     valid = valid & np.isfinite(gt_mm) & (gt_mm > 0)
+    if fov is not None:
+        if fov.shape != gt_mm.shape:
+            raise ValueError(f"FOV mask {fov.shape} and ground truth {gt_mm.shape} differ in size")
+        valid = valid & fov
     n = int(valid.sum())
     if n < protocol.min_valid_pixels:
         return {"absrel": float("nan"), "rmse_mm": float("nan"), "delta125": float("nan"),
@@ -63,6 +73,16 @@ def frame_metrics(pred: np.ndarray, gt_mm: np.ndarray, valid: np.ndarray,
         "scale": s,
         "pixels": n,
     }
+
+
+def fov_summary(fov: np.ndarray | None) -> dict[str, Any]:
+    """What the protocol reports about the field-of-view mask of one video."""
+    if fov is None:
+        return {"applied": False, "masked_fraction": 0.0,
+                "reason": "no black border found in the frames: every valid pixel is scored"}
+    return {"applied": True, "masked_fraction": round(float(1.0 - fov.mean()), 6),
+            "reason": "black scope border found in the frames (app.pipeline.fov.border_mask): pixels outside "
+                      "the field of view are not scored and are NaN in the .npy predictions"}
 
 
 def summarize_video(rows: list[dict[str, float]]) -> dict[str, float]:

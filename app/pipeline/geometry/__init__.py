@@ -3,14 +3,16 @@
 Public API (see docs/local3d-format.md):
     subsample_interval(first, last, cap=48, keep=()) -> list[int]
     default_intrinsics(width, height) -> (3, 3) K
-    reconstruct_track(frames, masks, intrinsics, engine, rep_index, frame_indices=None, params=FusionParams())
-        -> LocalCloud
+    reconstruct_track(frames, masks, intrinsics, engine, rep_index, frame_indices=None, params=FusionParams(),
+                      fov="detect") -> LocalCloud   (no depth and no point outside the scope's view)
+    restrict_to_fov(result, fov) -> DepthResult       (the rule DepthEngine.reconstruct applies)
     LocalCloud.write_ply(path) / LocalCloud.write_viser(path) / LocalCloud.summary()
     write_outputs(cloud, directory, stem="cloud") -> {"ply", "viser", "json": path}
     write_ply(path, points, colors, confidence=None); write_viser(path, points, colors)
     read_viser(path) -> decoded scene dict; point_clouds(decoded) -> {name: (points, colors)}
 """
 
+from app.pipeline.geometry.fov_depth import restrict_to_fov
 from app.pipeline.geometry.intrinsics import default_intrinsics, intrinsics_from, scale_intrinsics
 from app.pipeline.geometry.ply import write_ply
 from app.pipeline.geometry.reconstruct import (
@@ -25,6 +27,6 @@ from app.pipeline.geometry.viser_scene import point_clouds, read_viser, write_vi
 
 __all__ = [
     "DepthResult", "FusionParams", "LocalCloud", "default_intrinsics", "intrinsics_from", "point_clouds",
-    "read_viser", "reconstruct_track", "reconstruction_score", "scale_intrinsics", "subsample_interval",
+    "read_viser", "reconstruct_track", "reconstruction_score", "restrict_to_fov", "scale_intrinsics", "subsample_interval",
     "write_outputs", "write_ply", "write_viser",
 ]

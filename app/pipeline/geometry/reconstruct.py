@@ -138,13 +138,15 @@ def reconstruction_score(diag: dict[str, Any], coverage: float, p: FusionParams)
 
 def reconstruct_track(frames: list[np.ndarray], masks: list[np.ndarray | None] | None, intrinsics: np.ndarray | None,
                       engine: Any, rep_index: int, frame_indices: list[int] | None = None,
-                      params: FusionParams = FusionParams()) -> LocalCloud:
+                      params: FusionParams = FusionParams(), fov: np.ndarray | str | None = "detect") -> LocalCloud:
     """Local 3D of one track interval.
 
     frames: the (already subsampled, see subsample_interval) RGB frames of the interval, in order;
     masks: the track's bool mask per frame (None where none); intrinsics: K of the source frames
     (None: default_intrinsics, recorded as such); rep_index: position of the representative frame in `frames`;
-    frame_indices: video frame index of each frame (for the outputs)."""
+    frame_indices: video frame index of each frame (for the outputs); fov: the scope's field of view
+    ("detect": found in these frames; a bool mask; None: no border), passed to the engine, which gives
+    no depth outside it, so the cloud has no point from the black border."""
     if not frames:
         raise ValueError("a track interval needs at least one frame")
     if not 0 <= rep_index < len(frames):
@@ -157,7 +159,7 @@ def reconstruct_track(frames: list[np.ndarray], masks: list[np.ndarray | None] |
         from app.pipeline.geometry.intrinsics import default_intrinsics
 
         intrinsics, source = default_intrinsics(frames[0].shape[1], frames[0].shape[0]), "default_intrinsics"
-    result: DepthResult = engine.reconstruct(frames, masks, intrinsics, ref=rep_index)
+    result: DepthResult = engine.reconstruct(frames, masks, intrinsics, ref=rep_index, fov=fov)
     points, colors, conf, facts = fuse(result, frames, masks, params)
     score, terms = reconstruction_score(result.diagnostics, facts.get("ref_region_coverage", 0.0), params)
     unit = facts["unit"]

@@ -15,8 +15,10 @@ class DepthResult:
     """One engine run over the frames of an interval (in the order given).
 
     depths[i]      (h, w) float32 z-depth along the optical axis of frame i, at the engine's working
-                   resolution (h, w); relative units, 0 where the engine has no estimate.
-    confidence[i]  (h, w) float32 in [0, 1], 0 where depth is invalid.
+                   resolution (h, w); relative units, 0 where the engine has no estimate, NaN
+                   outside the scope's field of view (`DepthEngine.reconstruct` applies that rule
+                   for every engine, see fov_depth.py).
+    confidence[i]  (h, w) float32 in [0, 1], 0 where depth is invalid (and outside the view).
     poses[i]       (4, 4) float64 camera-i -> reference-camera transform (reference = frames[ref]);
                    None where the engine could not place the frame.
     intrinsics     (3, 3) K at the working resolution (the source K scaled by `work_scale`).
@@ -34,10 +36,20 @@ class DepthResult:
     diagnostics: dict[str, Any] = field(default_factory=dict)
 
     def depth_at(self, i: int, size: tuple[int, int]) -> np.ndarray:
-        """Frame i's depth resized to (width, height), e.g. back to the source frame size."""
+        """Frame i's depth resized to (width, height), e.g. back to the source frame size.
+
+        NaN (outside the field of view) does not bleed into the view: each output pixel interpolates
+        its finite neighbours only, and is NaN where it has none."""
         import cv2
 
-        return cv2.resize(self.depths[i], size, interpolation=cv2.INTER_LINEAR).astype(np.float32)
+        d = self.depths[i]
+        bad = ~np.isfinite(d)
+        if not bad.any():
+            return cv2.resize(d, size, interpolation=cv2.INTER_LINEAR).astype(np.float32)
+        num = cv2.resize(np.where(bad, 0, d).astype(np.float32), size, interpolation=cv2.INTER_LINEAR)
+        den = cv2.resize((~bad).astype(np.float32), size, interpolation=cv2.INTER_LINEAR)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return np.where(den > 1e-3, num / den, np.nan).astype(np.float32)
 
 
 @dataclass

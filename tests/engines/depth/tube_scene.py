@@ -75,3 +75,26 @@ def render_tube(n_frames: int = 12, size: tuple[int, int] = (200, 160), radius: 
         poses.append(T)
         masks.append(bump > 0.8)
     return frames, depths, K, poses, masks
+
+
+def octagon_mask(width: int, height: int, corner: float = 0.3) -> np.ndarray:
+    """An endoscope's octagonal field of view: the frame with its corners cut (True = in the view)."""
+    import cv2
+
+    c = corner * min(width, height)
+    w, h = width - 1, height - 1
+    pts = np.array([[c, 0], [w - c, 0], [w, c], [w, h - c], [w - c, h], [c, h], [0, h - c], [0, c]])
+    m = np.zeros((height, width), np.uint8)
+    cv2.fillConvexPoly(m, np.round(pts).astype(np.int32), 1)
+    return m.astype(bool)
+
+
+def with_scope_border(frames: list[np.ndarray], mask: np.ndarray, seed: int = 0) -> list[np.ndarray]:
+    """The frames as a scope shows them: near-black (noisy, 0-5) outside the field of view `mask`."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for f in frames:
+        g = f.copy()
+        g[~mask] = rng.integers(0, 6, (int((~mask).sum()), 3), dtype=np.uint8)
+        out.append(g)
+    return out

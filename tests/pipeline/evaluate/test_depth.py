@@ -55,3 +55,28 @@ def test_too_few_valid_pixels_give_nan_and_are_left_out_of_the_median():
     assert np.isnan(m["absrel"]) and m["pixels"] == 0
     s = summarize_video([m, {"absrel": 0.2, "rmse_mm": 2.0, "delta125": 0.8}])
     assert s["absrel"] == pytest.approx(0.2) and s["frames"] == 1
+
+
+def test_only_field_of_view_pixels_are_scored_when_a_mask_is_given():
+    from app.pipeline.evaluate.depth import fov_summary
+
+    rng = np.random.default_rng(0)
+    gt = rng.uniform(20, 60, (40, 50))
+    valid = np.ones_like(gt, bool)
+    fov = np.zeros_like(valid)
+    fov[5:35, 8:42] = True
+    pred = gt * 2.0 * rng.uniform(0.9, 1.1, gt.shape)
+    pred[~fov] = np.nan                      # what an engine hands back outside the view
+    m = frame_metrics(pred, gt, valid, fov=fov)
+    inside = frame_metrics(pred[5:35, 8:42], gt[5:35, 8:42], valid[5:35, 8:42])
+    assert m == inside and m["pixels"] == fov.sum()
+    # Without the mask the NaN border counts as maximally wrong: the error the FOV rule removes.
+    assert frame_metrics(pred, gt, valid)["absrel"] > 3 * m["absrel"]
+    # fov=None is the protocol as it always was.
+    full = gt * 2.0
+    assert frame_metrics(full, gt, valid, fov=None) == frame_metrics(full, gt, valid)
+    with pytest.raises(ValueError, match="FOV"):
+        frame_metrics(pred, gt, valid, fov=fov[:-1])
+    assert fov_summary(None)["applied"] is False and fov_summary(None)["masked_fraction"] == 0.0
+    s = fov_summary(fov)
+    assert s["applied"] is True and s["masked_fraction"] == pytest.approx(1 - fov.mean())
