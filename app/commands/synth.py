@@ -21,6 +21,16 @@ def _size(text: str) -> tuple[int, int]:
     return w, h
 
 
+def _positive(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"expected a number of mm, not {text!r}") from exc
+    if not v > 0:
+        raise argparse.ArgumentTypeError("must be positive")
+    return v
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("out", type=Path, help="output directory (created)")
     parser.add_argument("--frames", type=int, default=200)
@@ -28,7 +38,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--lesions", type=int, default=3)
     parser.add_argument("--seed", type=int, default=7)
     parser.add_argument("--fps", type=float, default=25.0)
-    parser.add_argument("--length-mm", type=float, default=None, help="colon length (default: by frame count)")
+    parser.add_argument("--speed", choices=("realistic", "fast"), default="realistic",
+                        help="camera speed: realistic (the default; withdraws at --mm-per-frame) or fast (the "
+                             "speed before issue 14, about 1 mm per withdrawal frame, several times real video; "
+                             "for quick tests)")
+    parser.add_argument("--mm-per-frame", type=_positive, default=None,
+                        help="with --speed realistic: mean camera travel along the colon per withdrawal frame, "
+                             "mm (default 0.2: a 6-minute withdrawal at 25 fps over 1.4 m); the colon is as long "
+                             "as the frames cover at this speed")
+    parser.add_argument("--length-mm", type=float, default=None,
+                        help="colon length (default: what the frames cover at the camera speed)")
     parser.add_argument("--video-id", default=None, help="video id; lesion ids are <video-id>_<n>")
     parser.add_argument("--workers", type=int, default=1, help="render processes (output is the same)")
     parser.add_argument("--preview", action="store_true", help="also write preview.png, a contact sheet")
@@ -41,9 +60,11 @@ def run(args: argparse.Namespace) -> int:
     from app.synth.preview import contact_sheet
 
     w, h = args.size
+    if args.speed == "fast" and args.mm_per_frame is not None:
+        raise SystemExit("lesionmap synth: --mm-per-frame sets the realistic speed; leave it out with --speed fast")
     cfg = SynthConfig(frames=args.frames, width=w, height=h, lesions=args.lesions, seed=args.seed,
-                      fps=args.fps, colon_length_mm=args.length_mm, video_id=args.video_id,
-                      workers=max(1, args.workers))
+                      fps=args.fps, speed=args.speed, withdrawal_mm_per_frame=args.mm_per_frame,
+                      colon_length_mm=args.length_mm, video_id=args.video_id, workers=max(1, args.workers))
     args.out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     if not args.preview_only:
@@ -54,6 +75,9 @@ def run(args: argparse.Namespace) -> int:
               f"({truth.frame_count / dt:.1f} fps); lesions {len(truth.lesion_ids)}, "
               f"insertion ends at frame {m['path']['insertion_end_frame']}, "
               f"places revisited {m['places']['revisited']}/{m['places']['count']}")
+        wd = m["path"]["withdrawal_mm_per_frame"]
+        print(f"camera ({cfg.speed}): colon {m['colon']['length_mm']:.0f} mm, withdrawal {wd['mean']:.3f} mm/frame "
+              f"(p95 {wd['p95']:.3f}, max {wd['max']:.2f})")
     if args.preview or args.preview_only:
         png = contact_sheet(cfg, args.out / "preview.png")
         print(f"preview: {png}", file=sys.stderr)

@@ -100,10 +100,9 @@ def _blend_per_segment(values: np.ndarray, bounds: np.ndarray, s: np.ndarray, wi
     return out
 
 
-def build_colon(cfg: SynthConfig) -> Colon:
-    rng = np.random.default_rng([cfg.seed, 1])
-    L = cfg.length_mm
-    ds = cfg.ring_spacing_mm
+def _layout(rng: np.random.Generator, L: float, ds: float):
+    """Rings, segment bounds and the radius without folds (cecum cap included): build_colon's first
+    draws, also used on their own to size a colon before building it (path.realistic_length_mm)."""
     n = int(round(L / ds)) + 1
     s = np.arange(n) * ds
     share = SEGMENT_SHARE * rng.uniform(0.85, 1.15, size=6)
@@ -119,6 +118,20 @@ def build_colon(cfg: SynthConfig) -> Colon:
     rc = base_r[-1]
     cap = s > L - rc
     base_r[cap] *= np.sqrt(np.clip(1 - ((s[cap] - (L - rc)) / rc) ** 2, 0, 1))
+    return s, bounds, seg, blend, base_r
+
+
+def cap_radius(base_radius: np.ndarray) -> float:
+    """The radius the camera path keeps clear of the cecum's end."""
+    return float(base_radius[int(0.9 * (len(base_radius) - 1))])
+
+
+def build_colon(cfg: SynthConfig) -> Colon:
+    rng = np.random.default_rng([cfg.seed, 1])
+    L = cfg.length_mm
+    ds = cfg.ring_spacing_mm
+    s, bounds, seg, blend, base_r = _layout(rng, L, ds)
+    n = len(s)
 
     # Centreline by integrating curvature in a rotation-minimising frame.
     kmax = _blend_per_segment(SEGMENT_CURVATURE, bounds, s, blend)

@@ -53,6 +53,11 @@ class Truth:
     def insertion_end(self) -> int:
         return int(self.manifest["path"]["insertion_end_frame"])
 
+    def withdrawal_steps(self) -> np.ndarray:
+        """Camera travel along the colon from each frame to the next after insertion_end, mm (|arc
+        length change|; re-passes and pauses included): the camera's withdrawal speed per frame."""
+        return np.abs(np.diff(self.arc_length))[self.insertion_end:]
+
     def depth(self, i: int) -> np.ndarray:
         """(H, W) float32 depth in mm along the optical axis; 0 where there is no surface or outside the mask."""
         d = self.manifest["truth"]["depth"]

@@ -16,6 +16,7 @@ import numpy as np
 
 from .config import SEGMENTS, SynthConfig
 from .observations import lesion_observations, place_visits
+from .path import withdrawal_steps
 from .renderer import RenderedFrame, build_world, render_frame
 from .truth import FORMAT, FORMAT_VERSION, Truth, load_truth
 
@@ -196,7 +197,10 @@ def build_manifest(cfg: SynthConfig, world, boxes_all, seg_idx, flags, codec: st
         "path": {"insertion_end_frame": int(path.insertion_end),
                  "deepest_arc_length_mm": float(path.s.max()),
                  "phase_counts": {p: int(np.sum(path.phase == p)) for p in ("insertion", "withdrawal", "repass")},
-                 "fast_frames": int(path.fast.sum())},
+                 "fast_frames": int(path.fast.sum()),
+                 # Camera travel along the colon per frame, mm (|arc length change| to the next frame).
+                 "withdrawal_mm_per_frame": _step_stats(withdrawal_steps(path.s)),
+                 "insertion_mm_per_frame": _step_stats(np.abs(np.diff(path.s))[:path.insertion_end])},
         "degradations": {k: [int(i) for i in np.nonzero(v)[0]] for k, v in flags.items()},
         "lesions": [{**les.to_dict(), **obs[les.unique_id]} for les in world.lesions],
         "co_visible_lesions": [list(p) for p in co_visible],
@@ -204,3 +208,10 @@ def build_manifest(cfg: SynthConfig, world, boxes_all, seg_idx, flags, codec: st
                    "revisited": sum(1 for p in places if p["revisit_frames"]),
                    "list": places},
     }
+
+
+def _step_stats(steps: np.ndarray) -> dict[str, float]:
+    if len(steps) == 0:
+        return {"mean": 0.0, "p95": 0.0, "max": 0.0}
+    return {"mean": round(float(steps.mean()), 4), "p95": round(float(np.percentile(steps, 95)), 4),
+            "max": round(float(steps.max()), 4)}

@@ -131,7 +131,9 @@ def build_run_dir(tmp: Path) -> tuple[Path, Path]:
     from app.synth import SynthConfig, generate
 
     gt_dir, run = tmp / "gt", tmp / "run"
-    truth = generate(SynthConfig(frames=300, width=160, height=140, lesions=3, seed=7), gt_dir)
+    # speed="fast": the procedure these sanity bounds were set on (a 160 mm colon; at the realistic
+    # speed 300 frames make a 60 mm one, with fewer nodes and appearances to grade).
+    truth = generate(SynthConfig(frames=300, width=160, height=140, lesions=3, seed=7, speed="fast"), gt_dir)
     config = tmp / "config.json"
     config.write_text(json.dumps({"local3d_max_frames": 8}))
     assert main(["analyze", str(truth.video_path), "--out", str(run), "--voc", str(truth.voc_dir),

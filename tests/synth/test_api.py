@@ -8,7 +8,9 @@ import pytest
 from app.pipeline.video import probe, read_frames
 from app.synth import SynthConfig, generate, load_truth, render
 
-CFG = SynthConfig(frames=48, width=96, height=80, lesions=2, seed=3)
+# speed="fast": 48 frames at the realistic speed cover a 60 mm stub of colon, too short for the
+# re-passes and the lesions seen on insertion and again on withdrawal asserted below.
+CFG = SynthConfig(frames=48, width=96, height=80, lesions=2, seed=3, speed="fast")
 
 
 @pytest.fixture(scope="module")

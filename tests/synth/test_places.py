@@ -21,7 +21,8 @@ def test_the_same_pose_renders_the_same_picture_at_any_time():
 
 def test_wall_texture_differs_from_place_to_place():
     """Vessel and blotch detail of wall patches 10 mm square: distinct places do not correlate."""
-    world = build_world(SynthConfig(frames=800, width=96, height=96, lesions=0, seed=9))
+    # speed="fast": a colon of about 370 mm, long enough for patches 30-80 mm apart.
+    world = build_world(SynthConfig(frames=800, width=96, height=96, lesions=0, seed=9, speed="fast"))
     atlas = world.atlas_levels[0].mean(-1)
     detail = atlas - cv2.GaussianBlur(atlas, (0, 0), 6.0)
     n = int(10 / world.tex_mm)

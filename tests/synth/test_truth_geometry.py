@@ -7,8 +7,11 @@ import pytest
 from app.synth import SynthConfig, render
 from app.synth.renderer import _scene, build_world
 
+# speed="fast": a 160 mm colon of normal width. At the realistic speed 160 frames make a 60 mm stub
+# whose radius is capped at 12 mm; the lesions are seen close and oblique there and the rendered
+# box was smaller than the projected mesh on all 13 frames checked (hidden parts of the mesh).
 CFG = SynthConfig(frames=160, width=160, height=128, lesions=3, seed=5, blur_share=0.0,
-                  fluid_share=0.0, bubbles_share=0.0)
+                  fluid_share=0.0, bubbles_share=0.0, speed="fast")
 
 
 def _ray_cast(world, i, pixels):

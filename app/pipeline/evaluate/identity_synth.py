@@ -10,6 +10,9 @@ video, adopted variant, combined with entry-map mapping membership; `--no-topolo
 component. The GT lesion ids enter only `evaluate_identity`.
 
     python -m app.pipeline.evaluate.identity_synth --frames 1500 --lesions 5 --seed 7 --out /tmp/l4eval
+
+`--speed fast` renders at the generator's camera speed of before issue 14 (several times real video),
+at which the figures recorded before it were measured.
 """
 
 from __future__ import annotations
@@ -108,15 +111,20 @@ def attach_nodes(tracks: list[TrackInput], video_path: Path, cache: Path | None 
 
 def evaluate_synth(out_dir: Path, frames: int, lesions: int, seed: int, width: int,
                    use_topology: bool = True, params: IdentityParams | None = None,
-                   clean: bool = False, views: int = 8) -> dict[str, Any]:
+                   clean: bool = False, views: int = 8, speed: str = "realistic") -> dict[str, Any]:
     from app.engines.embedder.classical import ClassicalEmbedder
     from app.synth import SynthConfig, build_world, generate, load_truth
 
-    cfg = SynthConfig(frames=frames, lesions=lesions, seed=seed, width=width, height=width)
+    cfg = SynthConfig(frames=frames, lesions=lesions, seed=seed, width=width, height=width, speed=speed)
     if clean:
         cfg = replace(cfg, blur_share=0.0, fluid_share=0.0, bubbles_share=0.0)
-    proc = Path(out_dir) / f"synth_{seed}_{frames}_{lesions}{'_clean' if clean else ''}"
-    truth = load_truth(proc) if (proc / "manifest.json").exists() else generate(cfg, proc)
+    proc = Path(out_dir) / f"synth_{seed}_{frames}_{lesions}{'_clean' if clean else ''}{'_fast' if speed == 'fast' else ''}"
+    truth = load_truth(proc) if (proc / "manifest.json").exists() else None
+    if truth is None or SynthConfig.from_dict(truth.manifest["config"]) != cfg:
+        # None yet, or one rendered with other settings (an older camera speed): render it, and drop
+        # the Layer 1 nodes cached for the old video.
+        (proc / "l1_nodes.npz").unlink(missing_ok=True)
+        truth = generate(cfg, proc)
     world = build_world(cfg)
     tracks, gt = gt_observation_tracks(truth, world, max_views=views)
     topo = attach_nodes(tracks, truth.video_path, proc / "l1_nodes.npz") if use_topology else None
@@ -145,6 +153,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--width", type=int, default=256)
     ap.add_argument("--no-topology", action="store_true")
     ap.add_argument("--clean", action="store_true", help="render without blur / fluid / bubbles")
+    ap.add_argument("--speed", choices=("realistic", "fast"), default="realistic",
+                    help="the generator's camera speed (fast: the one before issue 14)")
     ap.add_argument("--out", type=Path, required=True)
     ap.add_argument("--views", type=int, default=8, help="views per track: representative, first, last, "
                     "then the largest box in equal slices of the visible frames")
@@ -159,7 +169,7 @@ def main(argv: list[str] | None = None) -> int:
     all_pairs, all_gt = [], {}
     for seed in args.seed or [7]:
         res = evaluate_synth(args.out, args.frames, args.lesions, seed, args.width, not args.no_topology, params,
-                             args.clean, args.views)
+                             args.clean, args.views, args.speed)
         ev = res["evaluation"]
         print(f"\nseed {seed}: {res['tracks']} GT-derived tracks (of {res['gt_observations']} GT observations) "
               f"of {res['gt_lesions']} lesions, {ev.pairs} pairs "

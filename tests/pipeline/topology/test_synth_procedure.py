@@ -22,7 +22,9 @@ pytestmark = pytest.mark.slow      # rendering the procedure takes about a minut
 def rendered_and_run(tmp_path_factory: pytest.TempPathFactory, **config):
     from app.synth import SynthConfig, generate
 
-    truth = generate(SynthConfig(**config), Path(tmp_path_factory.mktemp("synth")))
+    # speed="fast": the camera of before issue 14, on which these assertions were calibrated; at the
+    # realistic speed these frame counts cover a colon a third to a quarter as long.
+    truth = generate(SynthConfig(speed="fast", **config), Path(tmp_path_factory.mktemp("synth")))
     return truth, run_topology(truth.video_path, TopologyParams(stride=1))
 
 
@@ -53,7 +55,7 @@ def test_entry_map_localizes_the_withdrawal_and_repasses(procedure):
     assert s.true_repasses > 0 and s.found_repasses > 0
 
 
-# A full-size procedure as `lesionmap synth OUT --frames 1500 --size 320x280 --lesions 5 --seed 7` makes
+# A full-size procedure as `lesionmap synth OUT --frames 1500 --size 320x280 --lesions 5 --seed 7 --speed fast` makes
 # it (about 2 minutes to render on 2 cores). 20 mm: the tolerance at which every seed measured in
 # docs/topology-format.md reaches the target; this seed also does at 10 mm (0.94 / 0.90).
 LONG_TOLERANCE_MM = 20.0
