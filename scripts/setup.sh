@@ -22,6 +22,12 @@ python -m pip install -q --upgrade pip >/dev/null 2>&1 || true
 # The CPU build of torch first: a bare `torch` requirement would otherwise pull a multi-GB CUDA build.
 python -c "import torch" 2>/dev/null || python -m pip install -q "torch==2.13.0" \
   || python -m pip install -q torch --index-url "${TORCH_CPU_INDEX:?torch 2.13.0 CPU wheel not found; set TORCH_CPU_INDEX to a CPU wheel index}"
+# One cv2 only: the contrib build (it carries TrackerCSRT) replaces the plain one an older checkout
+# installed; both at once would overwrite each other's cv2 package.
+if python -m pip show -q opencv-python-headless >/dev/null 2>&1; then
+  python -m pip uninstall -q -y opencv-python-headless
+  python -m pip install -q --force-reinstall --no-deps "opencv-contrib-python-headless>=4.9"
+fi
 python -m pip install -q -e ".[dev]"
 # The optional SAM 2 tracker, so that its loading path is tested with a random model: sdist only, and
 # PyPI's torchvision (a declared requirement it does not need for video) would not import beside torch.
