@@ -24,7 +24,11 @@ import cv2
 import numpy as np
 
 from app.engines.tracker.common import Box, StreamingTracker, box_iou, clip_box, mask_box
+from app.engines.tracker.proposer import BoxProposer, resolve
 from app.pipeline.tracking import MaskletFrame
+
+# Flow failures after which the lesion may still be in view; the others end the masklet at once.
+REACQUIRABLE = ("warp_collapsed", "flow_inconsistent", "appearance", "out_of_view")
 
 
 @dataclass(frozen=True)
@@ -65,18 +69,30 @@ class ClassicalParams:
     rng_seed: int = 0  # GrabCut's k-means draws from OpenCV's global RNG: seeded so a rerun is identical
     dis_preset: int = cv2.DISOPTICAL_FLOW_PRESET_MEDIUM
     hist_sat_centre: float = 96.0  # the view's median saturation maps here in the appearance histogram
+    proposer: str = "csrt"  # stock box tracker asked where the flow fails (mil where CSRT is missing)
+    min_reacquire_appearance: float = 0.35  # its box is the lesion's if the appearance is this close
+    reacquired_score: float = 0.5  # a re-acquired frame's score is this share of its appearance
+    proposal_agree_iou: float = 0.3  # flow box and proposal overlapping this much are one answer
+    switch_margin: float = 0.05  # a proposal replaces a carried mask only if it looks this much more alike
+    jump_share: float = 0.35  # a box centre moving more than this share of the box size in one frame ...
+    jump_scale: float = 1.3  # ... or its size changing more than this factor: ask the proposer too
+    confirm_frames: int = 3  # frames the flow must carry on from a re-acquisition before it stands ...
+    confirm_appearance: float = 0.5  # ... each this close to the lesion's look before it was lost
+    max_held: int = 50  # a re-acquisition the flow has not confirmed over this many frames ends the track
+    proposer_hold: int = 12  # frames of agreement after which the proposer is stopped (it costs time)
 
 
 class ClassicalTracker(StreamingTracker):
     name = "classical"
-    version = "2"
+    version = "3"
 
     def __init__(self, params: ClassicalParams | None = None, **_: object):
         self.params = params or ClassicalParams()
         self.work_width = self.params.work_width
 
     def info(self) -> dict:
-        return {"name": self.name, "version": self.version, "params": asdict(self.params)}
+        return {"name": self.name, "version": self.version, "params": asdict(self.params),
+                "proposer": resolve(self.params.proposer)}
 
     # ---- the propagation loop --------------------------------------------------------------------
 
@@ -120,33 +136,114 @@ class ClassicalTracker(StreamingTracker):
 
         dis = cv2.DISOpticalFlow.create(p.dis_preset)
         prev_gray = cv2.cvtColor(first, cv2.COLOR_RGB2GRAY)
-        prev_mask, prev_box = mask, box
-        failed: list[MaskletFrame] = []
+        prev_rgb, prev_mask, prev_box = first, mask, box
+        self._proposer, self._quiet = None, 0
+        failed: list[MaskletFrame] = []  # failing frames, tolerated up to `patience`
+        held: list[MaskletFrame] = []  # frames since a re-acquisition, until later frames confirm it
+        anchor = reference  # the lesion's look before the last re-acquisition
+        confirmed = 0
         for rgb in it:
             gray = cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY)
             hsv = cv2.cvtColor(rgb, cv2.COLOR_RGB2HSV)
             self._surround &= gray < p.surround_value
-            result, new_mask, new_box, hist = self._step(dis, prev_gray, gray, rgb, hsv, prev_mask, prev_box,
-                                                         reference, max_area, pad)
+            step = self._step(dis, prev_gray, gray, rgb, hsv, prev_mask, prev_box, reference, max_area, pad)
+            result, new_mask, new_box, hist = self._second_opinion(step, rgb, hsv, prev_rgb, prev_box, reference)
+            reacquired = result is not step[0]
             prev_gray = gray
+            if not result.lost and held and not reacquired:
+                # a re-acquisition stands once the flow carries the lesion on from it, looking as it did
+                # before it was lost; the flow carrying something else from there refutes it
+                if self._appearance(anchor, hist) < p.confirm_appearance:
+                    result = MaskletFrame(result.box, None, 0.0, True, "not_reacquired")
+                else:
+                    confirmed += 1
             if result.lost:
                 failed.append(result)
-                if len(failed) >= p.patience or result.reason in ("out_of_view", "too_small"):
-                    yield failed[0]
+                if len(failed) >= p.patience or result.reason in ("out_of_view", "too_small", "not_reacquired"):
+                    # an unconfirmed re-acquisition ends with the track: it ends where the lesion was lost
+                    end = held[0] if held else failed[0]
+                    yield MaskletFrame(end.box, None, 0.0, True, failed[0].reason)
                     return
                 # carry the prediction through the tolerated frame, without learning from it
                 if new_mask is not None and new_mask.sum() >= p.min_area_px:
                     prev_mask, prev_box = new_mask, new_box
                 continue
-            for f in failed:  # recovered: the tolerated frames were part of the track after all
-                yield MaskletFrame(f.box, f.mask, f.score)
+            # recovered: the tolerated frames were part of the track after all
+            out = [MaskletFrame(f.box, f.mask, f.score) for f in failed] + [result]
             failed = []
-            yield result
-            prev_mask, prev_box = new_mask, new_box
+            if reacquired and not held:
+                anchor, confirmed = reference, 0
+            if reacquired or held:
+                held += out
+                if confirmed >= p.confirm_frames:
+                    yield from held
+                    held = []
+                elif len(held) > p.max_held:
+                    # the proposer alone has carried the track for too long: a stock tracker that has
+                    # lost its target does not say so, it sits on the wall
+                    yield MaskletFrame(held[0].box, None, 0.0, True, "not_reacquired")
+                    return
+            else:
+                yield from out
+            prev_rgb, prev_mask, prev_box = rgb, new_mask, new_box
             max_area = max(max_area, float(new_mask.sum()))
-            reference = (1 - p.reference_update) * reference + p.reference_update * hist
-            self._specular += p.specular_update * (self._washed(hsv) - self._specular)
-            self._dark = min(float(p.dark_value), p.dark_relative * float(np.percentile(hsv[..., 2][new_mask], 75)))
+            if not reacquired and not held:  # only a confirmed track teaches the lesion's look
+                reference = (1 - p.reference_update) * reference + p.reference_update * hist
+                self._specular += p.specular_update * (self._washed(hsv) - self._specular)
+                self._dark = min(float(p.dark_value),
+                                 p.dark_relative * float(np.percentile(hsv[..., 2][new_mask], 75)))
+        # the frames ran out with a re-acquisition still unconfirmed: nothing refuted it either
+        yield from held
+
+    def _second_opinion(self, step: tuple, rgb: np.ndarray, hsv: np.ndarray, prev_rgb: np.ndarray,
+                        prev_box: Box, reference: np.ndarray) -> tuple:
+        """The flow step's answer, or a stock tracker's box where the flow lost the lesion or carried it
+        further than video moves in a frame. The proposer is started on the last frame that was followed
+        and runs on until the flow has carried, unquestioned, for proposer_hold frames."""
+        p = self.params
+        result, _, _, hist = step
+        carried = not result.lost
+        jumped = carried and self._jumped(prev_box, result.box)
+        if result.lost and result.reason not in REACQUIRABLE:
+            return step
+        if not (result.lost or jumped or self._proposer is not None):
+            return step
+        if self._proposer is None:
+            self._proposer = BoxProposer(p.proposer, prev_rgb, prev_box)
+        proposal = self._proposer.update(rgb)
+        agree = carried and (proposal is None or box_iou(proposal, result.box) >= p.proposal_agree_iou)
+        self._quiet = self._quiet + 1 if agree and not jumped else 0
+        if self._quiet >= p.proposer_hold:
+            self._proposer, self._quiet = None, 0
+        if result.reason == "out_of_view" and proposal is not None and self._at_edge(proposal, rgb.shape):
+            proposal = None  # the proposer stuck where the lesion left the view agrees that it left
+        found = None if agree else self._reacquire(proposal, rgb, hsv, reference)
+        if found is None:
+            return step
+        if carried and found[0].score / p.reacquired_score <= self._appearance(reference, hist) + p.switch_margin:
+            return step
+        return found
+
+    def _reacquire(self, box: Box | None, rgb: np.ndarray, hsv: np.ndarray, reference: np.ndarray):
+        """The proposer's box as a tracked frame, if what it holds both looks like the lesion and stands
+        out from the wall right around it. A stock tracker that lost the lesion settles on the wall: on
+        real frames polyp and mucosa are too alike in colour for the lesion's histogram alone to rule the
+        wall out, but a patch of wall does not differ from its own ring."""
+        p = self.params
+        if box is None:
+            return None
+        h, w = rgb.shape[:2]
+        box = clip_box(box, w, h)
+        if (box[2] - box[0]) * (box[3] - box[1]) < p.min_prompt_px:
+            return None
+        mask = self._initial_mask(rgb, box) & (hsv[..., 2] >= self._dark)
+        if mask.sum() < p.min_area_px:
+            return None
+        hist = self._hist(hsv, mask)
+        appearance = self._appearance(reference, hist)
+        if appearance < p.min_reacquire_appearance:
+            return None
+        return MaskletFrame(box, mask, p.reacquired_score * appearance), mask, box, hist
 
     def _step(self, dis, prev_gray, gray, rgb, hsv, prev_mask, prev_box, reference, max_area, pad):
         p = self.params
@@ -219,7 +316,7 @@ class ClassicalTracker(StreamingTracker):
         a = p.box_mask_weight
         box = clip_box(tuple(a * m + (1 - a) * v for m, v in zip(from_mask, moved, strict=True)), w, h)
         hist = self._hist(hsv, mask)
-        appearance = 1.0 - float(cv2.compareHist(reference, hist, cv2.HISTCMP_BHATTACHARYYA))
+        appearance = self._appearance(reference, hist)
         washed = self._washed(hsv)
         washed = washed if washed - self._specular > p.washed_jump else 0.0
         score = float(np.clip(min(appearance, 1.0) * (0.5 + 0.5 * fb), 0.0, 1.0))
@@ -237,6 +334,27 @@ class ClassicalTracker(StreamingTracker):
         return MaskletFrame(box, mask, score), mask, box, hist
 
     # ---- pieces ----------------------------------------------------------------------------------
+
+    def _at_edge(self, box: Box, shape: tuple) -> bool:
+        h, w = shape[:2]
+        x0, y0, x1, y1 = (int(round(v)) for v in clip_box(box, w, h))
+        if x0 <= 2 or y0 <= 2 or x1 >= w - 2 or y1 >= h - 2:
+            return True
+        edge = np.zeros((h, w), bool)
+        edge[y0:y1, x0:x1] = True
+        return self._touches_surround(edge)
+
+    @staticmethod
+    def _appearance(reference: np.ndarray, hist: np.ndarray) -> float:
+        return 1.0 - float(cv2.compareHist(reference, hist, cv2.HISTCMP_BHATTACHARYYA))
+
+    def _jumped(self, before: Box, after: Box) -> bool:
+        """The box moved further in one frame than a lesion in video does: the flow may have locked on
+        something else (frames far apart, a fast turn), and its answer needs a second opinion."""
+        size = np.sqrt(max(1.0, (before[2] - before[0]) * (before[3] - before[1])))
+        shift = np.hypot((after[0] + after[2] - before[0] - before[2]) / 2, (after[1] + after[3] - before[1] - before[3]) / 2)
+        grow = np.sqrt(max(1.0, (after[2] - after[0]) * (after[3] - after[1]))) / size
+        return bool(shift > self.params.jump_share * size or not 1 / self.params.jump_scale <= grow <= self.params.jump_scale)
 
     def _crop(self, box: Box, w: int, h: int) -> tuple[int, int, int, int]:
         p = self.params
