@@ -1,8 +1,9 @@
 """A lesion tracker that needs no weights: GrabCut mask from the box, DIS optical flow to carry the mask
-and the box to the next frame, GrabCut re-segmentation seeded by the warped mask, and guards that end
-the masklet instead of letting it slide onto the colon wall.
+and the box to the next frame, GrabCut re-segmentation seeded by the warped mask, a stock box tracker
+to re-acquire the lesion where the flow loses it, and guards that end the masklet instead of letting it
+slide onto the colon wall.
 
-Guards, each a recorded constant (ClassicalParams):
+Flow guards, each a recorded constant (ClassicalParams):
 - out of view: most of the mask flows out of the frame, or the visible mask shrinks far below the
   largest it has been while touching the border;
 - occluded / lost: forward-backward flow consistency over the mask collapses, or the colour histogram
@@ -11,8 +12,16 @@ Guards, each a recorded constant (ClassicalParams):
 - too small: the mask falls below min_area_px, or the prompt box itself is under min_prompt_px;
 - warp collapsed: the carried mask shrinks to a fraction of the last one away from the border (a
   smeared frame), and the previous mask is carried on by the median motion instead.
-A frame failing a guard is tolerated `patience - 1` times in a row (motion blur of one frame should not
-end a track); on the patience-th failure the first failing frame is reported lost and the masklet ends.
+
+A failed flow check is one signal, not the end. Where the flow loses the lesion (collapsed, inconsistent,
+appearance, out of view) or carries it further than video moves in a frame, a stock box tracker (CSRT,
+see proposer.py), started on the last frame that was followed, proposes a box; it stands if the lesion's
+appearance is found in it and, for an out-of-view loss, if it is not stuck at the edge where the lesion
+left. A re-acquisition is held back until the flow carries on from it for confirm_frames frames looking
+as the lesion did before it was lost; the flow carrying something else from there, or the proposer
+carrying alone for max_held frames, ends the track where the lesion was lost. A frame that neither the
+flow nor the proposer can follow is tolerated `patience - 1` times in a row (blur, a fold, a burst of
+fluid); on the patience-th such frame the first failing frame is reported lost and the masklet ends.
 """
 
 from __future__ import annotations
@@ -65,7 +74,7 @@ class ClassicalParams:
     specular_update: float = 0.2
     specular_value: float = 0.92
     specular_saturation: float = 0.25
-    patience: int = 2
+    patience: int = 4  # failing frames in a row that end the track: a fold or a burst of fluid is bridged
     rng_seed: int = 0  # GrabCut's k-means draws from OpenCV's global RNG: seeded so a rerun is identical
     dis_preset: int = cv2.DISOPTICAL_FLOW_PRESET_MEDIUM
     hist_sat_centre: float = 96.0  # the view's median saturation maps here in the appearance histogram

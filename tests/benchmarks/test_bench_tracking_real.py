@@ -1,0 +1,63 @@
+"""The real-footage harness of bench_tracking.py on a tiny set made here (the real set never enters a
+test: its frames may not be redistributed)."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
+
+import bench_tracking  # noqa: E402
+import real_devset  # noqa: E402
+
+from tests.engines.tracker.tracker_scene import render_blob  # noqa: E402
+
+
+def test_region_boxes_keep_each_polyp_and_drop_label_specks():
+    mask = np.zeros((50, 80), bool)
+    mask[10:30, 5:25] = True  # the larger polyp
+    mask[20:30, 50:60] = True  # a second one
+    mask[45, 70] = True  # a speck of label noise
+    assert real_devset.region_boxes(mask) == [[5, 10, 25, 30], [50, 20, 60, 30]]
+    assert real_devset.region_boxes(np.zeros((5, 5), bool)) == []
+
+
+def _tiny_set(root: Path) -> None:
+    frames, boxes = render_blob(n=8, size=(384, 288), speed=4.0)
+    seq = root / "seq01"
+    seq.mkdir(parents=True)
+    entries = []
+    for i, rgb in enumerate(frames):
+        cv2.imwrite(str(seq / f"{i + 1:03d}.png"), cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR))
+        entries.append({"n": i + 1, "image": f"seq01/{i + 1:03d}.png", "boxes": [list(boxes[i])]})
+    (root / "manifest.json").write_text(json.dumps({"sequences": [{"name": "seq01", "frames": entries}]}))
+
+
+def test_every_tracker_is_scored_on_the_frames_after_the_prompt(tmp_path):
+    _tiny_set(tmp_path)
+    sequences = bench_tracking.load_real_set(tmp_path, 320)
+    name, frames, gt = sequences[0]
+    assert frames[0].shape[1] == 320 and abs(gt[0][0][2] - gt[0][0][0] - 49 * 320 / 384) < 1
+    still = bench_tracking.run_real_sequence(bench_tracking.HeldStill(), frames, gt)
+    assert len(still["ious"]) == 7 and still["ious"][0] > still["ious"][-1] and still["ended_at"] is None
+    stock = bench_tracking.run_real_sequence(bench_tracking.StockTracker("mil"), frames, gt)
+    assert np.mean(stock["ious"]) > np.mean(still["ious"])
+
+
+def test_a_track_that_ends_scores_zero_on_the_rest():
+    class EndsAtOnce:
+        def propagate_iter(self, frames, box, direction):
+            from app.pipeline.tracking import MaskletFrame
+
+            yield MaskletFrame(box, None, 1.0)
+            yield MaskletFrame(box, None, 0.0, True, "appearance")
+
+    frames = [np.zeros((10, 10, 3), np.uint8)] * 4
+    gt = [[[1, 1, 5, 5]]] * 4
+    r = bench_tracking.run_real_sequence(EndsAtOnce(), frames, gt)
+    assert r == {"ious": [0.0, 0.0, 0.0], "ended_at": 1, "reason": "appearance"}
