@@ -234,10 +234,10 @@ class ClassicalTracker(StreamingTracker):
         return found
 
     def _reacquire(self, box: Box | None, rgb: np.ndarray, hsv: np.ndarray, reference: np.ndarray):
-        """The proposer's box as a tracked frame, if what it holds both looks like the lesion and stands
-        out from the wall right around it. A stock tracker that lost the lesion settles on the wall: on
-        real frames polyp and mucosa are too alike in colour for the lesion's histogram alone to rule the
-        wall out, but a patch of wall does not differ from its own ring."""
+        """The proposer's box as a tracked frame, with a GrabCut mask as at the prompt, if the lesion's
+        colour histogram is found in it. On real frames polyp and mucosa are too alike in colour for this
+        to rule out the wall a lost stock tracker settles on; the confirmation by the flow that follows
+        (propagate_iter) does that."""
         p = self.params
         if box is None:
             return None
