@@ -344,13 +344,15 @@ class ClassicalTracker(StreamingTracker):
 
     # ---- pieces ----------------------------------------------------------------------------------
 
-    @staticmethod
-    def _at_edge(box: Box, shape: tuple) -> bool:
-        """The box touches the image edge. The scope's black surround does not count: a lesion half out
-        of the view sits against it and is still there (the dark pixels never enter its mask)."""
+    def _at_edge(self, box: Box, shape: tuple) -> bool:
+        """The box touches the image edge or the scope's black surround, where a lesion leaves the view."""
         h, w = shape[:2]
         x0, y0, x1, y1 = (int(round(v)) for v in clip_box(box, w, h))
-        return x0 <= 2 or y0 <= 2 or x1 >= w - 2 or y1 >= h - 2
+        if x0 <= 2 or y0 <= 2 or x1 >= w - 2 or y1 >= h - 2:
+            return True
+        edge = np.zeros((h, w), bool)
+        edge[y0:y1, x0:x1] = True
+        return self._touches_surround(edge)
 
     @staticmethod
     def _appearance(reference: np.ndarray, hist: np.ndarray) -> float:
