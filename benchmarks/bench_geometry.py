@@ -27,7 +27,9 @@ import numpy as np
 def _workload(n: int, seed: int):
     from app.synth import SynthConfig, build_world, render_frame
 
-    base = SynthConfig(frames=240, width=160, height=144, lesions=3, seed=seed,
+    # speed="fast": the workload the recorded timings were taken on (at the realistic default 240
+    # frames make a 60 mm stub of a colon, and the timings would no longer compare)
+    base = SynthConfig(frames=240, width=160, height=144, lesions=3, seed=seed, speed="fast",
                        blur_share=0.0, fluid_share=0.0, bubbles_share=0.0)
     world = build_world(base)
     seen = [i for i in range(base.frames) if render_frame(world, i).boxes]
