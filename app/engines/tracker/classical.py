@@ -51,6 +51,7 @@ class ClassicalParams:
     init_max_fill: float = 0.97
     refine_max_ratio: float = 1.25  # refined/warped area outside [min, max] -> keep the warped mask
     refine_min_ratio: float = 0.8
+    refine_lesion_px: float = 48.0  # re-segmentation of a larger lesion runs shrunk to this size
     refine_grow: float = 0.04  # re-segmentation may add at most this share of the mask size around it
     dark_value: int = 40  # V below this (0-255) is lumen or the scope's black surround, never lesion ...
     dark_relative: float = 0.5  # ... nor below this share of the 75th percentile of V in the prompt box
@@ -459,6 +460,14 @@ class ClassicalTracker(StreamingTracker):
         if not (gc == cv2.GC_FGD).any() or (gc == cv2.GC_BGD).sum() < 16:
             return warped
         crop = cv2.cvtColor(rgb[y0:y1, x0:x1], cv2.COLOR_RGB2BGR)
+        # GrabCut's cost grows with the crop: a large lesion is decided on a copy shrunk until its mask
+        # box is refine_lesion_px on the shorter side (its outline keeps what the box needs); small
+        # lesions, whose outline is a few pixels, are decided at full size
+        scale = min(1.0, p.refine_lesion_px / max(1.0, min(mb[2] - mb[0], mb[3] - mb[1])))
+        if scale < 1.0:
+            size = (max(1, round(crop.shape[1] * scale)), max(1, round(crop.shape[0] * scale)))
+            crop = cv2.resize(crop, size, interpolation=cv2.INTER_AREA)
+            gc = cv2.resize(gc, size, interpolation=cv2.INTER_NEAREST)
         bgd, fgd = np.zeros((1, 65), np.float64), np.zeros((1, 65), np.float64)
         cv2.setRNGSeed(p.rng_seed)
         try:
@@ -466,6 +475,8 @@ class ClassicalTracker(StreamingTracker):
         except cv2.error:
             return warped
         fg = (gc == cv2.GC_FGD) | (gc == cv2.GC_PR_FGD)
+        if scale < 1.0:
+            fg = cv2.resize(fg.astype(np.uint8), (x1 - x0, y1 - y0), interpolation=cv2.INTER_NEAREST) > 0
         out = np.zeros_like(warped)
         out[y0:y1, x0:x1] = self._largest_component(fg)
         return out
