@@ -44,6 +44,9 @@ from app.pipeline.evaluate.tracking import (  # noqa: E402
 from app.pipeline.prompts import Prompt, load_voc_dir, seed_prompts  # noqa: E402
 from app.pipeline.tracking import VideoFrames, track_prompt  # noqa: E402
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import real_devset  # noqa: E402
+
 MIN_APPEARANCE = 10  # shorter appearances (a lesion glimpsed for a few frames) are listed, not scored
 MIN_SIDE_WORK_PX = 8  # the 8 px rule: frames with a smaller GT box (at working resolution) are not counted
 
@@ -373,7 +376,7 @@ def main() -> None:
     ac.add_argument("--json", help="write the figures here")
     ac.add_argument("--params", help='ClassicalParams overrides as JSON, e.g. \'{"weak_patience": 2}\'')
     rl = sub.add_parser("real")
-    rl.add_argument("--data", default=str(Path.home() / ".cache" / "lesionmap" / "cvc-dev"),
+    rl.add_argument("--data", default=str(real_devset.DEFAULT_OUT),
                     help="the development set built by benchmarks/real_devset.py")
     rl.add_argument("--json", help="write the figures here")
     rl.add_argument("--params", help="ClassicalParams overrides as JSON")
