@@ -27,6 +27,7 @@ from app.api.routes import (
     reports,
     topology,
     tracks,
+    uploads,
 )
 from app.config import get_settings
 
@@ -54,7 +55,7 @@ def create_app() -> FastAPI:
     app.include_router(auth.router)
     app.include_router(pages.router)
     app.include_router(docs.router)
-    for router in (procedures.router, jobs.router, frames.router, topology.router, prompts.router, tracks.router,
+    for router in (procedures.router, uploads.router, jobs.router, frames.router, topology.router, prompts.router, tracks.router,
                    local3d.router, identity.router, record.router, reports.router):
         app.include_router(router, dependencies=[Depends(get_current_user)])
     return app

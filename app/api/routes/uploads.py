@@ -1,0 +1,118 @@
+"""Uploads: a video as one streamed body, or resumable (create, PUT chunks, complete), then registered
+as a procedure whose ingest job starts at once."""
+
+from __future__ import annotations
+
+from fastapi import APIRouter, HTTPException, Query, Request, status
+from pydantic import BaseModel, Field
+
+from app.api.deps import CurrentUser, SessionDep, SettingsDep, WriterUser
+from app.models import JobPublic, ProcedurePublic
+from app.procedures import register_video
+from app.uploads import ResumableUploads, StoredVideo, UploadError, store_stream
+
+router = APIRouter(prefix="/api", tags=["procedures"])
+
+
+class UploadResult(BaseModel):
+    procedure: ProcedurePublic
+    job: JobPublic
+
+
+class UploadCreate(BaseModel):
+    filename: str = Field(min_length=1, max_length=255)
+    size: int = Field(gt=0)
+    name: str | None = Field(default=None, max_length=255)
+
+
+class UploadState(BaseModel):
+    id: str
+    filename: str
+    size: int
+    offset: int
+
+
+def _upload_error(exc: UploadError) -> HTTPException:
+    return HTTPException(status_code=exc.status, detail=exc.detail)
+
+
+def _register(session: SessionDep, user: WriterUser, stored: StoredVideo, filename: str,
+              name: str | None) -> UploadResult:
+    procedure, job = register_video(session, user.id, stored, filename, name)
+    return UploadResult(procedure=ProcedurePublic.model_validate(procedure), job=JobPublic.model_validate(job))
+
+
+@router.post("/procedures", response_model=UploadResult, status_code=status.HTTP_201_CREATED)
+async def upload_procedure(request: Request, session: SessionDep, user: WriterUser, settings: SettingsDep,
+                           filename: str = Query(min_length=1, max_length=255),
+                           name: str | None = Query(default=None, max_length=255)) -> UploadResult:
+    """Upload a video as the raw request body (streamed to disk; sha256 computed while writing)."""
+    length = request.headers.get("content-length")
+    try:
+        stored = await store_stream(settings, request.stream(), filename, int(length) if length else None)
+    except UploadError as exc:
+        raise _upload_error(exc) from exc
+    return _register(session, user, stored, filename, name)
+
+
+@router.post("/uploads", response_model=UploadState, status_code=status.HTTP_201_CREATED)
+def create_upload(body: UploadCreate, user: WriterUser, settings: SettingsDep) -> UploadState:
+    """Start a resumable upload; then PUT chunks with Content-Range and POST .../complete."""
+    try:
+        upload = ResumableUploads(settings).create(user.id, body.filename, body.name or "", body.size)
+    except UploadError as exc:
+        raise _upload_error(exc) from exc
+    return UploadState(id=upload.id, filename=upload.filename, size=upload.size, offset=0)
+
+
+@router.get("/uploads/{upload_id}", response_model=UploadState)
+def read_upload(upload_id: str, user: CurrentUser, settings: SettingsDep) -> UploadState:
+    """How many bytes the server holds: where a dropped upload resumes."""
+    try:
+        upload = ResumableUploads(settings).get(upload_id, user.id)
+    except UploadError as exc:
+        raise _upload_error(exc) from exc
+    return UploadState(id=upload.id, filename=upload.filename, size=upload.size, offset=upload.offset)
+
+
+def _content_range_start(header: str | None) -> int:
+    # "bytes START-END/TOTAL"
+    try:
+        unit, _, rng = (header or "").partition(" ")
+        if unit != "bytes":
+            raise ValueError
+        return int(rng.split("-", 1)[0])
+    except ValueError as exc:
+        raise HTTPException(status_code=400, detail="Content-Range: bytes START-END/TOTAL is required") from exc
+
+
+@router.put("/uploads/{upload_id}", response_model=UploadState)
+async def append_upload(upload_id: str, request: Request, user: WriterUser, settings: SettingsDep) -> UploadState:
+    uploads = ResumableUploads(settings)
+    try:
+        upload = uploads.get(upload_id, user.id)
+        offset = await uploads.append(upload, _content_range_start(request.headers.get("content-range")),
+                                      request.stream())
+    except UploadError as exc:
+        raise _upload_error(exc) from exc
+    return UploadState(id=upload.id, filename=upload.filename, size=upload.size, offset=offset)
+
+
+@router.post("/uploads/{upload_id}/complete", response_model=UploadResult, status_code=status.HTTP_201_CREATED)
+def complete_upload(upload_id: str, session: SessionDep, user: WriterUser, settings: SettingsDep) -> UploadResult:
+    uploads = ResumableUploads(settings)
+    try:
+        upload = uploads.get(upload_id, user.id)
+        stored = uploads.complete(upload)
+    except UploadError as exc:
+        raise _upload_error(exc) from exc
+    return _register(session, user, stored, upload.filename, upload.name or None)
+
+
+@router.delete("/uploads/{upload_id}", status_code=status.HTTP_204_NO_CONTENT)
+def discard_upload(upload_id: str, user: WriterUser, settings: SettingsDep) -> None:
+    uploads = ResumableUploads(settings)
+    try:
+        uploads.discard(uploads.get(upload_id, user.id))
+    except UploadError as exc:
+        raise _upload_error(exc) from exc
