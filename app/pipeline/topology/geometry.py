@@ -66,8 +66,13 @@ def count_inliers(a: KeyFeatures, b: KeyFeatures, params: GeometryParams = Geome
         return 0
     pa = a.xy[[m.queryIdx for m in good]].astype(np.float32)
     pb = b.xy[[m.trainIdx for m in good]].astype(np.float32)
-    # RANSAC draws from OpenCV's global RNG: seeding per call makes a pair's count (and so the map)
-    # the same on every run, whatever ran before; unseeded, node counts varied by +-2 between runs
+    # OpenCV's RANSAC (5.1 here) reseeds a generator of its own on each call and ignores the global
+    # one (tests/pipeline/topology/test_geometry.py checks that); the seed pins the count should a build draw from it.
     cv2.setRNGSeed(params.ransac_seed)
-    _, inl = cv2.findFundamentalMat(pa, pb, cv2.FM_RANSAC, params.ransac_px, params.ransac_confidence)
-    return 0 if inl is None else int(inl.sum())
+    F, inl = cv2.findFundamentalMat(pa, pb, cv2.FM_RANSAC, params.ransac_px, params.ransac_confidence)
+    # With no model OpenCV returns F None and a mask it allocated but never wrote: whatever the heap
+    # held (35 points once summed to 315), so the count, the calibration and the map depended on
+    # what had run before in the process. No model is no geometric support.
+    if F is None or F.shape != (3, 3) or inl is None:
+        return 0
+    return int(np.count_nonzero(inl))
