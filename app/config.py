@@ -15,6 +15,8 @@ from pydantic_settings import BaseSettings, SettingsConfigDict
 from app.engines.catalog import ENGINES, checkpoint_field
 
 DEV_SECRET = "dev-insecure-change-me"
+# The session cookie's HMAC key: a short one can be brute-forced offline from any cookie it signed.
+SECRET_MIN_LENGTH = 32
 
 
 class Settings(BaseSettings):
@@ -25,6 +27,13 @@ class Settings(BaseSettings):
     database_url: str | None = None
     secret_key: str = DEV_SECRET
     upload_max_bytes: int = Field(default=20 * 1024**3, gt=0)
+    # Every request body but a video upload's. JSON bodies are small (a prompt is ~60 bytes); a VOC
+    # import (one XML of ~500 bytes per boxed frame) gets its own, larger cap.
+    body_max_bytes: int = Field(default=1024**2, gt=0)
+    import_max_bytes: int = Field(default=64 * 1024**2, gt=0)
+    # A resumable upload nobody touched for this long is deleted; each user holds at most this many.
+    upload_expiry_hours: float = Field(default=24.0, gt=0)
+    uploads_per_user_max: int = Field(default=4, ge=1)
 
     queue_backend: Literal["sqlite", "redis", "immediate"] = "sqlite"
     redis_url: str = "redis://127.0.0.1:6379/0"
@@ -85,6 +94,10 @@ class Settings(BaseSettings):
                 problems.append(f"LESIONMAP_{field.upper()}={getattr(self, field)} is not a file")
         if self.env != "development" and self.secret_key == DEV_SECRET:
             problems.append("LESIONMAP_SECRET_KEY must be set to a long random value outside development")
+        elif self.env != "development" and len(self.secret_key) < SECRET_MIN_LENGTH:
+            problems.append(f"LESIONMAP_SECRET_KEY is {len(self.secret_key)} characters; outside development it "
+                            f"needs at least {SECRET_MIN_LENGTH} (python -c 'import secrets; "
+                            "print(secrets.token_urlsafe(48))' makes one)")
         if self.identity_reject_threshold > self.identity_merge_threshold:
             problems.append("LESIONMAP_IDENTITY_REJECT_THRESHOLD must not exceed the merge threshold")
         if self.queue_backend == "redis" and not self.redis_url.startswith(("redis://", "rediss://", "unix://")):
@@ -116,7 +129,8 @@ class Settings(BaseSettings):
 
     def snapshot(self) -> dict[str, Any]:
         """What reproduces a run: every field except secrets and deployment paths."""
-        skip = {"secret_key", "database_url", "data_dir", "redis_url"}
+        skip = {"secret_key", "database_url", "data_dir", "redis_url", "body_max_bytes", "import_max_bytes",
+                "upload_expiry_hours", "uploads_per_user_max"}
         return json.loads(self.model_dump_json(exclude=skip))
 
 

@@ -41,3 +41,14 @@ def test_snapshot_leaves_out_secrets():
     snapshot = Settings(secret_key="s3cret-value").snapshot()
     assert "secret_key" not in snapshot and "s3cret-value" not in str(snapshot)
     assert snapshot["identity_merge_threshold"] == 0.5
+
+
+@pytest.mark.parametrize("secret", ["x", "a" * 31])
+def test_production_refuses_a_short_secret_key(secret):
+    with pytest.raises(ValidationError, match="LESIONMAP_SECRET_KEY is .* needs at least 32"):
+        Settings(env="production", secret_key=secret)
+
+
+def test_production_takes_a_long_secret_and_development_any():
+    assert Settings(env="production", secret_key="k" * 32).env == "production"
+    assert Settings(env="development", secret_key="x").secret_key == "x"
