@@ -8,12 +8,15 @@ from __future__ import annotations
 
 import json
 import re
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from defusedxml import DefusedXmlException
 from defusedxml import ElementTree as SafeET
+from pydantic import TypeAdapter, ValidationError
+
+from app.api.fields import INT64_MAX, LABEL_MAX, NAME_MAX, Label
 
 Box = tuple[float, float, float, float]
 SOURCES = ("api", "voc", "json")
@@ -47,13 +50,32 @@ class Prompt:
                    source=d.get("source", "api"), unique_id=d.get("unique_id"))
 
 
+_LABEL = TypeAdapter(Label)
+
+
+def check_label(value: object, what: str = "label") -> str | None:
+    """The one label rule of every entry point (API body, JSON file, VOC <name>/<unique_id>): the
+    shared `Label` type, so a label that the database column or the response cannot hold never gets in."""
+    if value is None:
+        return None
+    if not isinstance(value, str):
+        raise ValueError(f"{what} must be a string")
+    try:
+        return _LABEL.validate_python(value)
+    except ValidationError as exc:
+        raise ValueError(f"{what} is {len(value)} characters long; at most {LABEL_MAX} are allowed") from exc
+
+
 def validate_box(box: object, width: int | None = None, height: int | None = None) -> Box:
     """A finite (x0, y0, x1, y1) with x0 < x1 and y0 < y1, inside the frame when its size is known."""
     if not isinstance(box, (list, tuple)) or len(box) != 4:
         raise ValueError("box must be a list of 4 numbers [x0, y0, x1, y1]")
     if not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in box):
         raise ValueError("box values must be numbers")
-    x0, y0, x1, y1 = (float(v) for v in box)
+    try:
+        x0, y0, x1, y1 = (float(v) for v in box)
+    except OverflowError as exc:  # a JSON integer of hundreds of digits has no float
+        raise ValueError("box values must be finite") from exc
     if any(v != v or v in (float("inf"), float("-inf")) for v in (x0, y0, x1, y1)):
         raise ValueError("box values must be finite")
     if not (x1 > x0 and y1 > y0):
@@ -74,12 +96,12 @@ def make_prompt(frame: int, box: object, label: str | None = None, source: str =
         raise ValueError("frame must be a non-negative integer video frame index")
     if frame_count is not None and frame >= frame_count:
         raise ValueError(f"frame {frame} is beyond the video's {frame_count} frames")
-    if label is not None and not isinstance(label, str):
-        raise ValueError("label must be a string")
+    if frame > INT64_MAX:
+        raise ValueError(f"frame must be at most {INT64_MAX}")
     if source not in SOURCES:
         raise ValueError(f"source must be one of {SOURCES}")
-    return Prompt(frame=frame, box=validate_box(box, width, height), label=label, source=source,
-                  unique_id=unique_id)
+    return Prompt(frame=frame, box=validate_box(box, width, height), label=check_label(label), source=source,
+                  unique_id=check_label(unique_id, "unique_id"))
 
 
 # --- JSON prompt file ------------------------------------------------------------------------------
@@ -132,7 +154,11 @@ MAX_XML_BYTES = 1 << 20  # a VOC file is a few hundred bytes; refuse anything ab
 
 def _frame_from_name(name: str) -> int | None:
     m = _TRAILING_INT.search(Path(name).stem)
-    return int(m.group(1)) if m else None
+    if not m:
+        return None
+    if len(m.group(1)) > 19:  # more digits than any int64; int() of thousands of them raises
+        raise ValueError(f"the frame number in {name[:80]!r} is out of range")
+    return int(m.group(1))
 
 
 def _text(el, tag: str) -> str | None:
@@ -148,18 +174,42 @@ def parse_voc_file(path: Path, width: int | None = None, height: int | None = No
     path = Path(path)
     if path.stat().st_size > MAX_XML_BYTES:
         raise ValueError(f"larger than {MAX_XML_BYTES} bytes")
+    return parse_voc_bytes(path.read_bytes(), path.name, width, height, frame_count)
+
+
+def check_part_name(name: str) -> str:
+    """The file name of an uploaded VOC part, without the folder a browser's directory upload puts
+    before it. It names the file in problems and may carry the frame number, so it must be a plain
+    name: not `.` or `..`, no NUL or control character, at most NAME_MAX characters."""
+    base = name.replace("\\", "/").rsplit("/", 1)[-1]
+    if base in ("", ".", ".."):
+        raise ValueError("not a file name")
+    if any(ord(c) < 32 or ord(c) == 127 for c in base):
+        raise ValueError("the file name holds a NUL or control character")
+    if len(base) > NAME_MAX:
+        raise ValueError(f"the file name is {len(base)} characters long; at most {NAME_MAX} are allowed")
+    return base
+
+
+def parse_voc_bytes(data: bytes, name: str, width: int | None = None, height: int | None = None,
+                    frame_count: int | None = None) -> list[Prompt]:
+    """parse_voc_file on a file's bytes; `name` stands for its file name (the frame number's fallback)."""
+    if len(data) > MAX_XML_BYTES:
+        raise ValueError(f"larger than {MAX_XML_BYTES} bytes")
     try:
-        root = SafeET.parse(str(path), forbid_dtd=True).getroot()
+        root = SafeET.fromstring(data, forbid_dtd=True)
     except DefusedXmlException as exc:
         raise ValueError(f"refused unsafe XML ({exc.__class__.__name__})") from exc
     except SafeET.ParseError as exc:
         raise ValueError(f"malformed XML ({exc})") from exc
+    except (LookupError, ValueError) as exc:  # an encoding Python does not know, or a multi-byte one
+        raise ValueError(f"unreadable XML declaration ({exc})") from exc
     if root.tag != "annotation":
         raise ValueError(f"root element is <{root.tag}>, expected <annotation>")
     filename = _text(root, "filename")
     frame = _frame_from_name(filename) if filename else None
     if frame is None:
-        frame = _frame_from_name(path.name)
+        frame = _frame_from_name(name)
     if frame is None:
         raise ValueError("no frame number: neither <filename> nor the file name ends in digits")
     size = root.find("size")
@@ -208,6 +258,39 @@ def load_voc_dir(directory: Path, width: int | None = None, height: int | None =
             prompts.extend(parse_voc_file(path, width, height, frame_count))
         except (ValueError, OSError) as exc:
             problems.append((str(path.relative_to(directory)), str(exc)))
+    if problems:
+        raise PromptImportError(problems)
+    return sorted(prompts, key=lambda p: (p.frame, p.unique_id or "", p.box))
+
+
+def is_voc_name(name: str) -> bool:
+    return name.lower().endswith(".xml")
+
+
+def load_voc_parts(parts: Sequence[tuple[str, bytes]], width: int | None = None, height: int | None = None,
+                   frame_count: int | None = None) -> list[Prompt]:
+    """load_voc_dir over uploaded (file name, bytes) pairs: parsed in memory, never written under a
+    name the client chose. As in a directory, parts not named *.xml are passed over. All or nothing;
+    every bad part is named."""
+    problems: list[tuple[str, str]] = []
+    prompts: list[Prompt] = []
+    seen = 0
+    for i, (name, data) in enumerate(parts):
+        try:
+            base = check_part_name(name)
+        except ValueError as exc:
+            shown = name if len(name) <= NAME_MAX else name[:40] + "..."
+            problems.append((f"part {i} {ascii(shown)}", str(exc)))
+            continue
+        if not is_voc_name(base):
+            continue
+        seen += 1
+        try:
+            prompts.extend(parse_voc_bytes(data, base, width, height, frame_count))
+        except ValueError as exc:
+            problems.append((base, str(exc)))
+    if not seen and not problems:
+        problems.append(("files", "no .xml files were sent"))
     if problems:
         raise PromptImportError(problems)
     return sorted(prompts, key=lambda p: (p.frame, p.unique_id or "", p.box))

@@ -2,19 +2,22 @@
 
 from __future__ import annotations
 
-import tempfile
-from pathlib import Path
+from typing import Annotated
 
-from fastapi import APIRouter, HTTPException, UploadFile, status
+from fastapi import APIRouter, Body, HTTPException, Query, UploadFile, status
+from fastapi.concurrency import run_in_threadpool
 from pydantic import BaseModel, Field
 from sqlmodel import col, select
 
 from app.api.deps import CurrentUser, ProcedureDep, SessionDep, WriterUser, get_or_404
+from app.api.fields import INT64_MAX, DbId, Label
 from app.models import AuditEvent, LesionPrompt, Procedure, PromptPublic, Track
 from app.pipeline.prompts import (
+    MAX_XML_BYTES,
     Prompt,
     PromptImportError,
-    load_voc_dir,
+    is_voc_name,
+    load_voc_parts,
     make_prompt,
     parse_prompt_json,
     seed_prompts,
@@ -23,18 +26,23 @@ from app.pipeline.prompts import (
 router = APIRouter(prefix="/api", tags=["prompts"])
 
 MAX_VOC_FILES = 100_000
+# Each prompt becomes a track, and tracking one reads its whole stretch of video: a batch beyond this
+# is a mistake (every box of a VOC folder instead of one seed per appearance), not a review.
+MAX_PROMPTS_PER_REQUEST = 1000
+
+Frame = Annotated[int, Field(ge=0, le=INT64_MAX, description="video frame index")]
 
 
 class PromptCreate(BaseModel):
-    frame: int = Field(ge=0, description="video frame index")
+    frame: Frame
     box: list[float] = Field(min_length=4, max_length=4, description="x0, y0, x1, y1 in source pixels")
-    label: str | None = Field(default=None, max_length=120)
+    label: Label | None = None
 
 
 class PromptUpdate(BaseModel):
-    frame: int | None = Field(default=None, ge=0)
+    frame: Frame | None = None
     box: list[float] | None = Field(default=None, min_length=4, max_length=4)
-    label: str | None = Field(default=None, max_length=120)
+    label: Label | None = None
 
 
 class ImportResult(BaseModel):
@@ -78,7 +86,8 @@ def _save(session: SessionDep, procedure: Procedure, prompts: list[Prompt], user
 
 
 @router.get("/procedures/{procedure_id}/prompts", response_model=list[PromptPublic])
-def read_prompts(procedure: ProcedureDep, session: SessionDep, frame: int | None = None) -> list[PromptPublic]:
+def read_prompts(procedure: ProcedureDep, session: SessionDep,
+                 frame: int | None = Query(default=None, ge=0, le=INT64_MAX)) -> list[PromptPublic]:
     query = select(LesionPrompt).where(LesionPrompt.procedure_id == procedure.id)
     if frame is not None:
         query = query.where(LesionPrompt.frame == frame)
@@ -93,7 +102,7 @@ def create_prompt(procedure: ProcedureDep, body: PromptCreate, session: SessionD
 
 
 @router.patch("/prompts/{prompt_id}", response_model=PromptPublic)
-def update_prompt(prompt_id: int, body: PromptUpdate, session: SessionDep, user: WriterUser):
+def update_prompt(prompt_id: DbId, body: PromptUpdate, session: SessionDep, user: WriterUser):
     """Move or resize a box. Its track (if any) is kept until it is tracked again."""
     row = get_or_404(session, LesionPrompt, prompt_id)
     procedure = session.get(Procedure, row.procedure_id)
@@ -110,7 +119,7 @@ def update_prompt(prompt_id: int, body: PromptUpdate, session: SessionDep, user:
 
 
 @router.delete("/prompts/{prompt_id}", status_code=status.HTTP_204_NO_CONTENT)
-def delete_prompt(prompt_id: int, session: SessionDep, user: WriterUser) -> None:
+def delete_prompt(prompt_id: DbId, session: SessionDep, user: WriterUser) -> None:
     """Deletes the box and the track made from it."""
     row = get_or_404(session, LesionPrompt, prompt_id)
     session.add(AuditEvent(user_id=user.id, action="prompt_delete", target_type="prompt", target_id=row.id,
@@ -119,10 +128,15 @@ def delete_prompt(prompt_id: int, session: SessionDep, user: WriterUser) -> None
     session.commit()
 
 
+def _too_many(count: int) -> HTTPException:
+    return HTTPException(status_code=422, detail=f"{count} prompts in one request; at most "
+                                                 f"{MAX_PROMPTS_PER_REQUEST} (one seed box per lesion appearance)")
+
+
 @router.post("/procedures/{procedure_id}/prompts/json", response_model=ImportResult,
              status_code=status.HTTP_201_CREATED)
-def import_prompts_json(procedure: ProcedureDep, body: list[dict], session: SessionDep,
-                        user: WriterUser) -> ImportResult:
+def import_prompts_json(procedure: ProcedureDep, session: SessionDep, user: WriterUser,
+                        body: list[dict] = Body(max_length=MAX_PROMPTS_PER_REQUEST)) -> ImportResult:
     """`[{"frame": int, "box": [x0, y0, x1, y1], "label": str?}]`; all or nothing."""
     try:
         prompts = parse_prompt_json(body, "body", procedure.width, procedure.height, procedure.frame_count)
@@ -142,22 +156,25 @@ async def import_prompts_voc(procedure: ProcedureDep, files: list[UploadFile], s
     `every_box=true` imports them all. Any malformed file: nothing is imported, every bad file named."""
     if len(files) > MAX_VOC_FILES:
         raise HTTPException(status_code=413, detail=f"at most {MAX_VOC_FILES} files per import")
-    with tempfile.TemporaryDirectory(prefix="voc-") as tmp:
-        for i, upload in enumerate(files):
-            name = Path(upload.filename or f"file{i}.xml").name
-            (Path(tmp) / f"{i:06d}" / name).parent.mkdir()
-            (Path(tmp) / f"{i:06d}" / name).write_bytes(await upload.read())
-        try:
-            boxes = load_voc_dir(Path(tmp), procedure.width, procedure.height, procedure.frame_count)
-        except PromptImportError as exc:
-            problems = [[p[0].split("/", 1)[-1], p[1]] for p in exc.problems]
-            raise HTTPException(status_code=422, detail={"message": "nothing imported",
-                                                         "problems": problems}) from exc
+    parts = []
+    for upload in files:
+        name = upload.filename or ""
+        # One byte over the cap is enough to refuse the file; what is past it is never read.
+        parts.append((name, await upload.read(MAX_XML_BYTES + 1) if is_voc_name(name) else b""))
+    try:
+        # Parsing thousands of files is CPU work: off the event loop, which serves everyone else.
+        boxes = await run_in_threadpool(load_voc_parts, parts, procedure.width, procedure.height,
+                                        procedure.frame_count)
+    except PromptImportError as exc:
+        raise HTTPException(status_code=422, detail={"message": "nothing imported",
+                                                     "problems": [list(p) for p in exc.problems]}) from exc
     prompts = boxes if every_box else seed_prompts(boxes, width=procedure.width, height=procedure.height)
-    saved = _save(session, procedure, prompts, user.id, "prompt_import_voc")
+    if len(prompts) > MAX_PROMPTS_PER_REQUEST:
+        raise _too_many(len(prompts))
+    saved = await run_in_threadpool(_save, session, procedure, prompts, user.id, "prompt_import_voc")
     return ImportResult(boxes_read=len(boxes), prompts_created=len(saved), prompts=saved)
 
 
 @router.get("/prompts/{prompt_id}", response_model=PromptPublic)
-def read_prompt(prompt_id: int, session: SessionDep, user: CurrentUser) -> PromptPublic:
+def read_prompt(prompt_id: DbId, session: SessionDep, user: CurrentUser) -> PromptPublic:
     return _public(session, [get_or_404(session, LesionPrompt, prompt_id)])[0]
