@@ -13,6 +13,7 @@ from starlette.middleware.sessions import SessionMiddleware
 from app import __version__
 from app.api.deps import LoginRequired, get_current_user
 from app.api.routes import (
+    admin,
     auth,
     docs,
     frames,
@@ -56,6 +57,6 @@ def create_app() -> FastAPI:
     app.include_router(pages.router)
     app.include_router(docs.router)
     for router in (procedures.router, uploads.router, jobs.router, frames.router, topology.router, prompts.router, tracks.router,
-                   local3d.router, identity.router, record.router, reports.router):
+                   local3d.router, identity.router, record.router, reports.router, admin.router):
         app.include_router(router, dependencies=[Depends(get_current_user)])
     return app

@@ -22,8 +22,19 @@ def alembic_config(url: str | None = None) -> Config:
 def upgrade(url: str | None = None, revision: str = "head") -> None:
     from app.config import get_settings
 
-    get_settings().data_dir.mkdir(parents=True, exist_ok=True)
+    settings = get_settings()
+    settings.data_dir.mkdir(parents=True, exist_ok=True)
     command.upgrade(alembic_config(url), revision)
+    if url is None and revision == "head":  # the configured database: its files are in this data dir
+        _adopt_legacy_artifacts(settings)
+
+
+def _adopt_legacy_artifacts(settings) -> None:  # noqa: ANN001
+    from app.db import session_scope
+    from app.procedures import adopt_legacy_artifacts
+
+    with session_scope() as session:
+        adopt_legacy_artifacts(session, settings)
 
 
 def check(url: str | None = None) -> None:

@@ -9,9 +9,10 @@ from typing import Any, Literal
 from sqlmodel import Session, col, select
 
 from app import __version__
+from app.artifacts import artifacts_of
 from app.config import Settings
 from app.frames import decode_frame
-from app.identity_store import current, decision_rows
+from app.identity_store import current, decision_log
 from app.models import (
     Job,
     JobStatus,
@@ -96,7 +97,7 @@ def procedure_facts(procedure: Procedure) -> dict[str, Any]:
 def record_for(session: Session, procedure: Procedure, settings: Settings, images: Images = "url") -> dict[str, Any]:
     from app.workers.stages.topology import DOC, read_document
 
-    topology_path = settings.artifacts_dir / str(procedure.id) / "topology"
+    topology_path = artifacts_of(settings, procedure) / "topology"
     topology = read_document(topology_path) if (topology_path / DOC).is_file() else None
     tracks, rep_rows = tracks_of(session, procedure.id)
     clouds = {c.track_id: {"ply": f"/api/tracks/{c.track_id}/local3d/cloud.ply",
@@ -104,8 +105,9 @@ def record_for(session: Session, procedure: Procedure, settings: Settings, image
                            "extent": c.extent, "score": c.score, "feasible": c.feasible}
               for c in session.exec(select(LocalCloudRow).where(LocalCloudRow.procedure_id == procedure.id)).all()}
     pairs, clustering, _, _, _ = current(session, procedure.id, settings)
-    decisions = [{"a": d.a, "b": d.b, "action": d.action, "user": email, "time": d.at.isoformat(), "note": d.note}
-                 for d, email in decision_rows(session, procedure.id)]
+    decisions = [{"a": d.a, "b": d.b, "a_key": d.a_key, "b_key": d.b_key, "action": d.action, "user": d.user,
+                  "time": d.at.isoformat(), "note": d.note, "stale": d.stale}
+                 for d in decision_log(session, procedure.id)]
     frames = sorted({f for t in tracks for f in (t["first"], t["last"]) if f is not None})
     stamps = dict(session.exec(select(RegistryFrame.video_frame, RegistryFrame.timestamp_s).where(
         RegistryFrame.procedure_id == procedure.id, col(RegistryFrame.video_frame).in_(frames))).all())

@@ -9,6 +9,7 @@ from pathlib import Path
 
 from sqlmodel import Session, select
 
+from app.artifacts import artifacts_of
 from app.config import Settings
 from app.identity_store import current
 from app.models import LocalCloudRow, Procedure
@@ -21,7 +22,7 @@ def write_run_dir(session: Session, procedure: Procedure, settings: Settings, ou
     snapshot = settings.snapshot()
     (out / "config.json").write_text(json.dumps({"settings": snapshot, "hash": config_hash(snapshot)}))
     (out / "ingest.json").write_text(json.dumps(procedure_facts(procedure)))
-    topology = settings.artifacts_dir / str(procedure.id) / "topology"
+    topology = artifacts_of(settings, procedure) / "topology"
     for name in ("topology.json", "descriptors.npz"):
         if (topology / name).is_file():
             shutil.copyfile(topology / name, out / name)

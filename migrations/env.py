@@ -1,5 +1,6 @@
 """Alembic environment: the schema is SQLModel.metadata; the URL comes from lesionmap settings."""
 
+from contextlib import contextmanager
 from logging.config import fileConfig
 
 from alembic import context
@@ -32,9 +33,29 @@ def run_migrations_online() -> None:
     connectable = config.attributes.get("connection") or make_engine(_url())
     if hasattr(connectable, "connect"):
         with connectable.connect() as connection:
-            _run(connection)
+            with _sqlite_foreign_keys_off(connection):
+                _run(connection)
     else:
         _run(connectable)
+
+
+@contextmanager
+def _sqlite_foreign_keys_off(connection):  # noqa: ANN001
+    """A batch migration rebuilds a table by copy, drop and rename. With foreign keys on, SQLite's DROP
+    deletes every row first and cascades that into the child tables. The pragma only takes effect
+    outside a transaction, so it goes straight to the driver before SQLAlchemy begins one."""
+    if connection.dialect.name != "sqlite":
+        yield
+        return
+    raw = connection.connection.driver_connection
+    raw.execute("PRAGMA foreign_keys=OFF")
+    try:
+        yield
+        broken = raw.execute("PRAGMA foreign_key_check").fetchall()
+        if broken:
+            raise RuntimeError(f"migration left rows whose foreign keys point nowhere: {broken[:5]}")
+    finally:
+        raw.execute("PRAGMA foreign_keys=ON")
 
 
 def _run(connection) -> None:  # noqa: ANN001

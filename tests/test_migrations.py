@@ -14,6 +14,21 @@ def test_fresh_database_upgrades_and_matches_models(tmp_path):
     check(url)  # raises if autogenerate would find a difference
     tables = set(inspect(make_engine(url)).get_table_names())
     assert {"user", "procedure", "job", "registry_frame", "audit_event", "alembic_version"} <= tables
+    assert _tables_reusing_ids(url) == []
+
+
+def _tables_reusing_ids(url: str) -> list[str]:
+    """Tables whose integer id SQLite would hand out again after a delete (no AUTOINCREMENT)."""
+    from sqlalchemy import text
+    from sqlmodel import SQLModel
+
+    import app.models  # noqa: F401
+
+    with make_engine(url).connect() as conn:
+        ddl = dict(conn.execute(text("SELECT name, sql FROM sqlite_master WHERE type = 'table'")).all())
+    surrogate = [t.name for t in SQLModel.metadata.sorted_tables
+                 if [c.name for c in t.primary_key.columns] == ["id"]]
+    return sorted(t for t in surrogate if "AUTOINCREMENT" not in ddl[t])
 
 
 def test_downgrade_to_base_and_back(tmp_path):
@@ -27,3 +42,50 @@ def test_downgrade_to_base_and_back(tmp_path):
     assert set(inspect(make_engine(url)).get_table_names()) <= {"alembic_version"}
     upgrade(url)
     check(url)
+
+
+def _insert(conn, table: str, **values) -> int:
+    from sqlalchemy import text
+
+    cols = ", ".join(f'"{k}"' for k in values)
+    marks = ", ".join(f":{k}" for k in values)
+    return conn.execute(text(f'INSERT INTO "{table}" ({cols}) VALUES ({marks})'), values).lastrowid
+
+
+def test_integrity_upgrade_keeps_rows_and_stops_id_reuse(tmp_path):
+    """0006 rebuilds every table with a surrogate id; dropping the old copy must cascade nothing."""
+    from sqlalchemy import text
+
+    url = f"sqlite:///{tmp_path / 'old.db'}"
+    upgrade(url, "0005_identity")
+    engine = make_engine(url)
+    now = "2026-12-01 10:00:00.000000"
+    with engine.begin() as conn:
+        uid = _insert(conn, "user", email="a@b.c", full_name="", role="physician", is_active=1,
+                      hashed_password="x", created_at=now)
+        pid = _insert(conn, "procedure", name="p", owner_id=uid, video_file="v.mp4", original_filename="v.mp4",
+                      sha256="0" * 64, size_bytes=1, fps=25.0, frame_count=10, width=8, height=8, codec="h264",
+                      stride=1, status="ready", created_at=now)
+        track = dict(procedure_id=pid, tracked_frames=5, stride=1, source_width=8, source_height=8, work_width=8,
+                     work_height=8, quality="{}", nodes="{}", ended="{}", engine_name="e", engine_version="1",
+                     created_at=now, first_frame=2, last_frame=6)
+        t1 = _insert(conn, "track", **track)
+        t2 = _insert(conn, "track", **track)
+        _insert(conn, "track_frame", track_id=t1, frame=2, x0=0, y0=0, x1=1, y1=1, score=1, outside=0)
+        _insert(conn, "decision", procedure_id=pid, a=t1, b=t2, action="confirm", user_id=uid, at=now, note="")
+        _insert(conn, "decision", procedure_id=pid, a=t1, b=99, action="reject", user_id=uid, at=now, note="")
+    engine.dispose()
+
+    upgrade(url)
+    check(url)
+    engine = make_engine(url)
+    with engine.begin() as conn:
+        assert conn.execute(text("SELECT count(*) FROM track_frame")).scalar() == 1
+        assert conn.execute(text("SELECT count(*) FROM track")).scalar() == 2
+        assert len(conn.execute(text("SELECT uid FROM procedure")).scalar()) == 32
+        keys = conn.execute(text("SELECT a_key, b_key FROM decision ORDER BY id")).all()
+        assert keys == [(f"{t1}:-:2-6", f"{t2}:-:2-6"), (f"{t1}:-:2-6", None)]
+        conn.execute(text("DELETE FROM track WHERE id = :id"), {"id": t2})
+        t3 = _insert(conn, "track", **track)
+    assert t3 > t2
+    assert _tables_reusing_ids(url) == []

@@ -8,6 +8,7 @@ from typing import Annotated, TypeVar
 from fastapi import Depends, HTTPException, Request
 from sqlmodel import Session
 
+from app.api.fields import DbId
 from app.config import Settings, get_settings
 from app.db import get_engine, write_bind
 from app.models import Procedure, Role, User
@@ -72,6 +73,15 @@ def get_writer(user: CurrentUser, _: Annotated[None, Depends(check_csrf)]) -> Us
 WriterUser = Annotated[User, Depends(get_writer)]
 
 
+def get_admin(user: CurrentUser) -> User:
+    if user.role != Role.admin:
+        raise HTTPException(status_code=403, detail="only an admin may see this")
+    return user
+
+
+AdminUser = Annotated[User, Depends(get_admin)]
+
+
 def get_or_404(session: Session, model: type[Row], key: object) -> Row:
     """The row with primary key `key`, or a 404 that names what was missing."""
     row = session.get(model, key)
@@ -81,8 +91,11 @@ def get_or_404(session: Session, model: type[Row], key: object) -> Row:
     return row
 
 
-def get_procedure(procedure_id: int, session: SessionDep, user: CurrentUser) -> Procedure:
-    return get_or_404(session, Procedure, procedure_id)
+def get_procedure(procedure_id: DbId, session: SessionDep, user: CurrentUser) -> Procedure:
+    procedure = get_or_404(session, Procedure, procedure_id)
+    if procedure.deleted_at is not None:
+        raise HTTPException(status_code=404, detail=f"procedure {procedure_id} was deleted")
+    return procedure
 
 
 ProcedureDep = Annotated[Procedure, Depends(get_procedure)]

@@ -75,7 +75,7 @@ def prepare(args: argparse.Namespace) -> int:
     from app.db import session_scope
     from app.models import LesionPrompt, Procedure, User
     from app.pipeline.prompts import load_voc_dir, seed_prompts
-    from app.procedures import register_video
+    from app.procedures import live, register_video
     from app.synth import load_truth
     from app.uploads import store_file
     from app.workers.runner import enqueue
@@ -84,7 +84,7 @@ def prepare(args: argparse.Namespace) -> int:
     truth = load_truth(synth_dir(args))
     stored = store_file(settings, truth.video_path)
     with session_scope() as session:
-        if session.exec(select(Procedure).where(Procedure.sha256 == stored.sha256)).first():
+        if session.exec(live(select(Procedure)).where(Procedure.sha256 == stored.sha256)).first():
             print("demo: the demo procedure is already analysed", flush=True)
             return 0
         user = session.exec(select(User).where(User.email == DEMO_EMAIL)).one()
@@ -109,12 +109,13 @@ def prepare(args: argparse.Namespace) -> int:
 
 def evaluate_procedure(session, procedure, gt_dir: Path) -> None:
     """The paper's tables and figures for a procedure whose ground truth is known."""
+    from app.artifacts import artifacts_of
     from app.commands.evaluate import evaluate_run
     from app.config import get_settings
     from app.run_export import write_run_dir
 
     settings = get_settings()
-    base = settings.artifacts_dir / str(procedure.id)
+    base = artifacts_of(settings, procedure)
     run_dir = write_run_dir(session, procedure, settings, base / "run")
     evaluate_run(argparse.Namespace(run_dir=run_dir, gt=gt_dir, out=base / "evaluation", arc_tolerance_mm=None,
                                     depth=None, depth_frames=None, depth_tracks=None, engine=None),

@@ -1,9 +1,12 @@
-"""`lesionmap worker`: a huey consumer that runs pipeline jobs from the configured queue."""
+"""`lesionmap worker`: a huey consumer that runs pipeline jobs from the configured queue, with a
+housekeeping thread that re-queues the jobs of workers that died."""
 
 from __future__ import annotations
 
 import argparse
 import logging
+import os
+import signal
 
 from app.config import get_settings
 
@@ -13,24 +16,42 @@ HELP = "Run a background worker that takes jobs from the queue (SQLite file or R
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--workers", type=int, default=1, help="concurrent jobs in this process (default 1)")
+    parser.add_argument("--parent-pid", type=int, default=None, help=argparse.SUPPRESS)  # set by `serve`
+
+
+def _exit_with_parent(parent_pid: int) -> None:
+    """SIGTERM when the parent dies (Linux prctl PR_SET_PDEATHSIG); elsewhere the monitor's parent
+    check stops the worker within one sweep interval."""
+    try:
+        import ctypes
+
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)
+    except (OSError, AttributeError):
+        pass
+    if os.getppid() != parent_pid:  # it died before prctl took effect
+        raise SystemExit(0)
 
 
 def run(args: argparse.Namespace) -> int:
     from huey.consumer import Consumer
 
     from app.migrate import upgrade
-    from app.workers.runner import requeue_stale
+    from app.workers.monitor import WorkerMonitor
     from app.workers.tasks import huey
 
     settings = get_settings()
     if settings.queue_backend == "immediate":
         raise ValueError("LESIONMAP_QUEUE_BACKEND=immediate runs jobs in-process; a worker needs sqlite or redis")
+    if args.parent_pid is not None:
+        _exit_with_parent(args.parent_pid)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
     upgrade()
-    requeued = requeue_stale()
-    if requeued:
-        logging.getLogger("lesionmap.worker").info("re-queued %d stale jobs", requeued)
+    # The first sweep runs before the consumer takes work: jobs a dead worker left are queued again.
+    monitor = WorkerMonitor(parent_pid=args.parent_pid).start()
     print(f"lesionmap worker: queue {settings.queue_backend} "
           f"({settings.queue_path if settings.queue_backend == 'sqlite' else settings.redis_url})", flush=True)
-    Consumer(huey, workers=max(1, args.workers), worker_type="thread", periodic=False).run()
+    try:
+        Consumer(huey, workers=max(1, args.workers), worker_type="thread", periodic=False).run()
+    finally:
+        monitor.stop()
     return 0

@@ -7,6 +7,7 @@ from app.models.core import (  # noqa: F401
     JobPublic,
     JobsPublic,
     JobStatus,
+    LoginFailure,
     Procedure,
     ProcedurePublic,
     ProceduresPublic,
@@ -16,6 +17,7 @@ from app.models.core import (  # noqa: F401
     User,
     UserCreate,
     UserPublic,
+    UserSession,
     utcnow,
 )
 from app.models.identity import Decision, DecisionPublic, IdentityPair, IdentityRun  # noqa: F401,E402

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import uuid
 from datetime import UTC, datetime
 from enum import StrEnum
 from typing import Any
@@ -23,6 +24,15 @@ def utcnow() -> datetime:
     return datetime.now(UTC)
 
 
+# Ids are never handed out twice: without AUTOINCREMENT SQLite reuses the highest id after a delete,
+# and a reused id would show a deleted record's cached frames or carry a physician's decision over.
+NEVER_REUSE_IDS = {"sqlite_autoincrement": True}
+
+
+def new_uid() -> str:
+    return uuid.uuid4().hex
+
+
 class Role(StrEnum):
     physician = "physician"
     reviewer = "reviewer"  # read-only
@@ -37,6 +47,8 @@ class UserBase(SQLModel):
 
 
 class User(UserBase, table=True):
+    __table_args__ = NEVER_REUSE_IDS
+
     id: int | None = Field(default=None, primary_key=True)
     hashed_password: str
     created_at: datetime = Field(default_factory=utcnow)
@@ -61,7 +73,11 @@ class ProcedureBase(SQLModel):
 
 
 class Procedure(ProcedureBase, table=True):
+    __table_args__ = NEVER_REUSE_IDS
+
     id: int | None = Field(default=None, primary_key=True)
+    # Names the procedure's artifact folder and caches: it dies with the record, unlike a row id.
+    uid: str = Field(default_factory=new_uid, max_length=32, unique=True)
     owner_id: int = Field(foreign_key="user.id", index=True)
     video_file: str = Field(max_length=512)  # relative to the data dir
     original_filename: str = Field(default="", max_length=255)
@@ -75,6 +91,9 @@ class Procedure(ProcedureBase, table=True):
     stride: int = 1
     status: ProcedureStatus = Field(default=ProcedureStatus.ingesting)
     created_at: datetime = Field(default_factory=utcnow)
+    # Deleting keeps the row and its decision log as an archive; the video and artifacts are removed.
+    deleted_at: datetime | None = Field(default=None, index=True)
+    deleted_by: int | None = Field(default=None, foreign_key="user.id")
 
 
 class ProcedurePublic(ProcedureBase):
@@ -107,7 +126,7 @@ class JobStatus(StrEnum):
 
 
 class Job(SQLModel, table=True):
-    __table_args__ = (Index("ix_job_procedure_stage", "procedure_id", "stage"),)
+    __table_args__ = (Index("ix_job_procedure_stage", "procedure_id", "stage"), NEVER_REUSE_IDS)
 
     id: int | None = Field(default=None, primary_key=True)
     procedure_id: int = Field(foreign_key="procedure.id", ondelete="CASCADE")
@@ -167,6 +186,7 @@ class RegistryFrame(SQLModel, table=True):
 
 class AuditEvent(SQLModel, table=True):
     __tablename__ = "audit_event"
+    __table_args__ = NEVER_REUSE_IDS
 
     id: int | None = Field(default=None, primary_key=True)
     at: datetime = Field(default_factory=utcnow, index=True)
@@ -175,3 +195,27 @@ class AuditEvent(SQLModel, table=True):
     target_type: str = Field(default="", max_length=32)
     target_id: int | None = None
     detail: dict[str, Any] = Field(default_factory=dict, sa_column=Column(JSON, nullable=False))
+
+
+class UserSession(SQLModel, table=True):
+    """A login, revocable server-side: the signed cookie names it, and logout or a password change ends it."""
+
+    __tablename__ = "user_session"
+
+    token_hash: str = Field(primary_key=True, max_length=64)  # sha256 of the cookie's token
+    user_id: int = Field(foreign_key="user.id", index=True, ondelete="CASCADE")
+    created_at: datetime = Field(default_factory=utcnow)
+    expires_at: datetime
+    revoked_at: datetime | None = None
+
+
+class LoginFailure(SQLModel, table=True):
+    """Failed logins in the throttle window, per account and per client (the audit log keeps them all)."""
+
+    __tablename__ = "login_failure"
+    __table_args__ = NEVER_REUSE_IDS
+
+    id: int | None = Field(default=None, primary_key=True)
+    at: datetime = Field(default_factory=utcnow, index=True)
+    email: str = Field(max_length=255, index=True)
+    client: str = Field(max_length=64, index=True)

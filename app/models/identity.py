@@ -10,11 +10,12 @@ from typing import Any
 from sqlalchemy import JSON, Column, Index, UniqueConstraint
 from sqlmodel import Field, SQLModel
 
-from app.models.core import utcnow
+from app.models.core import NEVER_REUSE_IDS, utcnow
 
 
 class IdentityRun(SQLModel, table=True):
     __tablename__ = "identity_run"
+    __table_args__ = NEVER_REUSE_IDS
 
     id: int | None = Field(default=None, primary_key=True)
     procedure_id: int = Field(foreign_key="procedure.id", unique=True, ondelete="CASCADE")
@@ -27,7 +28,7 @@ class IdentityRun(SQLModel, table=True):
 
 class IdentityPair(SQLModel, table=True):
     __tablename__ = "identity_pair"
-    __table_args__ = (UniqueConstraint("procedure_id", "a", "b"),)
+    __table_args__ = (UniqueConstraint("procedure_id", "a", "b"), NEVER_REUSE_IDS)
 
     id: int | None = Field(default=None, primary_key=True)
     procedure_id: int = Field(foreign_key="procedure.id", index=True, ondelete="CASCADE")
@@ -48,12 +49,16 @@ class IdentityPair(SQLModel, table=True):
 class Decision(SQLModel, table=True):
     """Append-only: confirm / reject / undo on a track pair. Never updated or deleted."""
 
-    __table_args__ = (Index("ix_decision_procedure_at", "procedure_id", "id"),)
+    __table_args__ = (Index("ix_decision_procedure_at", "procedure_id", "id"), NEVER_REUSE_IDS)
 
     id: int | None = Field(default=None, primary_key=True)
     procedure_id: int = Field(foreign_key="procedure.id", ondelete="CASCADE")
     a: int  # track ids (a < b); not foreign keys, the history outlives re-tracked tracks
     b: int
+    # What the physician saw (app/identity_store.py track_key): a decision applies only while both
+    # tracks still carry these keys; after a re-run it is stale, shown in the log and not applied.
+    a_key: str | None = Field(default=None, max_length=80)
+    b_key: str | None = Field(default=None, max_length=80)
     action: str = Field(max_length=16)
     user_id: int = Field(foreign_key="user.id")
     at: datetime = Field(default_factory=utcnow)
@@ -65,8 +70,11 @@ class DecisionPublic(SQLModel):
     procedure_id: int
     a: int
     b: int
+    a_key: str | None
+    b_key: str | None
     action: str
     user_id: int
     user: str = ""
     at: datetime
     note: str
+    stale: bool = False

@@ -8,11 +8,12 @@ from typing import Any
 from sqlalchemy import JSON, Column
 from sqlmodel import Field, SQLModel
 
-from app.models.core import utcnow
+from app.models.core import NEVER_REUSE_IDS, utcnow
 
 
 class LocalCloudRow(SQLModel, table=True):
     __tablename__ = "local_cloud"
+    __table_args__ = NEVER_REUSE_IDS
 
     id: int | None = Field(default=None, primary_key=True)
     track_id: int = Field(foreign_key="track.id", unique=True, ondelete="CASCADE")

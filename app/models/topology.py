@@ -11,11 +11,12 @@ from typing import Any
 from sqlalchemy import JSON, Column, Index
 from sqlmodel import Field, SQLModel
 
-from app.models.core import utcnow
+from app.models.core import NEVER_REUSE_IDS, utcnow
 
 
 class TopologyRun(SQLModel, table=True):
     __tablename__ = "topology_run"
+    __table_args__ = NEVER_REUSE_IDS
 
     id: int | None = Field(default=None, primary_key=True)
     procedure_id: int = Field(foreign_key="procedure.id", unique=True, ondelete="CASCADE")
@@ -50,7 +51,8 @@ class TopoNode(SQLModel, table=True):
 
 class RevisitEvent(SQLModel, table=True):
     __tablename__ = "revisit_event"
-    __table_args__ = (Index("ix_revisit_event_procedure_variant", "procedure_id", "variant", "video_frame"),)
+    __table_args__ = (Index("ix_revisit_event_procedure_variant", "procedure_id", "variant", "video_frame"),
+                      NEVER_REUSE_IDS)
 
     id: int | None = Field(default=None, primary_key=True)
     procedure_id: int = Field(foreign_key="procedure.id", ondelete="CASCADE")

@@ -8,7 +8,7 @@ from typing import Any
 from sqlalchemy import JSON, Column, Index
 from sqlmodel import Field, SQLModel
 
-from app.models.core import utcnow
+from app.models.core import NEVER_REUSE_IDS, utcnow
 
 
 class PromptBase(SQLModel):
@@ -22,7 +22,7 @@ class PromptBase(SQLModel):
 
 class LesionPrompt(PromptBase, table=True):
     __tablename__ = "prompt"
-    __table_args__ = (Index("ix_prompt_procedure_frame", "procedure_id", "frame"),)
+    __table_args__ = (Index("ix_prompt_procedure_frame", "procedure_id", "frame"), NEVER_REUSE_IDS)
 
     id: int | None = Field(default=None, primary_key=True)
     procedure_id: int = Field(foreign_key="procedure.id", ondelete="CASCADE")
@@ -44,6 +44,8 @@ class PromptPublic(PromptBase):
 
 
 class Track(SQLModel, table=True):
+    __table_args__ = NEVER_REUSE_IDS
+
     id: int | None = Field(default=None, primary_key=True)
     procedure_id: int = Field(foreign_key="procedure.id", index=True, ondelete="CASCADE")
     prompt_id: int | None = Field(default=None, foreign_key="prompt.id", unique=True, ondelete="CASCADE")

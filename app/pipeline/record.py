@@ -81,7 +81,8 @@ def build_record(*, procedure: dict[str, Any], provenance: dict[str, Any], topol
 
     tracks: Track.to_json(id) dicts (with `nodes`); clouds: track id -> cloud facts with `ply`/`viser`
     references; pairs: PairScore.to_dict(); lesions: Lesion.to_dict(); decisions: {a, b, action, user,
-    time, note} in log order; images: track id -> representative image (file name or data URI)."""
+    time, note, stale} in log order (a lesion lists only the ones in force); images: track id ->
+    representative image (file name or data URI)."""
     stride = int(procedure["stride"])
     by_id = {t["id"]: t for t in tracks}
     lesion_entries = []
@@ -101,7 +102,7 @@ def build_record(*, procedure: dict[str, Any], provenance: dict[str, Any], topol
                 "pairs": [{k: p[k] for k in ("a", "b", "score", "components", "proposal", "reason")}
                           for p in pairs if p["a"] in members or p["b"] in members],
             },
-            "decisions": [d for d in decisions if d["a"] in members or d["b"] in members],
+            "decisions": [d for d in decisions if (d["a"] in members or d["b"] in members) and not d.get("stale")],
         })
     return {
         "schema": RECORD_SCHEMA,

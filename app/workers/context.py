@@ -7,9 +7,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from app.artifacts import artifacts_of
 from app.config import Settings
 from app.db import session_scope
-from app.models import Job, Procedure, utcnow
+from app.models import Job, JobStatus, Procedure, utcnow
 
 
 class JobCancelled(Exception):
@@ -20,6 +21,11 @@ class StageNotImplemented(Exception):
     """A stage whose issue has not landed; fails the job at once, without retry."""
 
 
+class JobLost(Exception):
+    """This attempt no longer owns its job: a sweeper took it for dead (its heartbeat was stale) and
+    re-queued or failed it. The stage must stop and write nothing more to the job row."""
+
+
 @dataclass
 class StageContext:
     job_id: int
@@ -27,6 +33,9 @@ class StageContext:
     stage: str
     params: dict[str, Any]
     settings: Settings
+    attempt: int = 0
+    # Set by the job's heartbeat thread when the row was taken from this attempt.
+    lost: bool = field(default=False, repr=False)
     _last_write: float = field(default=0.0, repr=False)
     _cancel_checked: float = field(default=0.0, repr=False)
     _cancel_seen: bool = field(default=False, repr=False)
@@ -36,6 +45,8 @@ class StageContext:
 
     def progress(self, fraction: float, message: str = "") -> None:
         """Record progress and heartbeat; raise JobCancelled when a cancel was requested."""
+        if self.lost:
+            raise JobLost(f"job {self.job_id} was taken from this attempt")
         fraction = min(max(float(fraction), 0.0), 1.0)
         now = time.monotonic()
         if fraction < 1.0 and now - self._last_write < self.MIN_INTERVAL_S:
@@ -43,6 +54,9 @@ class StageContext:
         self._last_write = now
         with session_scope() as session:
             job = session.get(Job, self.job_id)
+            if job.status != JobStatus.running or job.attempts != self.attempt:
+                self.lost = True
+                raise JobLost(f"job {self.job_id} was taken from this attempt")
             job.progress = fraction
             if message:
                 job.message = message[:500]
@@ -52,7 +66,10 @@ class StageContext:
             raise JobCancelled(f"job {self.job_id} was cancelled")
 
     def cancelled(self) -> bool:
-        """Whether a cancel was requested (read at most every MIN_INTERVAL_S; pipelines poll per frame)."""
+        """Whether a cancel was requested (read at most every MIN_INTERVAL_S; pipelines poll per frame).
+        A lost attempt reads as cancelled too, so that pipelines stop at their next poll."""
+        if self.lost:
+            return True
         now = time.monotonic()
         if not self._cancel_seen and now - self._cancel_checked >= self.MIN_INTERVAL_S:
             self._cancel_checked = now
@@ -78,6 +95,6 @@ class StageContext:
 
     def artifacts(self) -> Path:
         """This procedure's artifact directory (created)."""
-        path = self.settings.artifacts_dir / str(self.procedure_id)
+        path = artifacts_of(self.settings, self.procedure())
         path.mkdir(parents=True, exist_ok=True)
         return path

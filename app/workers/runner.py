@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 import logging
-import traceback
-from datetime import timedelta
+import re
+from datetime import UTC, datetime, timedelta
 from typing import Any
 
 from sqlmodel import Session, select
@@ -12,10 +12,34 @@ from sqlmodel import Session, select
 from app.config import get_settings
 from app.db import session_scope
 from app.models import Job, JobStatus, utcnow
-from app.workers.context import JobCancelled, StageContext, StageNotImplemented
+from app.workers.context import JobCancelled, JobLost, StageContext, StageNotImplemented
+from app.workers.heartbeat import HEARTBEAT_INTERVAL_S, JobHeartbeat, owner_is_dead, read_owner
 from app.workers.stages import STAGES
 
 log = logging.getLogger("lesionmap.worker")
+
+# A running job whose heartbeat is older than this is taken for dead: six missed beats, so a busy
+# database or a loaded machine does not re-queue live work, and a killed worker is found within a
+# minute (cutoff plus one sweep). A setting would be better (LESIONMAP_JOB_STALE_AFTER_S).
+STALE_AFTER = timedelta(seconds=6 * HEARTBEAT_INTERVAL_S)
+# How often a worker sweeps for stale jobs (and stamps its own liveness).
+SWEEP_INTERVAL_S = HEARTBEAT_INTERVAL_S
+ERROR_MAX_CHARS = 300
+
+# A directory part of an absolute path (POSIX or Windows): error messages keep only the file name.
+_SERVER_PATH = re.compile(r"""(?<![\w./\\])(?:[A-Za-z]:)?[/\\](?:[^\s'"/\\<>|:]+[/\\])+""")
+
+
+def _one_line(text: str) -> str:
+    line = next((part.strip() for part in text.splitlines() if part.strip()), "")
+    return _SERVER_PATH.sub("", line)
+
+
+def public_error(exc: BaseException) -> str:
+    """What users see of a failure: the exception class and the first line of its message, without
+    server paths. The traceback goes to the log only."""
+    text = _one_line(str(exc))
+    return (f"{exc.__class__.__name__}: {text}" if text else exc.__class__.__name__)[:ERROR_MAX_CHARS]
 
 
 def enqueue(session: Session, procedure_id: int, stage: str, params: dict[str, Any] | None = None) -> Job:
@@ -51,20 +75,30 @@ def _start(job_id: int) -> StageContext | None:
         job.status, job.attempts = JobStatus.running, job.attempts + 1
         job.started_at = job.heartbeat_at = utcnow()
         job.error = None
-        return StageContext(job.id, job.procedure_id, job.stage, dict(job.params), get_settings())
+        return StageContext(job.id, job.procedure_id, job.stage, dict(job.params), get_settings(),
+                            attempt=job.attempts)
 
 
-def _finish(job_id: int, status: JobStatus, error: str | None = None, message: str | None = None) -> Job:
+def _owned(job: Job | None, ctx: StageContext) -> bool:
+    """Whether the row is still this attempt's: a sweeper may have re-queued it (this process looked
+    dead), and then a late result must not overwrite the new attempt's state."""
+    if job is not None and job.status == JobStatus.running and job.attempts == ctx.attempt:
+        return True
+    log.warning("job %s attempt %s no longer owns its row; its outcome is dropped", ctx.job_id, ctx.attempt)
+    return False
+
+
+def _finish(ctx: StageContext, status: JobStatus, message: str | None = None) -> bool:
     with session_scope() as session:
-        job = session.get(Job, job_id)
-        job.status, job.finished_at, job.error = status, utcnow(), error
+        job = session.get(Job, ctx.job_id)
+        if not _owned(job, ctx):
+            return False
+        job.status, job.finished_at, job.error = status, utcnow(), None
         if status == JobStatus.done:
             job.progress = 1.0
         if message:
             job.message = message[:500]
-        session.flush()
-        session.expunge(job)
-        return job
+        return True
 
 
 def execute_job(job_id: int) -> None:
@@ -72,24 +106,32 @@ def execute_job(job_id: int) -> None:
     if ctx is None:
         return
     stage = STAGES[ctx.stage]
-    try:
-        stage.run(ctx)
-    except JobCancelled:
-        _finish(job_id, JobStatus.cancelled, message="cancelled")
+    with JobHeartbeat(ctx):
+        try:
+            stage.run(ctx)
+            error = None
+        except Exception as exc:  # noqa: BLE001 - any stage error is recorded on the job, never lost
+            error = exc
+    if ctx.lost:
+        return  # the sweeper re-queued or failed the job: that attempt's state wins
+    if isinstance(error, JobLost):
         return
-    except StageNotImplemented as exc:
-        _fail(ctx, stage, str(exc), retry=False)
+    if isinstance(error, JobCancelled):
+        _finish(ctx, JobStatus.cancelled, message="cancelled")
         return
-    except Exception as exc:  # noqa: BLE001 - any stage error is recorded on the job, never lost
+    if isinstance(error, StageNotImplemented):
+        _fail(ctx, stage, _one_line(str(error))[:ERROR_MAX_CHARS], retry=False)
+        return
+    if error is not None:
         if _cancel_requested(job_id):
             # Pipelines poll ctx.cancelled and raise their own "cancelled" errors.
-            _finish(job_id, JobStatus.cancelled, message="cancelled")
+            _finish(ctx, JobStatus.cancelled, message="cancelled")
             return
-        log.exception("job %s (%s) failed", job_id, ctx.stage)
-        detail = f"{exc.__class__.__name__}: {exc}\n" + "".join(traceback.format_exc(limit=8))
-        _fail(ctx, stage, detail[-4000:], retry=True)
+        log.error("job %s (%s) attempt %s failed", job_id, ctx.stage, ctx.attempt, exc_info=error)
+        _fail(ctx, stage, public_error(error), retry=True)
         return
-    _finish(job_id, JobStatus.done)
+    if not _finish(ctx, JobStatus.done):
+        return
     if stage.then:
         with session_scope() as session:
             for name, params in stage.then(ctx):
@@ -104,6 +146,8 @@ def _cancel_requested(job_id: int) -> bool:
 def _fail(ctx: StageContext, stage: Any, error: str, retry: bool) -> None:
     with session_scope() as session:
         job = session.get(Job, ctx.job_id)
+        if not _owned(job, ctx):
+            return
         again = retry and job.attempts < job.max_attempts and not job.cancel_requested
         job.error = error
         job.status = JobStatus.queued if again else JobStatus.failed
@@ -141,15 +185,53 @@ def retry(session: Session, job: Job) -> Job:
     return job
 
 
-def requeue_stale(stale_after: timedelta = timedelta(minutes=10)) -> int:
-    """Jobs left `running` by a worker that died: queue them again (the attempt still counts)."""
+def sweep_stale(stale_after: timedelta = STALE_AFTER) -> dict[str, list[int]]:
+    """Jobs left `running` by a worker that died: found by a heartbeat older than `stale_after`, or at
+    once when their owner record names a dead process of this host. Each is queued again while
+    attempts remain (the lost attempt counts), cancelled if a cancel was asked for, and otherwise
+    failed with a message. Returns the job ids by outcome."""
     cutoff = utcnow() - stale_after
+    outcome: dict[str, list[int]] = {"requeued": [], "failed": [], "cancelled": []}
+    failed: list[tuple[StageContext, str]] = []
     with session_scope() as session:
-        stale = session.exec(select(Job).where(Job.status == JobStatus.running, Job.heartbeat_at < cutoff)).all()
-        ids = []
-        for job in stale:
-            job.status, job.message = JobStatus.queued, "re-queued: its worker stopped"
-            ids.append(job.id)
-    for job_id in ids:
+        # SQLite: the write transaction (BEGIN IMMEDIATE) makes concurrent sweepers take turns;
+        # elsewhere the row locks do, and a row another sweeper holds is its to handle.
+        running = session.exec(select(Job).where(Job.status == JobStatus.running)
+                               .with_for_update(skip_locked=True)).all()
+        for job in running:
+            beat = job.heartbeat_at or job.started_at
+            stale = beat is None or as_utc(beat) < cutoff
+            if not stale and not owner_is_dead(read_owner(job.id), job.attempts):
+                continue
+            how = "stopped responding" if stale else "process is gone"
+            if job.cancel_requested:
+                job.status, job.finished_at, job.message = JobStatus.cancelled, utcnow(), "cancelled"
+                outcome["cancelled"].append(job.id)
+            elif job.attempts < job.max_attempts:
+                job.status = JobStatus.queued
+                job.message = f"re-queued: its worker {how} during attempt {job.attempts}"
+                outcome["requeued"].append(job.id)
+            else:
+                error = (f"its worker {how} during attempt {job.attempts} of {job.max_attempts} "
+                         "(killed or crashed); retry to run it again")
+                job.status, job.finished_at, job.error, job.message = JobStatus.failed, utcnow(), error, "failed"
+                outcome["failed"].append(job.id)
+                failed.append((StageContext(job.id, job.procedure_id, job.stage, dict(job.params), get_settings(),
+                                            attempt=job.attempts), error))
+            log.warning("job %s (%s): worker %s during attempt %s -> %s", job.id, job.stage, how, job.attempts,
+                        job.status)
+    for job_id in outcome["requeued"]:
         dispatch(job_id)
-    return len(ids)
+    for ctx, error in failed:
+        on_failure = STAGES[ctx.stage].on_failure if ctx.stage in STAGES else None
+        if on_failure:
+            try:
+                on_failure(ctx, error)
+            except Exception:  # noqa: BLE001 - the job is already failed; the hook's error is only logged
+                log.exception("on_failure of job %s (%s) failed", ctx.job_id, ctx.stage)
+    return outcome
+
+
+def as_utc(at: datetime) -> datetime:
+    """SQLite hands datetimes back without their UTC offset."""
+    return at if at.tzinfo else at.replace(tzinfo=UTC)

@@ -99,3 +99,36 @@ def test_record_export_validates_and_keeps_decisions(client, procedure, tmp_path
     assert validate_record(exported) == []
     broken = dict(record, schema="other")
     assert validate_record(broken)
+
+
+def test_a_decision_stays_with_the_tracks_the_physician_saw(client, procedure):
+    """Confirm a pair, delete its prompts, track two new boxes: the decision must not move to the new
+    tracks (with reused ids it showed them merged and credited the physician); it is stale in the log."""
+    url = f"/api/procedures/{procedure}/identity/decisions"
+    [pair] = client.get(f"/api/procedures/{procedure}/identity/pairs").json()
+    assert pair["a_key"].startswith(f"{pair['a']}:") and pair["b_key"].startswith(f"{pair['b']}:")
+    body = {"a": pair["a"], "b": pair["b"], "a_key": pair["a_key"], "b_key": pair["b_key"], "action": "confirm"}
+    assert client.post(url, json=body).status_code == 201
+    assert len(client.get(f"/api/procedures/{procedure}/lesions").json()) == 1
+
+    for prompt in client.get(f"/api/procedures/{procedure}/prompts").json():
+        assert client.delete(f"/api/prompts/{prompt['id']}").status_code == 204
+    for frame in (6, 28):
+        client.post(f"/api/procedures/{procedure}/prompts", json={"frame": frame, "box": blob_box(frame)})
+    assert client.post(f"/api/procedures/{procedure}/tracking", json={}).json()["status"] == "done"
+    new_ids = sorted(t["id"] for t in client.get(f"/api/procedures/{procedure}/tracks").json())
+    assert not set(new_ids) & {pair["a"], pair["b"]}
+
+    [log] = client.get(url).json()
+    assert log["stale"] and log["a_key"] == pair["a_key"]
+    lesions = client.get(f"/api/procedures/{procedure}/lesions").json()
+    merged_by_physician = [les for les in lesions if any(e.get("source") == "physician" for e in les["edges"])]
+    assert merged_by_physician == []
+    record = client.get(f"/api/procedures/{procedure}/record", params={"images": "none"}).json()
+    assert record["decisions"][0]["stale"] is True
+    assert all(les["decisions"] == [] for les in record["lesions"])
+
+    # A decision sent with keys the page showed before the re-run is refused, not re-bound.
+    stale_body = {**body, "a": new_ids[0], "b": new_ids[1]}
+    refused = client.post(url, json=stale_body)
+    assert refused.status_code == 409 and "reload" in refused.json()["detail"]

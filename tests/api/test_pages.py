@@ -46,12 +46,16 @@ def test_reviewer_pages_have_no_editing_controls(app, tmp_path, client):
 def test_reports_serve_a_stored_evaluation(client, tmp_path):
     import json
 
+    from app.artifacts import artifacts_of
     from app.config import get_settings
+    from app.db import session_scope
+    from app.models import Procedure
     from tests.utils.videos import write_video
 
     video = write_video(tmp_path / "e.mp4", frames=7)
     pid = client.post("/api/procedures", params={"filename": "e.mp4"}, content=video.read_bytes()).json()["procedure"]["id"]
-    out = get_settings().artifacts_dir / str(pid) / "evaluation"
+    with session_scope(write=False) as session:
+        out = artifacts_of(get_settings(), session.get(Procedure, pid)) / "evaluation"
     (out / "figures").mkdir(parents=True)
     (out / "figures" / "threshold_grid.png").write_bytes(b"\x89PNG\r\n\x1a\n")
     (out / "evaluation.json").write_text(json.dumps({

@@ -76,6 +76,7 @@ def register_video(video: Path, frames: int, size: tuple[int, int], name: str) -
 def seed(video: Path) -> int:
     from sqlmodel import select
 
+    from app.artifacts import artifacts_of
     from app.config import get_settings
     from app.db import session_scope
     from app.models import Procedure, RevisitEvent, TopologyRun, TopoNode, Track, TrackFrameRow, User
@@ -96,7 +97,7 @@ def seed(video: Path) -> int:
         session.add(procedure)
         session.flush()
         pid = procedure.id
-        art = settings.data_dir / "artifacts" / str(pid) / "topology"
+        art = artifacts_of(settings, procedure) / "topology"
         art.mkdir(parents=True, exist_ok=True)
         assign = _assignments(rng)
         true_node = assign.pop("true_node")

@@ -3,42 +3,18 @@
 from __future__ import annotations
 
 import pytest
-from sqlmodel import select
 
 from app.db import session_scope
-from app.models import Job, Procedure, User
+from app.models import Job
 from app.workers import runner
 from app.workers.context import JobCancelled, StageNotImplemented
-from app.workers.stages import STAGES, Stage
-from tests.utils.users import new_user
 
 calls: list[str] = []
 
 
-@pytest.fixture
-def procedure_id():
-    email = new_user()
-    with session_scope() as session:
-        user = session.exec(select(User).where(User.email == email)).one()
-        procedure = Procedure(name="p", owner_id=user.id, video_file="videos/none.mp4", sha256="0" * 64,
-                              size_bytes=1, fps=25, frame_count=1, width=1, height=1)
-        session.add(procedure)
-        session.flush()
-        return procedure.id
-
-
-@pytest.fixture
-def fake_stage():
-    added = []
-
-    def add(name, run, then=None, on_failure=None):
-        STAGES[name] = Stage(name, run, then, on_failure)
-        added.append(name)
-
+@pytest.fixture(autouse=True)
+def _clear_calls():
     calls.clear()
-    yield add
-    for name in added:
-        STAGES.pop(name, None)
 
 
 def _enqueue(procedure_id, stage, params=None) -> Job:

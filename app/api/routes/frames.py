@@ -7,6 +7,7 @@ from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import FileResponse
 
 from app.api.deps import ProcedureDep, SettingsDep
+from app.artifacts import artifacts_of
 from app.frames import frame_jpeg
 from app.pipeline.video import VideoError
 
@@ -20,7 +21,7 @@ async def read_frame(procedure: ProcedureDep, registry_index: int, settings: Set
     video_frame = registry_index * procedure.stride
     if registry_index < 0 or video_frame >= procedure.frame_count:
         raise HTTPException(status_code=404, detail=f"registry index {registry_index} is outside the procedure")
-    cache = settings.artifacts_dir / str(procedure.id) / "frames"
+    cache = artifacts_of(settings, procedure) / "frames"
     try:
         path = await run_in_threadpool(frame_jpeg, settings.data_dir / procedure.video_file, cache,
                                        video_frame, width)

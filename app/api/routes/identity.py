@@ -10,7 +10,8 @@ from pydantic import BaseModel, Field
 from sqlmodel import select
 
 from app.api.deps import ProcedureDep, SessionDep, SettingsDep, WriterUser
-from app.identity_store import current, decision_rows
+from app.api.fields import INT64_MAX, Note
+from app.identity_store import current, decision_log, track_keys
 from app.models import AuditEvent, Decision, DecisionPublic, IdentityPair, IdentityRun
 from app.pipeline.identity import pair_key
 
@@ -26,6 +27,11 @@ def _evidence(procedure_id: int, item: dict[str, Any]) -> dict[str, Any]:
             "track": track, "frame": frame, "outline": f"/api/tracks/{track}/outline/{frame}.jpg",
             "mask": f"/api/tracks/{track}/masks/{frame}.png"}
     return out
+
+
+def _keys(keys: dict[int, str], a: int, b: int) -> dict[str, str | None]:
+    """The tracks' keys as shown, for the decision to send back (DecisionCreate.a_key / b_key)."""
+    return {"a_key": keys.get(a), "b_key": keys.get(b)}
 
 
 def _summary(session: SessionDep, procedure_id: int, settings: SettingsDep) -> dict[str, Any]:
@@ -58,8 +64,8 @@ def read_lesions(procedure: ProcedureDep, session: SessionDep, settings: Setting
 def read_pairs(procedure: ProcedureDep, session: SessionDep, settings: SettingsDep,
                proposal: Literal["auto-merge", "review", "reject"] | None = None) -> list[dict[str, Any]]:
     pairs, clustering, _, _, _ = current(session, procedure.id, settings)
-    lesion_of = clustering.track_lesion
-    return [{**p.to_dict(), "lesion_a": lesion_of.get(p.a), "lesion_b": lesion_of.get(p.b),
+    lesion_of, keys = clustering.track_lesion, track_keys(session, procedure.id)
+    return [{**p.to_dict(), **_keys(keys, p.a, p.b), "lesion_a": lesion_of.get(p.a), "lesion_b": lesion_of.get(p.b),
              "evidence": _evidence(procedure.id, p.to_dict())}
             for p in pairs if proposal is None or p.proposal == proposal]
 
@@ -68,16 +74,22 @@ def read_pairs(procedure: ProcedureDep, session: SessionDep, settings: SettingsD
 def read_queue(procedure: ProcedureDep, session: SessionDep, settings: SettingsDep,
                limit: int = Query(50, ge=1, le=1000)) -> dict[str, Any]:
     """Undecided review pairs, most uncertain first, each with its evidence."""
-    queue = current(session, procedure.id, settings)[2]
-    items = [{**it.to_dict(), "evidence": _evidence(procedure.id, it.to_dict())} for it in queue[:limit]]
+    queue, keys = current(session, procedure.id, settings)[2], track_keys(session, procedure.id)
+    items = [{**it.to_dict(), **_keys(keys, it.a, it.b), "evidence": _evidence(procedure.id, it.to_dict())}
+             for it in queue[:limit]]
     return {"count": len(queue), "data": items}
 
 
 class DecisionCreate(BaseModel):
-    a: int
-    b: int
+    a: int = Field(ge=1, le=INT64_MAX)
+    b: int = Field(ge=1, le=INT64_MAX)
     action: Literal["confirm", "reject", "undo"]
-    note: str = Field(default="", max_length=2000)
+    note: Note = ""
+    # The keys of the two tracks as the physician's page showed them (GET .../identity/pairs or queue).
+    # When given and the tracks have changed since, the decision is refused rather than bound to tracks
+    # the physician never saw.
+    a_key: str | None = Field(default=None, max_length=80)
+    b_key: str | None = Field(default=None, max_length=80)
 
 
 @router.post("/identity/decisions", status_code=status.HTTP_201_CREATED)
@@ -87,14 +99,23 @@ def create_decision(procedure: ProcedureDep, body: DecisionCreate, session: Sess
     if body.a == body.b:
         raise HTTPException(status_code=422, detail="a pair needs two different tracks")
     a, b = pair_key(body.a, body.b)
+    seen = {body.a: body.a_key, body.b: body.b_key}
+    keys = track_keys(session, procedure.id)
+    if a not in keys or b not in keys:
+        raise HTTPException(status_code=404, detail=f"tracks {a} and {b} are not tracks of this procedure")
+    changed = [t for t in (a, b) if seen[t] is not None and seen[t] != keys[t]]
+    if changed:
+        raise HTTPException(status_code=409, detail=f"track {changed[0]} was re-tracked since the page was "
+                            "loaded; reload the page and decide on what it shows now")
     pair = session.exec(select(IdentityPair).where(IdentityPair.procedure_id == procedure.id,
                                                    IdentityPair.a == a, IdentityPair.b == b)).first()
     if pair is None:
         raise HTTPException(status_code=404, detail=f"tracks {a} and {b} are not a scored pair of this procedure")
-    decision = Decision(procedure_id=procedure.id, a=a, b=b, action=body.action, user_id=user.id, note=body.note)
+    decision = Decision(procedure_id=procedure.id, a=a, b=b, a_key=keys[a], b_key=keys[b], action=body.action,
+                        user_id=user.id, note=body.note)
     session.add(decision)
     session.add(AuditEvent(user_id=user.id, action=f"identity_{body.action}", target_type="procedure",
-                           target_id=procedure.id, detail={"a": a, "b": b, "note": body.note}))
+                           target_id=procedure.id, detail={"a": keys[a], "b": keys[b], "note": body.note}))
     session.commit()
     session.refresh(decision)
     public = DecisionPublic.model_validate(decision, update={"user": user.email})
@@ -103,5 +124,6 @@ def create_decision(procedure: ProcedureDep, body: DecisionCreate, session: Sess
 
 @router.get("/identity/decisions", response_model=list[DecisionPublic])
 def read_decisions(procedure: ProcedureDep, session: SessionDep) -> list[DecisionPublic]:
-    return [DecisionPublic.model_validate(d, update={"user": email})
-            for d, email in decision_rows(session, procedure.id)]
+    """The log, oldest first. `stale`: the tracks it named were re-run or removed, so it no longer
+    shapes lesions (it is never re-applied to the tracks that hold those ids now)."""
+    return decision_log(session, procedure.id)

@@ -2,19 +2,22 @@
 
 from __future__ import annotations
 
-from fastapi import APIRouter, HTTPException, Query, status
+from fastapi import APIRouter, HTTPException, Query, Request, status
+from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import FileResponse
 from pydantic import BaseModel
 from sqlmodel import func, select
 
+from app import procedures
 from app.api.deps import CurrentUser, ProcedureDep, SessionDep, SettingsDep, WriterUser
+from app.audit import audit_read
 from app.models import (
-    AuditEvent,
     Procedure,
     ProcedurePublic,
     ProceduresPublic,
     RegistryFrame,
 )
+from app.procedures import live, may_delete
 
 router = APIRouter(prefix="/api", tags=["procedures"])
 
@@ -22,8 +25,8 @@ router = APIRouter(prefix="/api", tags=["procedures"])
 @router.get("/procedures", response_model=ProceduresPublic)
 def read_procedures(session: SessionDep, user: CurrentUser, offset: int = Query(0, ge=0),
                     limit: int = Query(100, ge=1, le=500)) -> ProceduresPublic:
-    count = session.exec(select(func.count()).select_from(Procedure)).one()
-    rows = session.exec(select(Procedure).order_by(Procedure.id.desc()).offset(offset).limit(limit)).all()
+    count = session.exec(live(select(func.count()).select_from(Procedure))).one()
+    rows = session.exec(live(select(Procedure)).order_by(Procedure.id.desc()).offset(offset).limit(limit)).all()
     return ProceduresPublic(data=[ProcedurePublic.model_validate(p) for p in rows], count=count)
 
 
@@ -35,15 +38,11 @@ def read_procedure(procedure: ProcedureDep) -> Procedure:
 @router.delete("/procedures/{procedure_id}", status_code=status.HTTP_204_NO_CONTENT)
 def delete_procedure(procedure: ProcedureDep, session: SessionDep, user: WriterUser,
                      settings: SettingsDep) -> None:
-    video = settings.data_dir / procedure.video_file
-    session.add(AuditEvent(user_id=user.id, action="delete", target_type="procedure", target_id=procedure.id,
-                           detail={"sha256": procedure.sha256}))
-    session.delete(procedure)
-    session.commit()
-    others = session.exec(select(func.count()).select_from(Procedure)
-                          .where(Procedure.video_file == procedure.video_file)).one()
-    if not others:
-        video.unlink(missing_ok=True)
+    """Removes the video, the artifacts and the derived layers; the decision log stays as an archive
+    (`GET /api/archive/procedures`). Only the owner or an admin may delete."""
+    if not may_delete(user, procedure):
+        raise HTTPException(status_code=403, detail="only the physician who uploaded it, or an admin, may delete it")
+    procedures.delete_procedure(session, settings, procedure, user)
 
 
 class RegistryPublic(BaseModel):
@@ -68,9 +67,13 @@ def read_registry(procedure: ProcedureDep, session: SessionDep, offset: int = Qu
 
 
 @router.get("/procedures/{procedure_id}/video")
-def read_video(procedure: ProcedureDep, settings: SettingsDep) -> FileResponse:
-    """The uploaded file, with Range support for the browser's player."""
+async def read_video(procedure: ProcedureDep, settings: SettingsDep, user: CurrentUser,
+               request: Request) -> FileResponse:
+    """The uploaded file, with Range support for the browser's player. Each opening (no Range, or a
+    Range from byte 0) is audited; the player's seeks are not."""
     path = settings.data_dir / procedure.video_file
     if not path.is_file():
         raise HTTPException(status_code=404, detail="the video file is missing from the data directory")
+    if request.headers.get("range", "bytes=0-").startswith("bytes=0-"):  # an opening, not a seek
+        await run_in_threadpool(audit_read, user.id, "read_video", "procedure", procedure.id)
     return FileResponse(path, filename=procedure.original_filename or path.name)

@@ -11,12 +11,14 @@ from fastapi import APIRouter, HTTPException
 from fastapi.responses import FileResponse
 
 from app.api.deps import ProcedureDep, SettingsDep
+from app.artifacts import artifacts_of
+from app.models import Procedure
 
 router = APIRouter(prefix="/api", tags=["reports"])
 
 
-def evaluation_dir(settings: SettingsDep, procedure_id: int) -> Path:
-    return settings.artifacts_dir / str(procedure_id) / "evaluation"
+def evaluation_dir(settings: SettingsDep, procedure: Procedure) -> Path:
+    return artifacts_of(settings, procedure) / "evaluation"
 
 
 def _pick(rows: list[dict[str, Any]], keys: tuple[str, ...]) -> list[dict[str, Any]]:
@@ -49,7 +51,7 @@ def summarize(report: dict[str, Any], figure_url: str) -> dict[str, Any]:
 @router.get("/procedures/{procedure_id}/reports")
 def read_reports(procedure: ProcedureDep, settings: SettingsDep) -> dict[str, Any]:
     """Sections by name (tables as lists of rows, or dicts) and `figures` (PNG URLs); {} without evaluation."""
-    path = evaluation_dir(settings, procedure.id) / "evaluation.json"
+    path = evaluation_dir(settings, procedure) / "evaluation.json"
     if not path.is_file():
         return {}
     return summarize(json.loads(path.read_text()), f"/api/procedures/{procedure.id}/reports/figures")
@@ -57,7 +59,7 @@ def read_reports(procedure: ProcedureDep, settings: SettingsDep) -> dict[str, An
 
 @router.get("/procedures/{procedure_id}/reports/figures/{name}.png")
 def read_report_figure(procedure: ProcedureDep, name: str, settings: SettingsDep) -> FileResponse:
-    figures = evaluation_dir(settings, procedure.id) / "figures"
+    figures = evaluation_dir(settings, procedure) / "figures"
     path = figures / f"{Path(name).name}.png"
     if not path.is_file():
         raise HTTPException(status_code=404, detail=f"no figure {name!r} for this procedure")

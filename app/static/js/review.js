@@ -58,8 +58,10 @@ function render() {
 
 async function loadLog() {
   const log = await api(`/api/procedures/${info.id}/identity/decisions`);
-  $("decisions").replaceChildren(...(log.length ? log.slice().reverse().map((d) => el("tr", { "data-action": d.action },
-    el("td", {}, new Date(d.at).toLocaleString()), el("td", {}, d.user || `user ${d.user_id}`), el("td", {}, d.action),
+  // A stale decision named tracks that were re-run since: it stays in the log and shapes nothing.
+  $("decisions").replaceChildren(...(log.length ? log.slice().reverse().map((d) => el("tr", { "data-action": d.action, class: d.stale ? "stale" : "" },
+    el("td", {}, new Date(d.at).toLocaleString()), el("td", {}, d.user || `user ${d.user_id}`),
+    el("td", {}, d.stale ? `${d.action} (stale: tracks re-run)` : d.action),
     el("td", {}, `#${d.a} · #${d.b}`), el("td", {}, d.note))) : [el("tr", {}, el("td", { colspan: 5, class: "meta" }, "No decisions yet."))]));
 }
 
@@ -67,7 +69,7 @@ async function decide(action, pair = items[at]) {
   if (!pair || !info.writable) return;
   try {
     const note = $("note")?.value || "";
-    const r = await api(`/api/procedures/${info.id}/identity/decisions`, { method: "POST", body: { a: pair.a, b: pair.b, action, note } });
+    const r = await api(`/api/procedures/${info.id}/identity/decisions`, { method: "POST", body: { a: pair.a, b: pair.b, a_key: pair.a_key, b_key: pair.b_key, action, note } });
     if (action === "undo") lastDecided.pop(); else lastDecided.push(pair);
     $("undo").disabled = !lastDecided.length;
     if ($("note")) $("note").value = "";
