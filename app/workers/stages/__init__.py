@@ -1,4 +1,5 @@
-"""Stage registry. A stage is `run(ctx)`; `then(ctx)` names the stages to enqueue after success.
+"""Stage registry. A stage is `run(ctx)`; `then(ctx)` names the stages to enqueue after success;
+`params` is the model of the params it accepts (what its run code reads, with their valid ranges).
 
 Each stage module wraps a pure function from app/pipeline: load inputs, call it, write outputs in one
 transaction (replacing earlier outputs, so a re-run is idempotent)."""
@@ -7,9 +8,34 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import Annotated, Any
 
+from pydantic import BaseModel, ConfigDict, Field
+
+from app.api.fields import INT64_MAX
 from app.workers.context import StageContext
+
+# Row ids a stage may be given: every prompt or track of one procedure fits many times over.
+MAX_IDS = 100_000
+RowId = Annotated[int, Field(ge=1, le=INT64_MAX)]
+VideoFrame = Annotated[int, Field(ge=0, le=INT64_MAX, description="a video frame index")]
+
+
+class StageParams(BaseModel):
+    """No params. Subclasses declare theirs; a key a stage does not read is refused, not ignored."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    def problems(self, frame_count: int | None) -> list[str]:
+        """What is wrong with these params for a procedure of `frame_count` frames (checks a field
+        cannot make alone)."""
+        return []
+
+
+def frame_problems(name: str, frame: int | None, frame_count: int | None) -> list[str]:
+    if frame is None or not frame_count or frame < frame_count:
+        return []
+    return [f"{name}={frame} is beyond the video's last frame {frame_count - 1}"]
 
 Followups = list[tuple[str, dict[str, Any]]]
 
@@ -20,6 +46,7 @@ class Stage:
     run: Callable[[StageContext], None]
     then: Callable[[StageContext], Followups] | None = None
     on_failure: Callable[[StageContext, str], None] | None = None
+    params: type[StageParams] = StageParams
 
 
 STAGES: dict[str, Stage] = {}

@@ -3,6 +3,7 @@ point cloud in the representative camera; write PLY + .viser, and fill the track
 
 from __future__ import annotations
 
+from pydantic import Field
 from sqlmodel import col, delete, select
 
 from app.db import session_scope
@@ -11,7 +12,12 @@ from app.models import LocalCloudRow, Track, TrackFrameRow
 from app.pipeline.assemble import FrameBox, local3d_inputs, quality_with_local3d, write_cloud_dir
 from app.pipeline.geometry import default_intrinsics, reconstruct_track
 from app.workers.context import StageContext
-from app.workers.stages import Stage, register
+from app.workers.stages import MAX_IDS, RowId, Stage, StageParams, register
+
+
+class Local3dParams(StageParams):
+    # These tracks of the procedure; none: every track with tracked frames.
+    track_ids: list[RowId] | None = Field(default=None, max_length=MAX_IDS)
 
 
 def frame_boxes(rows: list[TrackFrameRow]) -> list[FrameBox]:
@@ -19,10 +25,11 @@ def frame_boxes(rows: list[TrackFrameRow]) -> list[FrameBox]:
 
 
 def run(ctx: StageContext) -> None:
+    ids = Local3dParams.model_validate(ctx.params).track_ids
     with session_scope(write=False) as session:
         query = select(Track).where(Track.procedure_id == ctx.procedure_id, col(Track.tracked_frames) > 0)
-        if ctx.params.get("track_ids"):
-            query = query.where(col(Track.id).in_([int(i) for i in ctx.params["track_ids"]]))
+        if ids:
+            query = query.where(col(Track.id).in_(ids))
         tracks = list(session.exec(query.order_by(Track.id)).all())
     if not tracks:
         ctx.progress(1.0, "no tracks to reconstruct")
@@ -58,4 +65,4 @@ def run(ctx: StageContext) -> None:
     ctx.progress(1.0, f"{len(tracks)} local cloud(s)")
 
 
-register(Stage("local3d", run))
+register(Stage("local3d", run, params=Local3dParams))

@@ -18,7 +18,7 @@ from app.pipeline.linking import FrameNodes, node_context
 from app.pipeline.topology import TopologyParams, load_descriptors, run_topology
 from app.pipeline.topology.recut import recut
 from app.workers.context import StageContext
-from app.workers.stages import Followups, Stage, register
+from app.workers.stages import Followups, Stage, StageParams, VideoFrame, frame_problems, register
 
 DOC = "topology.json"
 
@@ -57,6 +57,20 @@ def write_rows(session: Session, procedure_id: int, job_id: int | None, doc: dic
     session.bulk_insert_mappings(RevisitEvent, rows)
 
 
+class TopologyStageParams(StageParams):
+    entry_cut_frame: VideoFrame | None = None  # the end of insertion; None: the median registry index
+
+    def problems(self, frame_count: int | None) -> list[str]:
+        return frame_problems("entry_cut_frame", self.entry_cut_frame, frame_count)
+
+
+class LocalizeParams(StageParams):
+    entry_cut_frame: VideoFrame
+
+    def problems(self, frame_count: int | None) -> list[str]:
+        return frame_problems("entry_cut_frame", self.entry_cut_frame, frame_count)
+
+
 def _relative(ctx: StageContext, path: Path) -> str:
     return str(path.relative_to(ctx.settings.data_dir))
 
@@ -64,8 +78,9 @@ def _relative(ctx: StageContext, path: Path) -> str:
 def run(ctx: StageContext) -> None:
     procedure = ctx.procedure()
     params = replace(TopologyParams.from_settings(ctx.settings), stride=procedure.stride)
-    if ctx.params.get("entry_cut_frame") is not None:
-        params = replace(params, entry_cut_frame=int(ctx.params["entry_cut_frame"]))
+    given = TopologyStageParams.model_validate(ctx.params)
+    if given.entry_cut_frame is not None:
+        params = replace(params, entry_cut_frame=given.entry_cut_frame)
     descriptor = load_engine("descriptor", ctx.settings)
     ctx.set_engine(descriptor.name, str(descriptor.version))
     result = run_topology(ctx.video_path(), params, descriptor, progress=ctx.progress, cancelled=ctx.cancelled)
@@ -82,13 +97,12 @@ def run(ctx: StageContext) -> None:
 
 
 def run_localize(ctx: StageContext) -> None:
-    if "entry_cut_frame" not in ctx.params:
-        raise ValueError("the localize stage needs params.entry_cut_frame (a video frame)")
+    cut_frame = LocalizeParams.model_validate(ctx.params).entry_cut_frame
     path = topology_dir(ctx)
     if not (path / DOC).is_file():
         raise FileNotFoundError("no topology run to re-localize: run the topology stage first")
     ctx.progress(0.1, "re-localizing against the new entry map")
-    doc = recut(read_document(path), load_descriptors(path / "descriptors.npz"), int(ctx.params["entry_cut_frame"]))
+    doc = recut(read_document(path), load_descriptors(path / "descriptors.npz"), cut_frame)
     ctx.check_cancel()
     tmp = path / (DOC + ".partial")
     tmp.write_text(json.dumps(doc, separators=(",", ":")))
@@ -116,5 +130,5 @@ def then_identity(ctx: StageContext) -> Followups:
     return [("identity", {})] if has_tracks is not None else []
 
 
-register(Stage("topology", run, then_identity))
-register(Stage("localize", run_localize, then_identity))
+register(Stage("topology", run, then_identity, params=TopologyStageParams))
+register(Stage("localize", run_localize, then_identity, params=LocalizeParams))

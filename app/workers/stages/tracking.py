@@ -3,6 +3,7 @@ context from Layer 1. A prompt's earlier track is replaced, with what was derive
 
 from __future__ import annotations
 
+from pydantic import Field
 from sqlmodel import col, delete, select
 
 from app.db import session_scope
@@ -13,16 +14,21 @@ from app.pipeline.prompts import Prompt
 from app.pipeline.tracking import Track as PipelineTrack
 from app.pipeline.tracking import track_prompt
 from app.workers.context import StageContext
-from app.workers.stages import Followups, Stage, register
+from app.workers.stages import MAX_IDS, Followups, RowId, Stage, StageParams, register
 from app.workers.stages.topology import DOC, read_document, topology_dir
 
 
+class TrackingParams(StageParams):
+    # These prompts of the procedure (tracked again if they were); none: every prompt without a track.
+    prompt_ids: list[RowId] | None = Field(default=None, max_length=MAX_IDS)
+
+
 def _prompts(ctx: StageContext) -> list[LesionPrompt]:
+    ids = TrackingParams.model_validate(ctx.params).prompt_ids
     with session_scope(write=False) as session:
         query = select(LesionPrompt).where(LesionPrompt.procedure_id == ctx.procedure_id)
-        ids = ctx.params.get("prompt_ids")
         if ids:
-            query = query.where(col(LesionPrompt.id).in_([int(i) for i in ids]))
+            query = query.where(col(LesionPrompt.id).in_(ids))
         else:
             tracked = select(Track.prompt_id).where(Track.procedure_id == ctx.procedure_id,
                                                     col(Track.prompt_id).is_not(None))
@@ -94,4 +100,4 @@ def then(ctx: StageContext) -> Followups:
     return out
 
 
-register(Stage("tracking", run, then))
+register(Stage("tracking", run, then, params=TrackingParams))
