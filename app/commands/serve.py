@@ -1,10 +1,10 @@
-"""`lesionmap serve`: migrate, start one worker process, and serve the web app on loopback."""
+"""`lesionmap serve`: migrate, start one worker process (restarted when it dies), and serve the web
+app on loopback."""
 
 from __future__ import annotations
 
 import argparse
-import signal
-import subprocess
+import os
 import sys
 
 from app.config import get_settings
@@ -19,36 +19,28 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-worker", action="store_true", help="do not start a worker (run `lesionmap worker`)")
 
 
-def _die_with_parent() -> None:
-    """The worker gets SIGTERM when this process dies, however it dies (Linux prctl PR_SET_PDEATHSIG)."""
-    try:
-        import ctypes
-
-        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)
-    except OSError:
-        pass  # not Linux: the finally block below still stops the worker on a normal exit
+def worker_argv() -> list[str]:
+    # The worker stops when this process dies, however it dies (it watches this pid).
+    return [sys.executable, "-m", "app.cli", "worker", "--parent-pid", str(os.getpid())]
 
 
 def serve(host: str, port: int, start_worker: bool) -> int:
     import uvicorn
 
     from app.migrate import upgrade
+    from app.workers.supervisor import Supervisor
 
     settings = get_settings()
     upgrade()
     worker = None
     if start_worker and settings.queue_backend != "immediate":
-        worker = subprocess.Popen([sys.executable, "-m", "app.cli", "worker"], preexec_fn=_die_with_parent)
+        worker = Supervisor(worker_argv()).start()
     print(f"lesionmap {'(with worker) ' if worker else ''}serving at http://{host}:{port}/", flush=True)
     try:
         uvicorn.run("app.main:create_app", factory=True, host=host, port=port, log_level="info")
     finally:
         if worker:
-            worker.terminate()
-            try:
-                worker.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                worker.kill()
+            worker.stop()
     return 0
 
 

@@ -1,18 +1,21 @@
 """The embedded topology for real: `serve --no-worker` and `lesionmap worker` as separate processes
-on loopback, sharing the SQLite database and the SQLite huey queue."""
+on loopback, sharing the SQLite database and the SQLite huey queue; and `serve`'s own worker killed
+with SIGKILL mid-job, restarted, and finishing the job as an uninterrupted run does."""
 
 from __future__ import annotations
 
 import os
+import signal
 import socket
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import httpx
 import pytest
 
-from tests.utils.videos import write_video
+from tests.utils.videos import write_panning_video, write_video
 
 
 def _free_port() -> int:
@@ -92,6 +95,95 @@ def test_separate_worker_takes_jobs_from_the_queue(env, tmp_path, backend):
                     proc.wait(timeout=15)
                 except subprocess.TimeoutExpired:
                     proc.kill()
+
+
+def _children(pid: int) -> set[int]:
+    """Child pids of a process, over all its threads (serve's supervisor thread forks the worker)."""
+    found: set[int] = set()
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        try:
+            found.update(int(c) for c in (task / "children").read_text().split())
+        except OSError:
+            pass
+    return found
+
+
+def _jobs(client, procedure_id) -> dict[str, dict]:
+    return {j["stage"]: j for j in client.get(f"/api/procedures/{procedure_id}/jobs").json()["data"]}
+
+
+def _topology(client, procedure_id) -> dict:
+    """Everything the topology stage produced that the API shows, less ids and times."""
+    base = f"/api/procedures/{procedure_id}/topology"
+    run = client.get(base).json()
+    run.pop("procedure_id"), run.pop("created_at")
+    return {"run": run, "nodes": client.get(f"{base}/nodes").json(),
+            "assignments": client.get(f"{base}/assignments").json(),
+            "revisits": client.get(f"{base}/revisits", params={"limit": 5000}).json(),
+            "growth": client.get(f"{base}/growth").json()}
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not Path("/proc/self/task").is_dir(), reason="finds serve's worker through /proc")
+def test_worker_killed_mid_job_is_restarted_and_the_job_finishes_as_uninterrupted(env, tmp_path):
+    created = subprocess.run([sys.executable, "-m", "app.cli", "createuser", "doc@example.org",
+                              "--password-stdin", "--name", "Dr K"], input="s3cret-pass\n", text=True,
+                             env=env, capture_output=True, timeout=120)
+    assert created.returncode == 0, created.stderr
+    port = _free_port()
+    log_path = tmp_path / "serve.log"
+    with log_path.open("w") as log:
+        server = _cli(["serve", "--port", str(port)], env, stdout=log, stderr=subprocess.STDOUT, text=True)
+    try:
+        base = f"http://127.0.0.1:{port}"
+        _wait_for(lambda: httpx.get(f"{base}/health").status_code == 200, what="the server")
+        client = httpx.Client(base_url=base, timeout=30)
+        client.headers["X-CSRF-Token"] = client.post(
+            "/api/login", json={"email": "doc@example.org", "password": "s3cret-pass"}).json()["csrf_token"]
+        video = write_panning_video(tmp_path / "pan.mp4", frames=600, size=(160, 120)).read_bytes()
+
+        def upload() -> int:
+            response = client.post("/api/procedures", params={"filename": "pan.mp4"}, content=video)
+            assert response.status_code == 201, response.text
+            return response.json()["procedure"]["id"]
+
+        # The reference: the same video, uninterrupted, as the first topology run of a fresh worker
+        # (as the re-run below is), so that only the kill differs between the two.
+        reference = upload()
+        done = _wait_for(lambda: (j := _jobs(client, reference).get("topology")) and j["status"] == "done" and j,
+                         timeout=180, what="the reference topology job")
+        assert done["attempts"] == 1
+        first_worker = _wait_for(lambda: _children(server.pid), what="serve's worker")
+        assert len(first_worker) == 1
+
+        killed = upload()
+        _wait_for(lambda: (j := _jobs(client, killed).get("topology")) and j["status"] == "running"
+                  and j["progress"] >= 0.1, timeout=180, what="the topology job to be under way")
+        killed_at = time.monotonic()
+        os.kill(first_worker.pop(), signal.SIGKILL)
+        requeued = _wait_for(lambda: ((j := _jobs(client, killed)["topology"])["status"] != "running" or
+                                      j["attempts"] == 2) and j, timeout=90, what="the killed job to be found")
+        detected_s = time.monotonic() - killed_at
+        job = _wait_for(lambda: (j := _jobs(client, killed)["topology"])["status"] in ("done", "failed") and j,
+                        timeout=180, what="the re-queued job to finish")
+        finished_s = time.monotonic() - killed_at
+        print(f"\nkilled worker: job found after {detected_s:.1f} s ({requeued['status']}: "
+              f"{requeued['message']!r}), done {finished_s:.1f} s after the kill")
+        assert job["status"] == "done", job
+        assert job["attempts"] == 2 and job["error"] is None
+        assert detected_s < 60
+        assert len(_children(server.pid)) == 1  # serve started a new worker
+        assert _topology(client, killed) == _topology(client, reference)
+        health = httpx.get(f"{base}/health").json()
+        assert health["status"] == "ok", health
+        assert health["worker"]["alive"] and health["jobs"]["stale"] == 0
+    finally:
+        server.terminate()
+        try:
+            server.wait(timeout=15)
+        except subprocess.TimeoutExpired:
+            server.kill()
+    assert "exited with status -9; starting it again" in log_path.read_text()
 
 
 def test_createuser_rejects_short_password(env):
