@@ -11,6 +11,7 @@ from sqlmodel import Session
 from app.api.fields import DbId
 from app.config import Settings, get_settings
 from app.db import get_engine, write_bind
+from app.logins import session_user
 from app.models import Procedure, Role, User
 from app.security import csrf_matches
 
@@ -51,10 +52,9 @@ async def check_csrf(request: Request) -> None:
 
 
 def get_current_user(request: Request, session: SessionDep) -> User:
-    user_id = request.session.get("user_id")
-    user = session.get(User, user_id) if user_id else None
-    if user is None or not user.is_active:
-        request.session.pop("user_id", None)
+    user = session_user(request, session)
+    if user is None:
+        request.session.pop("sid", None)
         if _is_api(request):
             raise HTTPException(status_code=401, detail="log in first", headers={"WWW-Authenticate": "Cookie"})
         raise LoginRequired()

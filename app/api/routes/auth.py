@@ -1,21 +1,26 @@
-"""JSON login/logout: the same cookie session the pages use."""
+"""JSON login, logout and password change: the same server-side sessions the pages use."""
 
 from __future__ import annotations
 
 from fastapi import APIRouter, Depends, HTTPException, Request
-from pydantic import BaseModel
-from sqlmodel import select
+from pydantic import BaseModel, Field
 
 from app.api.deps import CurrentUser, SessionDep, check_csrf
-from app.models import AuditEvent, User, UserPublic
-from app.security import new_csrf_token, verify_password
+from app.api.fields import NAME_MAX, PASSWORD_MAX
+from app.logins import Throttled, authenticate, change_password, end_session, start_session
+from app.models import User, UserPublic
 
 router = APIRouter(prefix="/api", tags=["auth"])
 
 
 class LoginBody(BaseModel):
-    email: str
-    password: str
+    email: str = Field(max_length=NAME_MAX)
+    password: str = Field(max_length=PASSWORD_MAX)
+
+
+class PasswordChange(BaseModel):
+    current_password: str = Field(max_length=PASSWORD_MAX)
+    new_password: str = Field(min_length=8, max_length=PASSWORD_MAX)
 
 
 class Me(BaseModel):
@@ -23,35 +28,42 @@ class Me(BaseModel):
     csrf_token: str
 
 
-def authenticate(session: SessionDep, email: str, password: str) -> User | None:
-    user = session.exec(select(User).where(User.email == email.strip().lower())).first()
-    if not verify_password(password, user.hashed_password if user else None) or not user.is_active:
-        return None
+def client_of(request: Request) -> str:
+    return request.client.host if request.client else "unknown"
+
+
+def login_or_raise(request: Request, session: SessionDep, email: str, password: str) -> User:
+    """The user, or 401 (wrong) / 429 (throttled, with Retry-After)."""
+    try:
+        user = authenticate(session, email, password, client_of(request))
+    except Throttled as exc:
+        raise HTTPException(status_code=429, detail="too many failed logins; try again later",
+                            headers={"Retry-After": str(exc.retry_after_s)}) from exc
+    if user is None:
+        raise HTTPException(status_code=401, detail="wrong e-mail or password")
     return user
-
-
-def start_session(request: Request, session: SessionDep, user: User) -> str:
-    request.session.clear()
-    request.session["user_id"] = user.id
-    request.session["csrf"] = token = new_csrf_token()
-    session.add(AuditEvent(user_id=user.id, action="login", target_type="user", target_id=user.id))
-    session.commit()
-    return token
 
 
 @router.post("/login", response_model=Me)
 def login(body: LoginBody, request: Request, session: SessionDep) -> Me:
-    user = authenticate(session, body.email, body.password)
-    if user is None:
-        raise HTTPException(status_code=401, detail="wrong e-mail or password")
+    user = login_or_raise(request, session, body.email, body.password)
     token = start_session(request, session, user)
     return Me(user=UserPublic.model_validate(user), csrf_token=token)
 
 
 @router.post("/logout", dependencies=[Depends(check_csrf)])
-def logout(request: Request, user: CurrentUser) -> dict[str, bool]:
-    request.session.clear()
+def logout(request: Request, session: SessionDep, user: CurrentUser) -> dict[str, bool]:
+    end_session(request, session)
     return {"ok": True}
+
+
+@router.post("/me/password", response_model=Me, dependencies=[Depends(check_csrf)])
+def set_password(body: PasswordChange, request: Request, session: SessionDep, user: CurrentUser) -> Me:
+    """Every other session of the user ends; this one continues under a new cookie and CSRF token."""
+    token = change_password(request, session, user, body.current_password, body.new_password)
+    if token is None:
+        raise HTTPException(status_code=403, detail="the current password is wrong")
+    return Me(user=UserPublic.model_validate(user), csrf_token=token)
 
 
 @router.get("/me", response_model=Me)

@@ -4,11 +4,13 @@ from __future__ import annotations
 
 from typing import Annotated
 
-from fastapi import APIRouter, Depends, Form, Request
+from fastapi import APIRouter, Depends, Form, HTTPException, Request
 from fastapi.responses import HTMLResponse, RedirectResponse
 
 from app.api.deps import CurrentUser, ProcedureDep, SessionDep, check_csrf
-from app.api.routes.auth import authenticate, start_session
+from app.api.fields import NAME_MAX, PASSWORD_MAX
+from app.api.routes.auth import login_or_raise
+from app.logins import end_session, start_session
 from app.security import csrf_matches, new_csrf_token
 from app.templating import templates
 
@@ -33,17 +35,20 @@ def login_form(request: Request, session: SessionDep, email: Annotated[str, Form
         request.session["csrf"] = new_csrf_token()
         return templates.TemplateResponse(request, "login.html", {"next": _safe_next(next),
                                           "error": "The form expired; please try again."}, status_code=403)
-    user = authenticate(session, email, password)
-    if user is None:
-        return templates.TemplateResponse(request, "login.html", {"next": _safe_next(next),
-                                          "error": "Wrong e-mail or password."}, status_code=401)
+    try:
+        # Cut before hashing; one character past the cap still fails, as no stored password is that long.
+        user = login_or_raise(request, session, email[:NAME_MAX], password[:PASSWORD_MAX + 1])
+    except HTTPException as exc:
+        words = "Too many failed logins; try again later." if exc.status_code == 429 else "Wrong e-mail or password."
+        return templates.TemplateResponse(request, "login.html", {"next": _safe_next(next), "error": words},
+                                          status_code=exc.status_code, headers=exc.headers)
     start_session(request, session, user)
     return RedirectResponse(_safe_next(next), status_code=303)
 
 
 @router.post("/logout", dependencies=[Depends(check_csrf)])
-def logout_form(request: Request, user: CurrentUser) -> RedirectResponse:
-    request.session.clear()
+def logout_form(request: Request, session: SessionDep, user: CurrentUser) -> RedirectResponse:
+    end_session(request, session)
     return RedirectResponse("/login", status_code=303)
 
 

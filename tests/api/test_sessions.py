@@ -1,0 +1,100 @@
+"""Sessions the server can end (logout, password change), failed logins throttled per account and
+per client and audited, and the password length checked before any hashing."""
+
+from __future__ import annotations
+
+import pytest
+from fastapi.testclient import TestClient
+from sqlmodel import delete, select
+
+from app.db import session_scope
+from app.logins import MAX_FAILURES_PER_ACCOUNT, MAX_FAILURES_PER_CLIENT
+from app.models import AuditEvent, LoginFailure
+from tests.utils.users import PASSWORD, login, new_user
+
+
+@pytest.fixture
+def forget_failures():
+    yield
+    with session_scope() as session:
+        session.exec(delete(LoginFailure))
+
+
+def _cookie(client: TestClient) -> str:
+    return client.cookies["lesionmap_session"]
+
+
+def test_a_cookie_saved_before_logout_reads_and_writes_nothing(app):
+    with TestClient(app) as client:
+        token = login(client, new_user("physician"))
+        saved = _cookie(client)
+        assert client.post("/api/logout").status_code == 200
+    with TestClient(app, cookies={"lesionmap_session": saved}, headers={"X-CSRF-Token": token}) as replay:
+        assert replay.get("/api/me").status_code == 401
+        assert replay.get("/api/procedures").status_code == 401
+        assert replay.post("/api/uploads", json={"filename": "a.mp4", "size": 10}).status_code == 401
+
+
+def test_logout_from_the_page_ends_the_session_too(app):
+    with TestClient(app, follow_redirects=False) as client:
+        token = login(client, new_user("physician"))
+        saved = _cookie(client)
+        assert client.post("/logout", data={"csrf_token": token}).status_code == 303
+    with TestClient(app, cookies={"lesionmap_session": saved}) as replay:
+        assert replay.get("/api/me").status_code == 401
+
+
+def test_a_password_change_ends_every_other_session(app):
+    email = new_user("physician")
+    with TestClient(app) as laptop, TestClient(app) as ward:
+        login(laptop, email)
+        login(ward, email)
+        wrong = laptop.post("/api/me/password", json={"current_password": "nope-nope", "new_password": "n3w-passw0rd"})
+        assert wrong.status_code == 403
+        changed = laptop.post("/api/me/password", json={"current_password": PASSWORD, "new_password": "n3w-passw0rd"})
+        assert changed.status_code == 200, changed.text
+        laptop.headers["X-CSRF-Token"] = changed.json()["csrf_token"]
+        assert laptop.get("/api/me").status_code == 200  # this session continues, on a new cookie
+        assert ward.get("/api/me").status_code == 401
+        assert ward.post("/api/login", json={"email": email, "password": PASSWORD}).status_code == 401
+        login(ward, email, "n3w-passw0rd")
+
+
+def test_failed_logins_are_throttled_per_account_and_audited(app, forget_failures):
+    email = new_user("physician")
+    with TestClient(app, client=("10.0.0.7", 4000)) as client:
+        for _ in range(MAX_FAILURES_PER_ACCOUNT):
+            assert client.post("/api/login", json={"email": email, "password": "guess-guess"}).status_code == 401
+        blocked = client.post("/api/login", json={"email": email, "password": PASSWORD})
+        assert blocked.status_code == 429 and int(blocked.headers["Retry-After"]) > 0
+    with TestClient(app, client=("10.0.0.8", 4000)) as elsewhere:  # the account, not the client, is locked
+        assert elsewhere.post("/api/login", json={"email": email, "password": PASSWORD}).status_code == 429
+    with session_scope(write=False) as session:
+        failed = session.exec(select(AuditEvent).where(AuditEvent.action == "login_failed")).all()
+    assert sum(e.detail.get("email") == email for e in failed) == MAX_FAILURES_PER_ACCOUNT
+
+
+def test_failed_logins_are_throttled_per_client(app, forget_failures):
+    with TestClient(app, client=("10.0.0.9", 4000)) as client:
+        for i in range(MAX_FAILURES_PER_CLIENT):
+            client.post("/api/login", json={"email": f"nobody-{i}@example.org", "password": "guess-guess"})
+        assert client.post("/api/login", json={"email": new_user("physician"), "password": PASSWORD}
+                           ).status_code == 429
+    with TestClient(app, client=("10.0.0.10", 4000)) as other:
+        login(other, new_user("physician"))
+
+
+def test_the_login_page_shows_the_throttle(app, forget_failures):
+    email = new_user("physician")
+    with TestClient(app, client=("10.0.0.11", 4000), follow_redirects=False) as client:
+        page = client.get("/login").text
+        token = page.split('name="csrf_token" value="')[1].split('"')[0]
+        for _ in range(MAX_FAILURES_PER_ACCOUNT):
+            client.post("/login", data={"email": email, "password": "guess-guess", "csrf_token": token})
+        blocked = client.post("/login", data={"email": email, "password": PASSWORD, "csrf_token": token})
+        assert blocked.status_code == 429 and "Too many failed logins" in blocked.text
+
+
+def test_a_huge_password_is_refused_before_hashing(anon):
+    response = anon.post("/api/login", json={"email": "a@example.org", "password": "x" * 100_000})
+    assert response.status_code == 422
