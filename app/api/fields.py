@@ -17,6 +17,7 @@ NAME_MAX = 255
 PASSWORD_MAX = 128  # checked before hashing, so that a huge body costs nothing
 
 DbId = Annotated[int, Path(ge=1, le=INT64_MAX, description="a row id")]
+FrameIndex = Annotated[int, Path(ge=0, le=INT64_MAX, description="a video frame index")]
 Label = Annotated[str, StringConstraints(strip_whitespace=True, max_length=LABEL_MAX)]
 Note = Annotated[str, StringConstraints(max_length=NOTE_MAX)]
 Name = Annotated[str, StringConstraints(strip_whitespace=True, max_length=NAME_MAX)]

@@ -102,3 +102,12 @@ def test_a_reviewer_cannot_read_the_archive_or_audit(app):
         login(reviewer, new_user("reviewer"))
         assert reviewer.get("/api/audit").status_code == 403
         assert reviewer.get("/api/archive/procedures").status_code == 403
+
+
+def test_ids_and_offsets_past_int64_are_422_not_500(client):
+    huge = 2**63
+    for url in (f"/api/procedures/{huge}", f"/api/tracks/{huge}", f"/api/tracks/{huge}/local3d",
+                f"/api/tracks/1/masks/{huge}.png", f"/api/archive/procedures/{huge}"):
+        assert client.get(url).status_code in (403, 422), url
+    assert client.get("/api/procedures", params={"offset": huge}).status_code == 422
+    assert client.post("/api/procedures/1/tracking", json={"prompt_ids": [huge]}).status_code in (404, 422)

@@ -28,4 +28,5 @@ async def read_frame(procedure: ProcedureDep, registry_index: int, settings: Set
     except (IndexError, VideoError) as exc:
         raise HTTPException(status_code=404, detail=str(exc)) from exc
     return FileResponse(path, media_type="image/jpeg", headers={
-        "Cache-Control": "private, max-age=86400", "X-Video-Frame": str(video_frame)})
+        # Patient images stay out of browser and proxy caches; the server's JPEG cache makes a re-request cheap.
+        "Cache-Control": "no-store", "X-Video-Frame": str(video_frame)})

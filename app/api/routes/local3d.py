@@ -11,6 +11,7 @@ from fastapi.responses import FileResponse
 from sqlmodel import select
 
 from app.api.deps import CurrentUser, SessionDep, SettingsDep
+from app.api.fields import DbId
 from app.models import LocalCloudPublic, LocalCloudRow
 
 router = APIRouter(prefix="/api", tags=["local3d"])
@@ -26,12 +27,12 @@ def _cloud(session: SessionDep, track_id: int) -> LocalCloudRow:
 
 
 @router.get("/tracks/{track_id}/local3d", response_model=LocalCloudPublic)
-def read_local3d(track_id: int, session: SessionDep, user: CurrentUser) -> LocalCloudRow:
+def read_local3d(track_id: DbId, session: SessionDep, user: CurrentUser) -> LocalCloudRow:
     return _cloud(session, track_id)
 
 
 @router.get("/tracks/{track_id}/local3d/cloud.{kind}")
-def read_cloud_file(track_id: int, kind: str, session: SessionDep, settings: SettingsDep,
+def read_cloud_file(track_id: DbId, kind: str, session: SessionDep, settings: SettingsDep,
                     user: CurrentUser) -> FileResponse:
     """cloud.ply (binary, xyz float32 + rgb) or cloud.viser (viser scene recording); relative scale."""
     row = _cloud(session, track_id)

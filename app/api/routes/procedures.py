@@ -10,6 +10,7 @@ from sqlmodel import func, select
 
 from app import procedures
 from app.api.deps import CurrentUser, ProcedureDep, SessionDep, SettingsDep, WriterUser
+from app.api.fields import INT64_MAX
 from app.audit import audit_read
 from app.models import (
     Procedure,
@@ -23,7 +24,7 @@ router = APIRouter(prefix="/api", tags=["procedures"])
 
 
 @router.get("/procedures", response_model=ProceduresPublic)
-def read_procedures(session: SessionDep, user: CurrentUser, offset: int = Query(0, ge=0),
+def read_procedures(session: SessionDep, user: CurrentUser, offset: int = Query(0, ge=0, le=INT64_MAX),
                     limit: int = Query(100, ge=1, le=500)) -> ProceduresPublic:
     count = session.exec(live(select(func.count()).select_from(Procedure))).one()
     rows = session.exec(live(select(Procedure)).order_by(Procedure.id.desc()).offset(offset).limit(limit)).all()
@@ -54,7 +55,7 @@ class RegistryPublic(BaseModel):
 
 
 @router.get("/procedures/{procedure_id}/registry", response_model=RegistryPublic)
-def read_registry(procedure: ProcedureDep, session: SessionDep, offset: int = Query(0, ge=0),
+def read_registry(procedure: ProcedureDep, session: SessionDep, offset: int = Query(0, ge=0, le=INT64_MAX),
                   limit: int = Query(50000, ge=1, le=100000)) -> RegistryPublic:
     """Registry index offset+i <-> video_frames[i] <-> timestamps_s[i], as compact arrays."""
     count = session.exec(select(func.count()).select_from(RegistryFrame)

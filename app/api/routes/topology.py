@@ -14,6 +14,7 @@ from pydantic import BaseModel, Field
 from sqlmodel import func, select
 
 from app.api.deps import ProcedureDep, SessionDep, SettingsDep, WriterUser
+from app.api.fields import INT64_MAX
 from app.models import AuditEvent, JobPublic, NodePublic, RevisitEvent, TopologyPublic, TopologyRun, TopoNode
 from app.workers.runner import enqueue
 
@@ -82,7 +83,7 @@ class RevisitsPublic(BaseModel):
 
 @router.get("/revisits", response_model=RevisitsPublic)
 def read_revisits(procedure: ProcedureDep, session: SessionDep, variant: str | None = None,
-                  offset: int = Query(0, ge=0), limit: int = Query(500, ge=1, le=5000)) -> RevisitsPublic:
+                  offset: int = Query(0, ge=0, le=INT64_MAX), limit: int = Query(500, ge=1, le=5000)) -> RevisitsPublic:
     run = _run(session, procedure.id)
     name = variant or run.adopted_variant
     where = (RevisitEvent.procedure_id == procedure.id, RevisitEvent.variant == name)
@@ -95,7 +96,7 @@ def read_revisits(procedure: ProcedureDep, session: SessionDep, variant: str | N
 
 
 class CutBody(BaseModel):
-    video_frame: int = Field(ge=0, description="the video frame at which insertion ends")
+    video_frame: int = Field(ge=0, le=INT64_MAX, description="the video frame at which insertion ends")
 
 
 @router.post("/cut", response_model=JobPublic, status_code=status.HTTP_202_ACCEPTED)

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Annotated, Any
 
 from fastapi import APIRouter, HTTPException, Query, Response, status
 from fastapi.concurrency import run_in_threadpool
@@ -10,6 +10,8 @@ from pydantic import BaseModel, Field
 from sqlmodel import col, func, select
 
 from app.api.deps import CurrentUser, ProcedureDep, SessionDep, SettingsDep, WriterUser, get_or_404
+from app.api.fields import INT64_MAX, DbId, FrameIndex
+from app.api.routes.prompts import MAX_PROMPTS_PER_REQUEST
 from app.frames import decode_frame
 from app.models import AuditEvent, Job, JobPublic, LesionPrompt, Procedure, Track, TrackFrameRow, TrackPublic
 from app.pipeline.masks import mask_to_png, rle_decode
@@ -20,7 +22,8 @@ router = APIRouter(prefix="/api", tags=["tracks"])
 
 
 class TrackingRequest(BaseModel):
-    prompt_ids: list[int] | None = Field(default=None, description="default: every prompt without a track")
+    prompt_ids: list[Annotated[int, Field(ge=1, le=INT64_MAX)]] | None = Field(
+        default=None, max_length=MAX_PROMPTS_PER_REQUEST, description="default: every prompt without a track")
 
 
 @router.post("/procedures/{procedure_id}/tracking", response_model=JobPublic, status_code=status.HTTP_202_ACCEPTED)
@@ -52,7 +55,7 @@ class TrackDetail(TrackPublic):
 
 
 @router.get("/tracks/{track_id}", response_model=TrackDetail)
-def read_track(track_id: int, session: SessionDep, user: CurrentUser) -> TrackDetail:
+def read_track(track_id: DbId, session: SessionDep, user: CurrentUser) -> TrackDetail:
     """The track with its frames as parallel arrays: frame[i], box[i] (source px), score[i], outside[i]."""
     track = get_or_404(session, Track, track_id)
     rows = session.exec(select(TrackFrameRow).where(TrackFrameRow.track_id == track.id)
@@ -65,7 +68,7 @@ def read_track(track_id: int, session: SessionDep, user: CurrentUser) -> TrackDe
 
 
 @router.get("/tracks/{track_id}/masks/{frame}.png")
-def read_mask(track_id: int, frame: int, session: SessionDep, user: CurrentUser,
+def read_mask(track_id: DbId, frame: FrameIndex, session: SessionDep, user: CurrentUser,
               size: str = Query("work", pattern="^(work|source)$")) -> Response:
     """The mask of one frame as an RGBA overlay (filled, with an outline)."""
     track = get_or_404(session, Track, track_id)
@@ -74,11 +77,11 @@ def read_mask(track_id: int, frame: int, session: SessionDep, user: CurrentUser,
         raise HTTPException(status_code=404, detail=f"track {track_id} has no mask at frame {frame}")
     target = (track.source_width, track.source_height) if size == "source" else None
     return Response(mask_to_png(rle_decode(row.mask_rle), target), media_type="image/png",
-                    headers={"Cache-Control": "private, max-age=3600"})
+                    headers={"Cache-Control": "no-store"})
 
 
 @router.get("/tracks/{track_id}/outline/{frame}.jpg")
-async def read_outline(track_id: int, frame: int, session: SessionDep, settings: SettingsDep,
+async def read_outline(track_id: DbId, frame: FrameIndex, session: SessionDep, settings: SettingsDep,
                        user: CurrentUser) -> Response:
     """The frame around the track's box with its mask outline (review evidence, record thumbnails)."""
     track = get_or_404(session, Track, track_id)
@@ -89,4 +92,4 @@ async def read_outline(track_id: int, frame: int, session: SessionDep, settings:
     rgb = await run_in_threadpool(decode_frame, video, frame)
     mask = None if row.mask_rle is None else rle_decode(row.mask_rle)
     data = await run_in_threadpool(outline_jpeg, rgb, (row.x0, row.y0, row.x1, row.y1), mask)
-    return Response(data, media_type="image/jpeg", headers={"Cache-Control": "private, max-age=3600"})
+    return Response(data, media_type="image/jpeg", headers={"Cache-Control": "no-store"})
