@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import re
 
+import pytest
 from fastapi.routing import APIRoute, iter_route_contexts
 
 from tests.utils.users import PASSWORD, login, new_user
@@ -33,6 +34,7 @@ def test_every_route_needs_a_user(app, anon):
             if response.status_code == 303:
                 assert response.headers["location"].startswith("/login")
     assert checked > 15
+    print(f"routes that refuse an anonymous caller: {checked}")
 
 
 def test_public_routes_answer_anonymously(anon):
@@ -91,3 +93,52 @@ def test_docs_behind_login(client, anon):
     assert anon.get("/docs").status_code == 401
     assert client.get("/docs").status_code == 200
     assert "/api/procedures" in client.get("/openapi.json").json()["paths"]
+
+
+def _write_routes(app):
+    return sorted((m, p) for m, p in _routes(app) if m not in ("GET", "HEAD", "OPTIONS") and (m, p) not in PUBLIC)
+
+
+@pytest.fixture
+def real_ids(client, tmp_path):
+    """Ids of rows that exist, so that a refusal cannot be a 404 for a missing row."""
+    from tests.utils.videos import write_video
+
+    video = write_video(tmp_path / "walk.mp4", frames=8)
+    created = client.post("/api/procedures", params={"filename": "walk.mp4"}, content=video.read_bytes()).json()
+    pid = created["procedure"]["id"]
+    prompt = client.post(f"/api/procedures/{pid}/prompts", json={"frame": 1, "box": [2, 2, 20, 20]}).json()
+    upload = client.post("/api/uploads", json={"filename": "x.mp4", "size": 10}).json()
+    return {"procedure_id": pid, "prompt_id": prompt["id"], "job_id": created["job"]["id"], "upload_id": upload["id"],
+            "track_id": 1, "registry_index": 0, "frame": 0}
+
+
+def _url(path: str, ids: dict) -> str:
+    return re.sub(r"\{([^}:]+)(:[^}]*)?\}", lambda m: str(ids.get(m.group(1), 1)), path)
+
+
+def test_every_write_refuses_a_reviewer(app, real_ids):
+    from fastapi.testclient import TestClient
+
+    with TestClient(app, follow_redirects=False) as reviewer:
+        login(reviewer, new_user("reviewer"))
+        refused = 0
+        for method, path in _write_routes(app):
+            if path in ("/api/logout", "/logout", "/api/me/password"):
+                continue  # a reviewer's own session and password are theirs to end and change
+            response = reviewer.request(method, _url(path, real_ids), json={})
+            assert response.status_code == 403, (method, path, response.status_code, response.text[:200])
+            refused += 1
+    assert refused >= 15
+    print(f"reviewer writes refused: {refused}")
+
+
+def test_every_write_needs_the_csrf_token(app, client, real_ids):
+    del client.headers["X-CSRF-Token"]
+    checked = 0
+    for method, path in _write_routes(app):
+        response = client.request(method, _url(path, real_ids), json={})
+        assert response.status_code == 403, (method, path, response.status_code, response.text[:200])
+        checked += 1
+    assert checked >= 15
+    print(f"writes refused without the CSRF token: {checked}")

@@ -132,3 +132,32 @@ def test_a_decision_stays_with_the_tracks_the_physician_saw(client, procedure):
     stale_body = {**body, "a": new_ids[0], "b": new_ids[1]}
     refused = client.post(url, json=stale_body)
     assert refused.status_code == 409 and "reload" in refused.json()["detail"]
+
+
+def test_decisions_from_four_clients_at_once_are_all_stored(app, procedure):
+    from concurrent.futures import ThreadPoolExecutor
+
+    from fastapi.testclient import TestClient
+
+    url = f"/api/procedures/{procedure}/identity/decisions"
+    clients = [TestClient(app) for _ in range(4)]
+    for c in clients:
+        c.__enter__()
+        login(c, new_user("physician"))
+    [pair] = clients[0].get(f"/api/procedures/{procedure}/identity/pairs").json()
+    body = {k: pair[k] for k in ("a", "b", "a_key", "b_key")}
+
+    def send(c: TestClient) -> list[int]:
+        return [c.post(url, json={**body, "action": ("confirm", "undo")[i % 2], "note": f"n{i}"}).status_code
+                for i in range(25)]
+
+    try:
+        with ThreadPoolExecutor(4) as pool:
+            codes = [code for batch in pool.map(send, clients) for code in batch]
+        log = clients[0].get(url).json()
+    finally:
+        for c in clients:
+            c.__exit__(None, None, None)
+    assert codes == [201] * 100
+    assert len(log) == 100 and len({d["id"] for d in log}) == 100
+    print(f"decisions sent 100, stored {len(log)}")
