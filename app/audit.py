@@ -10,7 +10,7 @@ from app.db import session_scope
 from app.models import AuditEvent
 
 
-def audit_read(user_id: int, action: str, target_type: str, target_id: int | None, **detail: Any) -> None:
+def audit_read(user_id: int | None, action: str, target_type: str, target_id: int | None, **detail: Any) -> None:
     with session_scope() as session:
         session.add(AuditEvent(user_id=user_id, action=action, target_type=target_type, target_id=target_id,
                                detail=detail))

@@ -19,6 +19,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from app.audit import audit_read
     from app.config import get_settings
     from app.db import session_scope
     from app.migrate import upgrade
@@ -31,7 +32,10 @@ def run(args: argparse.Namespace) -> int:
         procedure = session.get(Procedure, args.procedure_id)
         if procedure is None:
             raise ValueError(f"no procedure {args.procedure_id}")
+        if procedure.deleted_at is not None:
+            raise ValueError(f"procedure {args.procedure_id} was deleted; its decision log is in the archive")
         record = record_for(session, procedure, get_settings(), args.images)
+    audit_read(None, "export_record", "procedure", procedure.id, via="cli", out=str(args.out or "stdout"))
     problems = validate_record(record)
     if problems:
         raise ValueError("the record does not match its schema:\n  " + "\n  ".join(problems))

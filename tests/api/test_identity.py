@@ -100,6 +100,17 @@ def test_record_export_validates_and_keeps_decisions(client, procedure, tmp_path
     broken = dict(record, schema="other")
     assert validate_record(broken)
 
+    from sqlmodel import select
+
+    from app.db import session_scope
+    from app.models import AuditEvent
+    with session_scope(write=False) as session:
+        via = [e.detail.get("via") for e in session.exec(select(AuditEvent).where(
+            AuditEvent.action == "export_record", AuditEvent.target_id == procedure)).all()]
+    assert via.count("cli") == 1 and len(via) == 3  # the two API exports and the CLI one
+    assert client.delete(f"/api/procedures/{procedure}").status_code == 204
+    assert main(["export", str(procedure), "--out", str(out)]) == 2  # a usage error, with the message
+
 
 def test_a_decision_stays_with_the_tracks_the_physician_saw(client, procedure):
     """Confirm a pair, delete its prompts, track two new boxes: the decision must not move to the new
