@@ -179,13 +179,17 @@ def test_whole_journey(page, server, tmp_path):
     page.keyboard.press("u")
     page.wait_for_selector("#decisions tr[data-action='undo']")
     assert "doctor@example.org" in page.inner_text("#decisions")
+    page.keyboard.press("c")
+    page.wait_for_function("document.querySelectorAll('#decisions tr[data-action]').length === 3")
     screenshot(page, "05-review")
     decisions = page.request.get(f"{server.url}/api/procedures/{pid}/identity/decisions").json()
-    assert [d["action"] for d in decisions] == ["confirm", "undo"]
+    assert [d["action"] for d in decisions] == ["confirm", "undo", "confirm"]
+    assert not any(d["stale"] for d in decisions)
 
     page.goto(f"{server.url}/procedures/{pid}/lesions")
     page.wait_for_selector(".lesion")
     assert "confirm" in page.inner_text(".lesion") and "undo" in page.inner_text(".lesion")
+    assert "physician" in page.inner_text(".lesion .badge.ok")  # the physician's link, marked as such
     with page.expect_download() as download:
         page.get_by_role("button", name="Export JSON").click()
     assert download.value.suggested_filename == f"lesion-record-{pid}.json"

@@ -26,12 +26,13 @@ async function load() {
   }
   $("lesions").replaceChildren(...lesions.map((les) => {
     const members = new Set(les.tracks);
-    const own = decisions.filter((d) => members.has(d.a) || members.has(d.b));
+    // Stale decisions named tracks that were re-run since; they stay in the review log only.
+    const own = decisions.filter((d) => !d.stale && (members.has(d.a) || members.has(d.b)));
     const ts = les.tracks.map((id) => byId.get(id)).filter(Boolean);
     const intervals = ts.map((t) => `${t.first_frame}–${t.last_frame}`).join(", ");
     return el("section", { class: "card lesion", "data-lesion": les.lesion_id, "aria-label": `Lesion ${les.lesion_id}` },
       el("h2", {}, `Lesion ${les.lesion_id}`, " ", el("span", { class: "meta" }, `${les.n_tracks} track(s) · seen in frames ${intervals}`)),
-      el("p", {}, "Links: ", les.edges.length ? les.edges.map((e) => el("span", { class: `badge ${e.source === "confirm" ? "ok" : ""}` },
+      el("p", {}, "Links: ", les.edges.length ? les.edges.map((e) => el("span", { class: `badge ${e.source === "physician" ? "ok" : ""}` },
         `#${e.a}–#${e.b} ${e.source}${e.score !== undefined ? ` (${fmtNum(e.score, 2)})` : ""}`)) : el("span", { class: "meta" }, "single track")),
       ts.map(trackRow),
       el("h3", {}, "Decisions"),
