@@ -79,14 +79,16 @@ class ClassicalDescriptor(Descriptor):
 
     def __init__(self, params: ClassicalParams | None = None, **_: Any):
         self.params = params or ClassicalParams()
-        self._grid_for: tuple[tuple[int, int], int] | None = None
+        # the frame shape and the mask object the grid was built for. The mask itself is held, not its
+        # id(): a freed mask's id is handed to the next array, and a reused descriptor then kept the
+        # old mask's grid for another procedure's field of view
+        self._grid_for: tuple[tuple[int, int], np.ndarray | None] | None = None
         self._masks: dict[str, np.ndarray] = {}
         self.model: _Model | None = None
 
     # ---- per-frame extraction (runs inside the decode loop, so it must be cheap) ----
     def _prepare(self, shape: tuple[int, int], mask: np.ndarray | None) -> None:
-        key = (shape, id(mask))
-        if self._grid_for == key:
+        if self._grid_for is not None and self._grid_for[0] == shape and self._grid_for[1] is mask:
             return
         p = self.params
         h, w = shape
@@ -125,7 +127,7 @@ class ClassicalDescriptor(Descriptor):
             "flat": cv2.resize(full.astype(np.uint8), (fw, fh), interpolation=cv2.INTER_AREA) > 0,
             "thumb": cv2.resize(full.astype(np.uint8), (tw, th), interpolation=cv2.INTER_AREA) > 0,
         }
-        self._grid_for = key
+        self._grid_for = (shape, mask)
         pw = min(p.polar_width, w)
         ph = max(8, round(h * pw / w))
         self._polar_size = (pw, ph)

@@ -41,12 +41,13 @@ class OrbExtractor:
         self._orb = cv2.ORB_create(nfeatures=params.orb_features, scaleFactor=params.orb_scale,
                                    nlevels=params.orb_levels, edgeThreshold=params.patch_size, patchSize=params.patch_size,
                                    fastThreshold=params.fast_threshold)
-        self._mask_for: int | None = None
+        # the mask the uint8 copy was made from, held (not its id(), which a freed mask hands on)
+        self._mask_for: np.ndarray | None = None
         self._mask_u8: np.ndarray | None = None
 
     def __call__(self, grey: np.ndarray, mask: np.ndarray | None) -> KeyFeatures:
-        if mask is not None and self._mask_for != id(mask):
-            self._mask_u8, self._mask_for = mask.astype(np.uint8) * 255, id(mask)
+        if mask is not None and self._mask_for is not mask:
+            self._mask_u8, self._mask_for = mask.astype(np.uint8) * 255, mask
         kps, desc = self._orb.detectAndCompute(grey, self._mask_u8 if mask is not None else None)
         if desc is None or not kps:
             return KeyFeatures(np.zeros((0, 2), np.float16), np.zeros((0, 32), np.uint8))

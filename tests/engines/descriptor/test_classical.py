@@ -65,3 +65,23 @@ def test_ring_spectrum_ignores_the_roll_of_the_scope_around_the_lumen():
     d = ClassicalDescriptor()
     a, b, c = (d.extract(x, None).polar.astype(np.float32) for x in (rgb, rolled, other))
     assert np.abs(a - b).mean() < 0.5 * np.abs(a - c).mean()
+
+
+def test_a_new_mask_is_used_even_when_it_takes_a_freed_masks_id():
+    """The per-mask grid was keyed by id(mask): a mask freed and another allocated at its address (as
+    CPython does at once) kept the first mask's grid, so a reused descriptor described the next
+    procedure's frames with the previous field of view (19 of 20 tries here before the fix)."""
+    import cv2
+
+    frame = cv2.GaussianBlur(np.random.default_rng(0).integers(0, 255, (112, 128, 3), dtype=np.uint8), (0, 0), 1.5)
+    stale = 0
+    for _ in range(10):
+        d = ClassicalDescriptor()
+        first = np.ones((112, 128), bool)
+        d.extract(frame, first)
+        del first
+        second = np.zeros((112, 128), bool)
+        second[20:90, 20:100] = True
+        got, want = d.extract(frame, second), ClassicalDescriptor().extract(frame, second)
+        stale += got.sift.shape != want.sift.shape or not np.array_equal(got.thumb, want.thumb)
+    assert stale == 0

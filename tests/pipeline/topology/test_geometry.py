@@ -47,3 +47,21 @@ def test_count_ignores_the_global_rng():
         cv2.randu(np.empty((64, 64), np.float32), 0, 1)
         counts.append(count_inliers(a, b))
     assert counts[0] >= 80 and counts == [counts[0]] * 3
+
+
+def test_orb_uses_a_new_mask_even_when_it_takes_a_freed_masks_id():
+    """As in the classical descriptor, the ORB mask copy was keyed by id(mask) (96 corners found over a
+    freed full-frame mask's copy against 40 inside the new, smaller mask)."""
+    from app.pipeline.topology.geometry import OrbExtractor
+
+    grey = cv2.GaussianBlur(np.random.default_rng(0).integers(0, 255, (112, 128), dtype=np.uint8), (0, 0), 1.5)
+    counts = []
+    for _ in range(10):
+        orb = OrbExtractor()
+        first = np.ones(grey.shape, bool)
+        orb(grey, first)
+        del first
+        second = np.zeros(grey.shape, bool)
+        second[40:70, 40:80] = True
+        counts.append((orb(grey, second).count, OrbExtractor()(grey, second).count))
+    assert all(got == want for got, want in counts)
