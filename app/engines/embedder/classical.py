@@ -166,5 +166,9 @@ class ClassicalEmbedder(Embedder):
             return 0
         src = xa[[g.queryIdx for g in good]]
         dst = xb[[g.trainIdx for g in good]]
-        _, inl = cv2.findHomography(src, dst, cv2.RANSAC, self.params.ransac_px)
-        return int(inl.sum()) if inl is not None else 0
+        H, inl = cv2.findHomography(src, dst, cv2.RANSAC, self.params.ransac_px)
+        # no model, no support: the mask is not read then (findFundamentalMat leaves it unwritten in
+        # that case, see app/pipeline/topology/geometry.py; findHomography zeroes it today)
+        if H is None or inl is None:
+            return 0
+        return int(np.count_nonzero(inl))

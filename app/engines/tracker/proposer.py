@@ -4,7 +4,12 @@ of `bench_tracking.py real`.
 A stock tracker follows well through what the flow cannot carry (a jump between frames, a blurred or
 smeared frame) and never knows when to stop; the classical tracker asks it for a box only where its own
 flow step fails, and judges that box itself. CSRT needs the contrib build of OpenCV; MIL is in every
-build and stands in where CSRT is missing."""
+build and stands in where CSRT is missing.
+
+CSRT repeats itself exactly on the same frames, whatever cv2's global RNG holds. MIL does not: its
+random features come from a generator that cv2.setRNGSeed does not reach (two runs with the same seed
+differ), so where MIL stands in, a track that needed a proposal is not reproducible. The contrib
+build is a dependency for that reason too."""
 
 from __future__ import annotations
 
