@@ -3,10 +3,13 @@ as a procedure whose ingest job starts at once."""
 
 from __future__ import annotations
 
+import re
+
 from fastapi import APIRouter, HTTPException, Query, Request, status
 from pydantic import BaseModel, Field
 
 from app.api.deps import CurrentUser, SessionDep, SettingsDep, WriterUser
+from app.api.fields import NAME_MAX, Name
 from app.models import JobPublic, ProcedurePublic
 from app.procedures import register_video
 from app.uploads import ResumableUploads, StoredVideo, UploadError, store_stream
@@ -20,9 +23,9 @@ class UploadResult(BaseModel):
 
 
 class UploadCreate(BaseModel):
-    filename: str = Field(min_length=1, max_length=255)
+    filename: str = Field(min_length=1, max_length=NAME_MAX)
     size: int = Field(gt=0)
-    name: str | None = Field(default=None, max_length=255)
+    name: Name | None = None
 
 
 class UploadState(BaseModel):
@@ -75,24 +78,32 @@ def read_upload(upload_id: str, user: CurrentUser, settings: SettingsDep) -> Upl
     return UploadState(id=upload.id, filename=upload.filename, size=upload.size, offset=upload.offset)
 
 
-def _content_range_start(header: str | None) -> int:
-    # "bytes START-END/TOTAL"
-    try:
-        unit, _, rng = (header or "").partition(" ")
-        if unit != "bytes":
-            raise ValueError
-        return int(rng.split("-", 1)[0])
-    except ValueError as exc:
-        raise HTTPException(status_code=400, detail="Content-Range: bytes START-END/TOTAL is required") from exc
+_CONTENT_RANGE = re.compile(r"bytes (\d{1,20})-(\d{1,20})/(\d{1,20})")
+
+
+def _content_range(header: str | None, size: int) -> tuple[int, int]:
+    """START and END (inclusive) of "bytes START-END/TOTAL"; TOTAL must be the upload's size."""
+    match = _CONTENT_RANGE.fullmatch((header or "").strip())
+    if match is None:
+        raise HTTPException(status_code=400, detail="Content-Range: bytes START-END/TOTAL is required")
+    start, end, total = (int(g) for g in match.groups())
+    if end < start:
+        raise HTTPException(status_code=400, detail=f"Content-Range ends at byte {end}, before its start {start}")
+    if total != size:
+        raise HTTPException(status_code=400, detail=f"Content-Range's total {total} is not the upload's "
+                                                    f"size {size}")
+    return start, end
 
 
 @router.put("/uploads/{upload_id}", response_model=UploadState)
 async def append_upload(upload_id: str, request: Request, user: WriterUser, settings: SettingsDep) -> UploadState:
+    """One chunk, with `Content-Range: bytes START-END/TOTAL`: START is the server's offset, the body
+    holds exactly END-START+1 bytes, TOTAL is the size given at creation."""
     uploads = ResumableUploads(settings)
     try:
         upload = uploads.get(upload_id, user.id)
-        offset = await uploads.append(upload, _content_range_start(request.headers.get("content-range")),
-                                      request.stream())
+        start, end = _content_range(request.headers.get("content-range"), upload.size)
+        offset = await uploads.append(upload, start, end, request.stream())
     except UploadError as exc:
         raise _upload_error(exc) from exc
     return UploadState(id=upload.id, filename=upload.filename, size=upload.size, offset=offset)
