@@ -125,7 +125,15 @@ def _topology(client, procedure_id) -> dict:
 
 @pytest.mark.slow
 @pytest.mark.skipif(not Path("/proc/self/task").is_dir(), reason="finds serve's worker through /proc")
-def test_worker_killed_mid_job_is_restarted_and_the_job_finishes_as_uninterrupted(env, tmp_path):
+@pytest.mark.parametrize("backend", [
+    "sqlite",
+    pytest.param("redis", marks=pytest.mark.skipif(
+        not REDIS_URL, reason="no loopback Redis (scripts/test.sh starts one when redis-server is installed)")),
+])
+def test_worker_killed_mid_job_is_restarted_and_the_job_finishes_as_uninterrupted(env, tmp_path, backend):
+    env["LESIONMAP_QUEUE_BACKEND"] = backend
+    if backend == "redis":
+        env["LESIONMAP_REDIS_URL"] = REDIS_URL
     created = subprocess.run([sys.executable, "-m", "app.cli", "createuser", "doc@example.org",
                               "--password-stdin", "--name", "Dr K"], input="s3cret-pass\n", text=True,
                              env=env, capture_output=True, timeout=120)
