@@ -35,7 +35,7 @@ def _drag(page, start, end):
 def _draw_box(page, frame):
     page.locator("#goto").fill(str(frame))
     page.locator("#goto").press("Enter")
-    page.wait_for_function(f"document.getElementById('frame').dataset.index === '{frame}'")
+    page.wait_for_function(f"() => document.getElementById('frame').dataset.index === '{frame}'")
     page.locator("#boxes").click(position={"x": 3, "y": 3})  # focus the page, not the number field, so keys reach the viewer
     page.keyboard.press("n")
     x0, y0, x1, y1 = blob_box(frame)
@@ -45,6 +45,13 @@ def _draw_box(page, frame):
 
 def _prompt_boxes(page):
     return [re.search(r"\[([\d, ]+)\]", t).group(1) for t in page.locator("#prompt-list li").all_inner_texts()]
+
+
+def app_errors(page) -> list[str]:
+    """Page errors, less the one refusal the CSP keeps on purpose: viser's splat sorter probes eval at
+    start-up inside the 3D frame (whose policy is the only one with 'wasm-unsafe-eval'); the recording
+    plays regardless (tests/api/test_headers.py)."""
+    return [e for e in page.errors if not ("unsafe-eval" in e and "'wasm-unsafe-eval'" in e)]
 
 
 def test_whole_journey(page, server, tmp_path):
@@ -65,7 +72,7 @@ def test_whole_journey(page, server, tmp_path):
     page.set_input_files("#upload-file", str(video))
     page.fill("#upload-name", "Synthetic blob twice")
     page.get_by_role("button", name="Upload").click()
-    page.wait_for_function("document.getElementById('upload-status').textContent === 'uploaded'")
+    page.wait_for_function("() => document.getElementById('upload-status').textContent === 'uploaded'")
     row = page.locator("tr[data-procedure]", has_text="Synthetic blob twice")
     row.locator('.job[data-stage="topology"][data-status="done"]').wait_for(timeout=120_000)
     assert row.locator("progress").count() >= 1
@@ -74,8 +81,8 @@ def test_whole_journey(page, server, tmp_path):
 
     row.get_by_role("link").click()
     page.wait_for_url(f"{server.url}/procedures/{pid}")
-    page.wait_for_function("document.getElementById('frame').naturalWidth === 160")
-    page.wait_for_function("document.getElementById('timeline').dataset.points === '36'")
+    page.wait_for_function("() => document.getElementById('frame').naturalWidth === 160")
+    page.wait_for_function("() => document.getElementById('timeline').dataset.points === '36'")
 
     # Keys: F forward, D back.
     page.locator("#boxes").click(position={"x": 3, "y": 3})
@@ -94,23 +101,23 @@ def test_whole_journey(page, server, tmp_path):
     # Move the selected box, then undo the move; delete it, then undo the deletion.
     cx, cy = _to_screen(page, (x0 + x1) / 2, (y0 + y1) / 2)
     _drag(page, (cx, cy), (cx + 40, cy + 10))
-    page.wait_for_function(f"!document.getElementById('prompt-list').innerText.includes('[{drawn}]')")
+    page.wait_for_function(f"() => !document.getElementById('prompt-list').innerText.includes('[{drawn}]')")
     page.keyboard.press("Control+z")
-    page.wait_for_function(f"document.getElementById('prompt-list').innerText.includes('[{drawn}]')")
+    page.wait_for_function(f"() => document.getElementById('prompt-list').innerText.includes('[{drawn}]')")
     # Resize by the bottom-right corner handle of the selected box, then undo.
     page.mouse.click(cx, cy)
     _drag(page, _to_screen(page, x1, y1), _to_screen(page, x1 + 12, y1 + 8))
-    page.wait_for_function(f"!document.getElementById('prompt-list').innerText.includes('[{drawn}]')")
+    page.wait_for_function(f"() => !document.getElementById('prompt-list').innerText.includes('[{drawn}]')")
     resized = [float(v) for v in _prompt_boxes(page)[1].split(", ")]
     assert resized[:2] == [x0, y0] and abs(resized[2] - (x1 + 12)) <= 2 and abs(resized[3] - (y1 + 8)) <= 2
     page.keyboard.press("Control+z")
-    page.wait_for_function(f"document.getElementById('prompt-list').innerText.includes('[{drawn}]')")
+    page.wait_for_function(f"() => document.getElementById('prompt-list').innerText.includes('[{drawn}]')")
     page.locator("#boxes").click(position={"x": 3, "y": 3})
     page.mouse.click(cx, cy)
     page.keyboard.press("Delete")
-    page.wait_for_function("document.querySelectorAll('#prompt-list li[data-prompt]').length === 1")
+    page.wait_for_function("() => document.querySelectorAll('#prompt-list li[data-prompt]').length === 1")
     page.keyboard.press("Control+z")
-    page.wait_for_function("document.querySelectorAll('#prompt-list li[data-prompt]').length === 2")
+    page.wait_for_function("() => document.querySelectorAll('#prompt-list li[data-prompt]').length === 2")
     assert _prompt_boxes(page)[1] == drawn
 
     page.keyboard.press("?")
@@ -122,7 +129,7 @@ def test_whole_journey(page, server, tmp_path):
     page.get_by_role("button", name="Track", exact=True).click()
     page.wait_for_selector("#jobs .job[data-stage='tracking']")
     wait_idle(page, server, pid)
-    page.wait_for_function("document.querySelectorAll('#lanes .lane').length === 2", timeout=30_000)
+    page.wait_for_function("() => document.querySelectorAll('#lanes .lane').length === 2", timeout=30_000)
     stages = {j["stage"]: j["status"] for j in page.request.get(f"{server.url}/api/procedures/{pid}/jobs").json()["data"]}
     assert stages["tracking"] == stages["local3d"] == stages["identity"] == "done", stages
 
@@ -130,7 +137,7 @@ def test_whole_journey(page, server, tmp_path):
     page.locator("#goto").fill("8")
     page.locator("#goto").press("Enter")
     page.wait_for_selector("#masks img.mask")
-    page.wait_for_function("[...document.querySelectorAll('#masks img.mask')].every((m) => m.complete && m.naturalWidth > 0)")
+    page.wait_for_function("() => [...document.querySelectorAll('#masks img.mask')].every((m) => m.complete && m.naturalWidth > 0)")
     assert page.locator("#boxes rect.track-box").count() == 1
 
     # Another localization variant redraws the timeline and marks its row in the variant table.
@@ -144,14 +151,14 @@ def test_whole_journey(page, server, tmp_path):
     canvas = page.locator("#timeline-overlay").bounding_box()
     plot_left, plot_w = canvas["x"] + 44, canvas["width"] - 44 - 12
     page.mouse.click(plot_left + plot_w * 30 / 35, canvas["y"] + canvas["height"] / 2)
-    page.wait_for_function("document.getElementById('goto').value === '30'")
+    page.wait_for_function("() => document.getElementById('goto').value === '30'")
     assert "Frame 30" in page.inner_text("#node-caption")
     page.once("dialog", lambda d: d.accept())
     cut_x = plot_left + plot_w * 18 / 35
     _drag(page, (cut_x, canvas["y"] + 20), (plot_left + plot_w * 24 / 35, canvas["y"] + 20))
     page.wait_for_selector("#jobs .job[data-stage='localize']")
     wait_idle(page, server, pid)
-    page.wait_for_function("document.getElementById('timeline-info').textContent.includes('cut at frame 24')")
+    page.wait_for_function("() => document.getElementById('timeline-info').textContent.includes('cut at frame 24')")
 
     # 3D panel beside the track.
     page.locator("#track-list").get_by_role("button", name="Show 3D & details").first.click()
@@ -172,7 +179,7 @@ def test_whole_journey(page, server, tmp_path):
     page.goto(f"{server.url}/procedures/{pid}/review")
     page.wait_for_selector("#pair .score")
     assert "queue is empty" in page.inner_text("#queue-note")
-    page.wait_for_function("[...document.querySelectorAll('#pair img')].every((m) => m.complete && m.naturalWidth > 0)")
+    page.wait_for_function("() => [...document.querySelectorAll('#pair img')].every((m) => m.complete && m.naturalWidth > 0)")
     page.keyboard.press("c")
     page.wait_for_selector("#decisions tr[data-action='confirm']")
     assert "Confirmed" in page.inner_text("#review-status")
@@ -180,7 +187,7 @@ def test_whole_journey(page, server, tmp_path):
     page.wait_for_selector("#decisions tr[data-action='undo']")
     assert "doctor@example.org" in page.inner_text("#decisions")
     page.keyboard.press("c")
-    page.wait_for_function("document.querySelectorAll('#decisions tr[data-action]').length === 3")
+    page.wait_for_function("() => document.querySelectorAll('#decisions tr[data-action]').length === 3")
     screenshot(page, "05-review")
     decisions = page.request.get(f"{server.url}/api/procedures/{pid}/identity/decisions").json()
     assert [d["action"] for d in decisions] == ["confirm", "undo", "confirm"]
@@ -201,9 +208,9 @@ def test_whole_journey(page, server, tmp_path):
     page.goto(f"{server.url}/procedures/{pid}/reports")
     page.wait_for_selector("#variants table")
     page.wait_for_selector("#quality table")
-    page.wait_for_function("document.getElementById('scores').dataset.pairs === '1'")
+    page.wait_for_function("() => document.getElementById('scores').dataset.pairs === '1'")
     screenshot(page, "07-reports")
-    assert not page.errors, page.errors
+    assert not app_errors(page), page.errors
 
 
 VOC = """<annotation><filename>{name}</filename><size><width>160</width><height>120</height></size>
@@ -242,4 +249,4 @@ def test_voc_import_shows_every_problem_then_imports(page, server, tmp_path):
     assert "voc (case_1)" in page.inner_text("#prompt-list")
     assert page.input_value("#goto") == "3"  # the viewer went to the imported box
     assert page.locator("#boxes rect.prompt-box").count() == 1
-    assert not page.errors, page.errors
+    assert not app_errors(page), page.errors
