@@ -7,7 +7,13 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
+
+# Everything the program writes is patient data (database, queue, videos, frames, artifacts, exports):
+# files 0600 and directories 0700, whoever else shares the host. Set once at process start, so that
+# every writer (SQLite, ffmpeg, cv2, the worker processes serve starts) inherits it.
+UMASK = 0o077
 
 COMMANDS = [
     "serve", "worker", "migrate", "createuser", "demo", "synth",
@@ -27,6 +33,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    os.umask(UMASK)
     args = build_parser().parse_args(argv)
     try:
         return int(args._run(args) or 0)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 from pydantic import ValidationError
 
@@ -52,3 +54,25 @@ def test_production_refuses_a_short_secret_key(secret):
 def test_production_takes_a_long_secret_and_development_any():
     assert Settings(env="production", secret_key="k" * 32).env == "production"
     assert Settings(env="development", secret_key="x").secret_key == "x"
+
+
+@pytest.mark.slow  # two CLI processes, ~15 s
+def test_what_the_program_writes_is_private_to_its_user(tmp_path):
+    """Every file the CLI writes is 0600 and every directory 0700 (issue 15: they were world-readable)."""
+    import os
+    import stat
+    import subprocess
+    import sys
+
+    repo = Path(__file__).resolve().parents[1]
+    data = tmp_path / "data"
+    env = {k: v for k, v in os.environ.items() if not k.startswith("LESIONMAP_")}
+    env.update(LESIONMAP_DATA_DIR=str(data), PYTHONPATH=str(repo))
+    for argv in (["migrate"], ["createuser", "who@example.org", "--password-stdin"]):
+        done = subprocess.run([sys.executable, "-m", "app.cli", *argv], input="a-long-enough-password\n", text=True,
+                              env=env, cwd=tmp_path, capture_output=True, timeout=120)
+        assert done.returncode == 0, done.stderr
+    modes = {p.relative_to(tmp_path).as_posix(): stat.S_IMODE(p.stat().st_mode) for p in [data, *data.rglob("*")]}
+    assert "data/lesionmap.db" in modes
+    wrong = {p: oct(m) for p, m in modes.items() if m != (0o700 if (tmp_path / p).is_dir() else 0o600)}
+    assert wrong == {}
