@@ -51,13 +51,13 @@ def test_45k_frames_and_32_tracks_stay_responsive(page, server, tmp_path):
     log_in(page, server)
 
     page.goto(f"{server.url}/procedures/{pid}")
-    page.wait_for_function(f"document.getElementById('timeline').dataset.points === '{FRAMES}'", timeout=60_000)
+    page.wait_for_function(f"() => document.getElementById('timeline').dataset.points === '{FRAMES}'", timeout=60_000)
     ready_ms = page.evaluate("performance.now()")
     resources = page.evaluate("""() => Object.fromEntries(performance.getEntriesByType('resource')
         .filter((e) => /topology\\/(assignments|nodes|growth|revisits)|\\/tracks$/.test(e.name))
         .map((e) => [e.name.replace(/^.*\\/api\\/procedures\\/\\d+\\//, '').split('?')[0], Math.round(e.duration)]))""")
     first_draw = float(page.get_attribute("#timeline", "data-draw-ms"))
-    page.wait_for_function(f"document.querySelectorAll('#lanes .lane').length === {TRACKS}", timeout=60_000)
+    page.wait_for_function(f"() => document.querySelectorAll('#lanes .lane').length === {TRACKS}", timeout=60_000)
     redraws = page.evaluate(MEASURE_REDRAW, 20)
 
     rng = __import__("random").Random(0)
@@ -68,13 +68,13 @@ def test_45k_frames_and_32_tracks_stay_responsive(page, server, tmp_path):
     # Stepping with F through the viewer: time from key press to the new frame shown.
     page.locator("#goto").fill("30000")
     page.locator("#goto").press("Enter")
-    page.wait_for_function("document.getElementById('frame').dataset.index === '30000'")
+    page.wait_for_function("() => document.getElementById('frame').dataset.index === '30000'")
     page.locator("#boxes").click(position={"x": 3, "y": 3})
     steps = []
     for k in range(1, 31):
         start = page.evaluate("performance.now()")
         page.keyboard.press("f")
-        page.wait_for_function(f"document.getElementById('frame').dataset.index === '{30000 + k}'")
+        page.wait_for_function(f"() => document.getElementById('frame').dataset.index === '{30000 + k}'")
         steps.append(page.evaluate("performance.now()") - start)
     # Playback (Space): frames shown per second while the server decodes them.
     page.keyboard.press(" ")
@@ -86,7 +86,7 @@ def test_45k_frames_and_32_tracks_stay_responsive(page, server, tmp_path):
     page.locator("#timeline-overlay").scroll_into_view_if_needed()
     box = page.locator("#timeline-overlay").bounding_box()
     page.mouse.click(box["x"] + 44 + (box["width"] - 56) * 0.25, box["y"] + box["height"] / 2)
-    page.wait_for_function("!document.getElementById('node-frame').hidden && document.getElementById('node-frame').complete"
+    page.wait_for_function("() => !document.getElementById('node-frame').hidden && document.getElementById('node-frame').complete"
                            " && document.getElementById('node-frame').naturalWidth > 0")
     assert "→ node" in page.inner_text("#node-caption")
     assert abs(int(page.input_value("#goto")) - FRAMES // 4) < 200
@@ -99,7 +99,7 @@ def test_45k_frames_and_32_tracks_stay_responsive(page, server, tmp_path):
     assert registered.returncode == 0, registered.stderr
     big_id = int(registered.stdout.strip().splitlines()[-1])
     page.goto(f"{server.url}/procedures/{big_id}")
-    page.wait_for_function("document.getElementById('frame').naturalWidth === 1280")
+    page.wait_for_function("() => document.getElementById('frame').naturalWidth === 1280")
     fetch_big = page.evaluate(MEASURE_FETCH, rng.sample(range(BIG_FRAMES), 30))
     page.locator("#boxes").click(position={"x": 3, "y": 3})
     page.keyboard.press(" ")
