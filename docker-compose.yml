@@ -15,6 +15,14 @@ x-lesionmap-env: &lesionmap-env
   LESIONMAP_TRACKER_ENGINE: ${LESIONMAP_TRACKER_ENGINE:-classical}
   LESIONMAP_SAM2_CHECKPOINT: ${LESIONMAP_SAM2_CHECKPOINT:-}
 
+# The lesionmap containers run as the image's unprivileged `lesionmap` account (Dockerfile) with no
+# Linux capabilities and no privilege gain (no setuid): port 8000 needs none. A data volume made by
+# an older, root-run image is root-owned: hand it over once with
+#   docker run --rm -v <project>_data:/data python:3.11-slim chown -R 10001:10001 /data
+x-lesionmap-hardening: &lesionmap-hardening
+  cap_drop: [ALL]
+  security_opt: ["no-new-privileges:true"]
+
 services:
   redis:
     image: redis:7-alpine
@@ -26,12 +34,14 @@ services:
       retries: 10
 
   migrate:
+    <<: *lesionmap-hardening
     build: .
     command: ["lesionmap", "migrate"]
     environment: *lesionmap-env
     volumes: ["data:/data"]
 
   api:
+    <<: *lesionmap-hardening
     build: .
     command: ["lesionmap", "serve", "--no-worker", "--host", "0.0.0.0", "--port", "8000"]
     environment: *lesionmap-env
@@ -45,6 +55,7 @@ services:
       interval: 10s
 
   worker:
+    <<: *lesionmap-hardening
     build: .
     command: ["lesionmap", "worker"]
     environment: *lesionmap-env

@@ -76,3 +76,32 @@ def test_what_the_program_writes_is_private_to_its_user(tmp_path):
     assert "data/lesionmap.db" in modes
     wrong = {p: oct(m) for p, m in modes.items() if m != (0o700 if (tmp_path / p).is_dir() else 0o600)}
     assert wrong == {}
+
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def test_the_image_runs_as_an_unprivileged_user_through_the_cli():
+    """Dockerfile: the last USER is not root and comes after every RUN (issue 15: the image ran as
+    root); the command is the `lesionmap` CLI, whose entry point sets the 077 umask."""
+    lines = [ln.strip() for ln in (REPO / "Dockerfile").read_text().splitlines() if ln.strip()
+             and not ln.lstrip().startswith("#")]
+    instructions = [ln.split(None, 1) for ln in lines if ln.split(None, 1)[0].isupper()]
+    users = [i for i, (op, *_) in enumerate(instructions) if op == "USER"]
+    assert users, "the Dockerfile has no USER instruction: the container runs as root"
+    user = instructions[users[-1]][1].split(":")[0]
+    assert user not in ("root", "0")
+    assert all(op != "RUN" for op, *_ in instructions[users[-1]:])
+    cmd = next(rest for op, rest in reversed(instructions) if op == "CMD")
+    assert cmd.startswith('["lesionmap"')
+
+
+def test_compose_runs_lesionmap_services_without_capabilities():
+    yaml = pytest.importorskip("yaml")
+    services = yaml.safe_load((REPO / "docker-compose.yml").read_text())["services"]
+    ours = {name: s for name, s in services.items() if s.get("build")}
+    assert set(ours) == {"migrate", "api", "worker"}
+    for name, service in ours.items():
+        assert service["command"][0] == "lesionmap", name
+        assert service.get("cap_drop") == ["ALL"] and "no-new-privileges:true" in service.get("security_opt", []), name
+        assert service.get("user") in (None, "lesionmap", "10001:10001"), name
