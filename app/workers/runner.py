@@ -193,17 +193,21 @@ def sweep_stale(stale_after: timedelta = STALE_AFTER) -> dict[str, list[int]]:
     cutoff = utcnow() - stale_after
     outcome: dict[str, list[int]] = {"requeued": [], "failed": [], "cancelled": []}
     failed: list[tuple[StageContext, str]] = []
+    # A read first: nearly every sweep finds nothing, and need not take the write lock to learn that.
+    with session_scope(write=False) as session:
+        suspects = {job.id: job.attempts for job in session.exec(select(Job).where(Job.status == JobStatus.running))
+                    if _why_dead(job, cutoff)}
+    if not suspects:
+        return outcome
     with session_scope() as session:
         # SQLite: the write transaction (BEGIN IMMEDIATE) makes concurrent sweepers take turns;
         # elsewhere the row locks do, and a row another sweeper holds is its to handle.
-        running = session.exec(select(Job).where(Job.status == JobStatus.running)
+        running = session.exec(select(Job).where(Job.id.in_(suspects), Job.status == JobStatus.running)
                                .with_for_update(skip_locked=True)).all()
         for job in running:
-            beat = job.heartbeat_at or job.started_at
-            stale = beat is None or as_utc(beat) < cutoff
-            if not stale and not owner_is_dead(read_owner(job.id), job.attempts):
+            how = _why_dead(job, cutoff)  # again: it may have stamped since the read
+            if how is None or job.attempts != suspects[job.id]:
                 continue
-            how = "stopped responding" if stale else "process is gone"
             if job.cancel_requested:
                 job.status, job.finished_at, job.message = JobStatus.cancelled, utcnow(), "cancelled"
                 outcome["cancelled"].append(job.id)
@@ -230,6 +234,15 @@ def sweep_stale(stale_after: timedelta = STALE_AFTER) -> dict[str, list[int]]:
             except Exception:  # noqa: BLE001 - the job is already failed; the hook's error is only logged
                 log.exception("on_failure of job %s (%s) failed", ctx.job_id, ctx.stage)
     return outcome
+
+
+def _why_dead(job: Job, cutoff: datetime) -> str | None:
+    beat = job.heartbeat_at or job.started_at
+    if beat is None or as_utc(beat) < cutoff:
+        return "stopped responding"
+    if owner_is_dead(read_owner(job.id), job.attempts):
+        return "process is gone"
+    return None
 
 
 def as_utc(at: datetime) -> datetime:

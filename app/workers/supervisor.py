@@ -30,6 +30,7 @@ class Supervisor:
         self._proc: subprocess.Popen | None = None
         self.starts = 0
         self.exit_codes: list[int] = []
+        self.delays: list[float] = []  # each restart's back-off, for the log and for tests
         # The worker is spawned from this thread and it lives until stop(): a child's PR_SET_PDEATHSIG
         # fires when the thread that forked it ends, not only when the process does.
         self._thread = threading.Thread(target=self._run, name="lesionmap-supervisor", daemon=True)
@@ -71,6 +72,7 @@ class Supervisor:
                     backoff = self.min_backoff
                 log.warning("the worker (pid %s) exited with status %s; starting it again in %.0f s",
                             proc.pid, proc.returncode, backoff)
+            self.delays.append(backoff)
             if self._stop.wait(backoff):
                 return
             backoff = min(backoff * 2, self.max_backoff)

@@ -149,7 +149,9 @@ def test_heartbeat_is_stamped_while_the_stage_reports_nothing(procedure_id, fake
 
     def run(ctx):
         started = _job(ctx.job_id).heartbeat_at
-        time.sleep(0.5)  # no progress reports
+        deadline = time.monotonic() + 20
+        while _job(ctx.job_id).heartbeat_at - started < timedelta(seconds=0.2) and time.monotonic() < deadline:
+            time.sleep(0.05)  # no progress reports
         seen["beat"] = _job(ctx.job_id).heartbeat_at - started
         seen["owner"] = heartbeat.read_owner(ctx.job_id)
 
@@ -171,7 +173,9 @@ def test_attempt_taken_over_by_a_sweeper_writes_nothing(procedure_id, fake_stage
     def run(ctx):
         # A zero cutoff: the sweep takes the job however recently this process stamped it.
         seen["outcome"] = runner.sweep_stale(stale_after=timedelta(0))
-        time.sleep(0.3)
+        deadline = time.monotonic() + 20
+        while not ctx.lost and time.monotonic() < deadline:  # the heartbeat's next stamp finds no row
+            time.sleep(0.02)
         seen["lost"] = ctx.lost
         seen["cancelled"] = ctx.cancelled()
         with pytest.raises(JobLost):

@@ -63,17 +63,15 @@ def test_restarts_back_off_while_the_worker_keeps_dying():
         return _Exited()
 
     sup = Supervisor(["worker"], min_backoff=0.05, max_backoff=0.4, poll=0.01, popen=popen).start()
-    _wait_for(lambda: len(spawned) >= 6, timeout=10)
+    _wait_for(lambda: len(spawned) >= 6, timeout=20)
     sup.stop()
+    assert sup.delays[:5] == [0.05, 0.1, 0.2, 0.4, 0.4]
     gaps = [b - a for a, b in zip(spawned, spawned[1:], strict=False)]
-    assert gaps[0] >= 0.05 and gaps[1] >= 0.1 and gaps[2] >= 0.2
-    assert all(0.4 <= g < 1.5 for g in gaps[3:5])  # capped at max_backoff
+    assert all(gap >= delay for gap, delay in zip(gaps, sup.delays, strict=False))
     assert set(sup.exit_codes) == {2}
 
 
-def test_a_worker_that_ran_long_restarts_without_delay():
-    spawned: list[float] = []
-
+def test_a_worker_that_ran_long_restarts_after_the_shortest_delay():
     class _Long(_Exited):
         def __init__(self):
             self.polls = 0
@@ -82,15 +80,11 @@ def test_a_worker_that_ran_long_restarts_without_delay():
             self.polls += 1
             return None if self.polls < 3 else 1  # ran a while, then died
 
-    def popen(argv):
-        spawned.append(time.monotonic())
-        return _Long()
-
-    sup = Supervisor(["worker"], min_backoff=0.05, max_backoff=5, healthy_after=0.0, poll=0.01, popen=popen).start()
-    _wait_for(lambda: len(spawned) >= 4, timeout=10)
+    sup = Supervisor(["worker"], min_backoff=0.05, max_backoff=5, healthy_after=0.0, poll=0.01,
+                     popen=lambda argv: _Long()).start()
+    _wait_for(lambda: len(sup.delays) >= 4, timeout=20)
     sup.stop()
-    gaps = [b - a for a, b in zip(spawned, spawned[1:], strict=False)]
-    assert all(g < 1.0 for g in gaps[:3])  # the delay went back to min_backoff each time
+    assert set(sup.delays) == {0.05}
 
 
 def test_stop_while_waiting_to_restart_starts_nothing():
