@@ -37,6 +37,16 @@ def _huey():
     return huey
 
 
+def host_id() -> str:
+    """Where a pid means something: the host name plus the pid namespace, since two containers can
+    share a host name (host networking) while each sees only its own processes."""
+    try:
+        namespace = os.readlink("/proc/self/ns/pid")
+    except OSError:
+        namespace = ""
+    return f"{socket.gethostname()} {namespace}".strip()
+
+
 def owner_key(job_id: int) -> str:
     return f"{_OWNER_PREFIX}{job_id}"
 
@@ -70,7 +80,7 @@ def pid_alive(pid: int) -> bool:
 def owner_is_dead(owner: dict[str, Any] | None, attempt: int) -> bool:
     """True only when the record names this attempt, on this host, in a process that is gone. Any
     doubt (no record, another host, an older attempt) answers False: the heartbeat age decides."""
-    if not owner or owner.get("attempt") != attempt or owner.get("host") != socket.gethostname():
+    if not owner or owner.get("attempt") != attempt or owner.get("host") != host_id():
         return False
     pid = owner.get("pid")
     return isinstance(pid, int) and pid != os.getpid() and not pid_alive(pid)
@@ -92,7 +102,7 @@ class JobHeartbeat:
     def __enter__(self) -> JobHeartbeat:
         try:
             _huey().put(owner_key(self.ctx.job_id),
-                        {"host": socket.gethostname(), "pid": os.getpid(), "attempt": self.ctx.attempt})
+                        {"host": host_id(), "pid": os.getpid(), "attempt": self.ctx.attempt})
         except Exception:  # noqa: BLE001 - without the record a dead worker is still found by heartbeat age
             log.warning("could not record the owner of job %s", self.ctx.job_id, exc_info=True)
         self._thread.start()

@@ -104,7 +104,7 @@ def test_cancel_asked_of_a_dead_job_is_honoured(procedure_id, no_dispatch):
 
 def _owner(job_id, pid, attempt=1, host=None):
     heartbeat._huey().put(heartbeat.owner_key(job_id),
-                          {"host": host or socket.gethostname(), "pid": pid, "attempt": attempt})
+                          {"host": host or heartbeat.host_id(), "pid": pid, "attempt": attempt})
 
 
 def test_dead_local_owner_is_found_before_the_cutoff(procedure_id, no_dispatch):
@@ -116,10 +116,12 @@ def test_dead_local_owner_is_found_before_the_cutoff(procedure_id, no_dispatch):
         dead = _stranded(procedure_id, age=fresh)
         alive = _stranded(procedure_id, age=fresh)
         elsewhere = _stranded(procedure_id, age=fresh)
+        other_container = _stranded(procedure_id, age=fresh)  # same host name, another pid namespace
         older_attempt = _stranded(procedure_id, age=fresh, attempts=2)
         _owner(dead, gone.pid)
         _owner(alive, living.pid)
         _owner(elsewhere, gone.pid, host="another-host")
+        _owner(other_container, gone.pid, host=f"{socket.gethostname()} pid:[1]")
         _owner(older_attempt, gone.pid, attempt=1)
         outcome = runner.sweep_stale()
         assert outcome["requeued"] == [dead]
@@ -160,7 +162,7 @@ def test_heartbeat_is_stamped_while_the_stage_reports_nothing(procedure_id, fake
         job_id = runner.enqueue(session, procedure_id, "fake_silent").id
     assert _job(job_id).status == "done"
     assert seen["beat"] >= timedelta(seconds=0.2)
-    assert seen["owner"] == {"host": socket.gethostname(), "pid": os.getpid(), "attempt": 1}
+    assert seen["owner"] == {"host": heartbeat.host_id(), "pid": os.getpid(), "attempt": 1}
     assert heartbeat.read_owner(job_id) is None  # removed when the attempt ends
 
 
