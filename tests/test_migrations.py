@@ -74,6 +74,10 @@ def test_integrity_upgrade_keeps_rows_and_stops_id_reuse(tmp_path):
         _insert(conn, "track_frame", track_id=t1, frame=2, x0=0, y0=0, x1=1, y1=1, score=1, outside=0)
         _insert(conn, "decision", procedure_id=pid, a=t1, b=t2, action="confirm", user_id=uid, at=now, note="")
         _insert(conn, "decision", procedure_id=pid, a=t1, b=99, action="reject", user_id=uid, at=now, note="")
+        _insert(conn, "job", procedure_id=pid, stage="tracking", status="failed", progress=0, message="failed",
+                params="{}", attempts=2, max_attempts=2, cancel_requested=0, created_at=now,
+                error='ValueError: no frames in /srv/lesionmap/data/videos/ab.mp4\nTraceback (most recent call '
+                      'last):\n  File "/srv/app/workers/runner.py", line 3, in execute_job')
     engine.dispose()
 
     upgrade(url)
@@ -83,6 +87,7 @@ def test_integrity_upgrade_keeps_rows_and_stops_id_reuse(tmp_path):
         assert conn.execute(text("SELECT count(*) FROM track_frame")).scalar() == 1
         assert conn.execute(text("SELECT count(*) FROM track")).scalar() == 2
         assert len(conn.execute(text("SELECT uid FROM procedure")).scalar()) == 32
+        assert conn.execute(text("SELECT error FROM job")).scalar() == "ValueError: no frames in ab.mp4"
         keys = conn.execute(text("SELECT a_key, b_key FROM decision ORDER BY id")).all()
         assert keys == [(f"{t1}:-:2-6", f"{t2}:-:2-6"), (f"{t1}:-:2-6", None)]
         conn.execute(text("DELETE FROM track WHERE id = :id"), {"id": t2})

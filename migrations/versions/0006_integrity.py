@@ -5,6 +5,7 @@ Revision ID: 0006_integrity
 Revises: 0005_identity
 Create Date: 2026-12-16 16:37:09.835600
 """
+import re
 import uuid
 from collections.abc import Sequence
 
@@ -50,7 +51,24 @@ def _backfill_decision_keys() -> None:
                      {'ak': keys.get(a), 'bk': keys.get(b), 'id': did})
 
 
+# Directories of an absolute path, as app/workers/runner.py strips them from new errors (a frozen copy:
+# a migration must not change when the app does).
+_SERVER_PATH = re.compile(r"""(?<![\w./\\])(?:[A-Za-z]:)?[/\\](?:[^\s'"/\\<>|:]+[/\\])+""")
+
+
+def _clean_job_errors() -> None:
+    """Errors stored before 0006 carry a traceback with server paths, shown to every role: keep the
+    first line, without the paths (the logs have the rest)."""
+    bind = op.get_bind()
+    for jid, error in bind.execute(sa.text('SELECT id, error FROM job WHERE error IS NOT NULL')).all():
+        line = next((part.strip() for part in error.splitlines() if part.strip()), '')
+        clean = _SERVER_PATH.sub('', line)[:300]
+        if clean != error:
+            bind.execute(sa.text('UPDATE job SET error = :e WHERE id = :id'), {'e': clean, 'id': jid})
+
+
 def upgrade() -> None:
+    _clean_job_errors()
     op.create_table('login_failure',
     sa.Column('id', sa.Integer(), nullable=False),
     sa.Column('at', sqlmodel.sql.sqltypes.UTCDateTime(), nullable=False),
