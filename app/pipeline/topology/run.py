@@ -7,8 +7,9 @@ per-procedure codebook is learnt after the pass, from the features of the whole 
 from __future__ import annotations
 
 import contextlib
+import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -71,6 +72,33 @@ class FeatureStore:
         return np.vstack(self._direct) if self._direct else np.zeros((0, 1), np.float32)
 
 
+_cv2_threads_lock = threading.Lock()
+_cv2_single: dict[str, int] = {"holders": 0, "saved": 0}
+
+
+@contextlib.contextmanager
+def single_threaded_opencv() -> Iterator[None]:
+    """OpenCV single-threaded while any caller is inside; the process's own setting back after the last.
+
+    cv2.setNumThreads is process-wide and the worker runs jobs in threads. Each run saving and
+    restoring it alone let two overlapping runs leave the process at 1 thread for good (the second
+    saved the first's 1 and restored it last), and turned OpenCV's pool back on under a run still
+    decoding. Results do not depend on the thread count (tests/pipeline/topology/test_reproducible.py);
+    the time does."""
+    with _cv2_threads_lock:
+        if _cv2_single["holders"] == 0:
+            _cv2_single["saved"] = cv2.getNumThreads()
+            cv2.setNumThreads(1)
+        _cv2_single["holders"] += 1
+    try:
+        yield
+    finally:
+        with _cv2_threads_lock:
+            _cv2_single["holders"] -= 1
+            if _cv2_single["holders"] == 0:
+                cv2.setNumThreads(_cv2_single["saved"])
+
+
 def _check(cancelled: Callable[[], bool] | None, where: str) -> None:
     if cancelled is not None and cancelled():
         raise TopologyCancelled(f"topology cancelled during {where}")
@@ -127,12 +155,8 @@ def run_topology(video_path: Path, params: TopologyParams | None = None, descrip
     t0 = time.perf_counter()
     # Per-frame OpenCV calls work on ~300-pixel images, where OpenCV's thread pool costs more than it
     # gives and competes with the decoder's threads; run them single-threaded for the decode loop.
-    threads = cv2.getNumThreads()
-    cv2.setNumThreads(1)
-    try:
+    with single_threaded_opencv():
         registry, fov, store, _ = decode_features(video_path, params, descriptor, progress, cancelled)
-    finally:
-        cv2.setNumThreads(threads)
     timings["decode_and_features"] = time.perf_counter() - t0
     _check(cancelled, "descriptor encoding")
 

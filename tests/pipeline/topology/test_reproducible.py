@@ -74,3 +74,66 @@ def test_a_fresh_process_agrees_with_a_warm_one(small_procedure, tmp_path):
     warm = run_topology(small_procedure, TopologyParams(stride=1)).to_json()
     assert _comparable(fresh)["calibration"] == _comparable(warm)["calibration"]
     assert _comparable(fresh) == _comparable(warm)
+
+
+def test_opencv_thread_count_does_not_change_the_topology(small_procedure):
+    # the worker and analyze may leave OpenCV's pool at different sizes; reductions must not follow it
+    threads = cv2.getNumThreads()
+    try:
+        docs = []
+        for n in (1, 4):
+            cv2.setNumThreads(n)
+            docs.append(_comparable(run_topology(small_procedure, TopologyParams(stride=1)).to_json()))
+    finally:
+        cv2.setNumThreads(threads)
+    assert docs[0] == docs[1]
+
+
+class _Stop(Exception):
+    pass
+
+
+def test_overlapping_runs_give_opencv_its_thread_count_back(monkeypatch, tmp_path):
+    """Two runs in worker threads, the second starting while the first decodes and ending after it:
+    each saved and restored cv2's thread count alone, so the second restored the first's 1 for good."""
+    import threading
+
+    import app.pipeline.topology.run as run_module
+
+    a_in, b_in, a_out = threading.Event(), threading.Event(), threading.Event()
+    seen: dict[str, int] = {}
+
+    def decode(video_path, *args, **kwargs):
+        if video_path.name == "a":
+            a_in.set()
+            b_in.wait(10)
+        else:
+            b_in.set()
+            a_out.wait(10)
+            seen["b_after_a_left"] = cv2.getNumThreads()
+        raise _Stop
+
+    def run(name: str) -> None:
+        try:
+            run_topology(tmp_path / name)
+        except _Stop:
+            pass
+
+    monkeypatch.setattr(run_module, "decode_features", decode)
+    threads = cv2.getNumThreads()
+    cv2.setNumThreads(max(2, threads))
+    try:
+        before = cv2.getNumThreads()
+        ta = threading.Thread(target=run, args=("a",))
+        tb = threading.Thread(target=run, args=("b",))
+        ta.start()
+        assert a_in.wait(10)
+        tb.start()
+        ta.join(10)
+        a_out.set()
+        tb.join(10)
+        after = cv2.getNumThreads()
+    finally:
+        cv2.setNumThreads(threads)
+    assert seen["b_after_a_left"] == 1        # still decoding: still single-threaded
+    assert after == before
