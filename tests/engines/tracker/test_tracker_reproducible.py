@@ -12,9 +12,10 @@ from app.engines.tracker.classical import ClassicalTracker
 from app.engines.tracker.proposer import BoxProposer
 
 
-def _track(frames, box):
+def _track(frames, box, tracker: ClassicalTracker | None = None):
+    out = (tracker or ClassicalTracker()).propagate(frames, box, "forward")
     return [(o.box, o.score, o.lost, o.reason, None if o.mask is None else hashlib.sha1(o.mask.tobytes()).hexdigest())
-            for o in ClassicalTracker().propagate(frames, box, "forward")]
+            for o in out]
 
 
 def _move_global_rng(seed: int) -> None:
@@ -34,6 +35,16 @@ def test_same_track_after_the_global_rng_moved():
         runs.append(_track(frames, boxes[0]))
     assert len(runs[0]) == 30 and not runs[0][-1][2]
     assert runs[1] == runs[0] and runs[2] == runs[0]
+
+
+def test_one_tracker_for_many_prompts_tracks_each_as_a_fresh_one_would():
+    # the worker and analyze build one tracker and hand it every prompt in turn; a track that ended
+    # on an occlusion (its proposer running) comes first
+    first_frames, first_boxes = render_blob(n=30, occlude_from=15)
+    frames, boxes = render_blob(n=30, seed=3, radius=30)
+    shared = ClassicalTracker()
+    _track(first_frames, first_boxes[0], shared)
+    assert _track(frames, boxes[0], shared) == _track(frames, boxes[0])
 
 
 def _proposals(kind: str, frames, box, seed: int) -> list:
