@@ -46,6 +46,7 @@ def test_no_request_from_the_spec_is_a_server_error(app, tmp_path):
     import schemathesis
     from hypothesis import HealthCheck, given, settings
     from hypothesis import strategies as st
+    from schemathesis.core import NotSet
     from schemathesis.python import asgi
 
     schema = schemathesis.openapi.from_dict(app.openapi())
@@ -78,12 +79,18 @@ def test_no_request_from_the_spec_is_a_server_error(app, tmp_path):
             def fuzz(case):
                 if time.monotonic() > deadline:
                     return
-                response = case.call(session=client, headers={"x-csrf-token": token})
                 sent[operation.label] += 1
+                body = "-" if isinstance(case.body, NotSet) else str(case.body)[:300]
+                what = f"{case.method} {case.formatted_path} query={case.query} body={body}"
+                try:
+                    response = case.call(session=client, headers={"x-csrf-token": token})
+                except Exception as exc:  # noqa: BLE001 - the in-process client re-raises what the app raised
+                    statuses[500] += 1
+                    errors.append(f"{what} -> raised {exc.__class__.__name__}: {str(exc)[:300]}")
+                    return
                 statuses[response.status_code] += 1
                 if response.status_code >= 500:
-                    errors.append(f"{case.method} {case.formatted_path} query={case.query} "
-                                  f"body={str(case.body)[:300]} -> {response.status_code} {response.text[:300]}")
+                    errors.append(f"{what} -> {response.status_code} {response.text[:300]}")
             return fuzz
 
         for operation in operations:
