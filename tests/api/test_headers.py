@@ -121,6 +121,7 @@ def test_video_uploads_keep_their_own_cap(monkeypatch, tmp_path):
         put = c.put(f"/api/uploads/{upload['id']}", content=video,
                     headers={"content-range": f"bytes 0-{len(video) - 1}/{len(video)}"})
         assert put.status_code == 200 and put.json()["offset"] == len(video)
+        assert c.delete(f"/api/uploads/{upload['id']}").status_code == 204  # the data dir is shared
         assert c.post(f"/api/procedures/{streamed.json()['procedure']['id']}/prompts/json",
                       json=[{"frame": 1, "box": blob_box(1), "label": "x" * 1000}]).status_code == 413
 
