@@ -91,6 +91,17 @@ def get_or_404(session: Session, model: type[Row], key: object) -> Row:
     return row
 
 
+def get_live_or_404(session: Session, model: type[Row], key: object) -> Row:
+    """Like get_or_404, for a row that belongs to a procedure (track, prompt, job, cloud): a deleted
+    procedure's rows are as gone as the procedure, even one a stage wrote while the delete ran."""
+    row = get_or_404(session, model, key)
+    procedure = session.get(Procedure, row.procedure_id)
+    if procedure is None or procedure.deleted_at is not None:
+        what = getattr(model, "__tablename__", model.__name__.lower())
+        raise HTTPException(status_code=404, detail=f"{what} {key} belongs to a deleted procedure")
+    return row
+
+
 def get_procedure(procedure_id: DbId, session: SessionDep, user: CurrentUser) -> Procedure:
     procedure = get_or_404(session, Procedure, procedure_id)
     if procedure.deleted_at is not None:

@@ -111,3 +111,19 @@ def test_ids_and_offsets_past_int64_are_422_not_500(client):
         assert client.get(url).status_code in (403, 422), url
     assert client.get("/api/procedures", params={"offset": huge}).status_code == 422
     assert client.post("/api/procedures/1/tracking", json={"prompt_ids": [huge]}).status_code in (404, 422)
+
+
+def test_rows_a_stage_writes_during_the_delete_are_not_served(client, tmp_path):
+    from app.models import Track
+
+    procedure = _upload(client, write_video(tmp_path / "r.mp4", frames=8, size=(64, 48)))
+    assert client.delete(f"/api/procedures/{procedure['id']}").status_code == 204
+    with session_scope() as session:  # a tracking job that finished writing after the delete
+        track = Track(procedure_id=procedure["id"], source_width=64, source_height=48, work_width=64,
+                      work_height=48, engine_name="e", engine_version="1", tracked_frames=1)
+        session.add(track)
+        session.flush()
+        tid = track.id
+    for url in (f"/api/tracks/{tid}", f"/api/tracks/{tid}/masks/0.png", f"/api/tracks/{tid}/outline/0.jpg"):
+        response = client.get(url)
+        assert response.status_code == 404 and "deleted" in response.json()["detail"], url

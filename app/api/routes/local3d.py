@@ -12,7 +12,7 @@ from sqlmodel import select
 
 from app.api.deps import CurrentUser, SessionDep, SettingsDep
 from app.api.fields import DbId
-from app.models import LocalCloudPublic, LocalCloudRow
+from app.models import LocalCloudPublic, LocalCloudRow, Procedure
 
 router = APIRouter(prefix="/api", tags=["local3d"])
 
@@ -21,7 +21,7 @@ VISER_CLIENT = Path(viser.__file__).parent / "client" / "build"
 
 def _cloud(session: SessionDep, track_id: int) -> LocalCloudRow:
     row = session.exec(select(LocalCloudRow).where(LocalCloudRow.track_id == track_id)).first()
-    if row is None:
+    if row is None or session.get(Procedure, row.procedure_id).deleted_at is not None:
         raise HTTPException(status_code=404, detail=f"track {track_id} has no local 3D yet")
     return row
 

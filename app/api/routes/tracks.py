@@ -9,7 +9,7 @@ from fastapi.concurrency import run_in_threadpool
 from pydantic import BaseModel, Field
 from sqlmodel import col, func, select
 
-from app.api.deps import CurrentUser, ProcedureDep, SessionDep, SettingsDep, WriterUser, get_or_404
+from app.api.deps import CurrentUser, ProcedureDep, SessionDep, SettingsDep, WriterUser, get_live_or_404
 from app.api.fields import INT64_MAX, DbId, FrameIndex
 from app.api.routes.prompts import MAX_PROMPTS_PER_REQUEST
 from app.frames import decode_frame
@@ -57,7 +57,7 @@ class TrackDetail(TrackPublic):
 @router.get("/tracks/{track_id}", response_model=TrackDetail)
 def read_track(track_id: DbId, session: SessionDep, user: CurrentUser) -> TrackDetail:
     """The track with its frames as parallel arrays: frame[i], box[i] (source px), score[i], outside[i]."""
-    track = get_or_404(session, Track, track_id)
+    track = get_live_or_404(session, Track, track_id)
     rows = session.exec(select(TrackFrameRow).where(TrackFrameRow.track_id == track.id)
                         .order_by(TrackFrameRow.frame)).all()
     frames = {"frame": [r.frame for r in rows],
@@ -71,7 +71,7 @@ def read_track(track_id: DbId, session: SessionDep, user: CurrentUser) -> TrackD
 def read_mask(track_id: DbId, frame: FrameIndex, session: SessionDep, user: CurrentUser,
               size: str = Query("work", pattern="^(work|source)$")) -> Response:
     """The mask of one frame as an RGBA overlay (filled, with an outline)."""
-    track = get_or_404(session, Track, track_id)
+    track = get_live_or_404(session, Track, track_id)
     row = session.get(TrackFrameRow, (track.id, frame))
     if row is None or row.mask_rle is None:
         raise HTTPException(status_code=404, detail=f"track {track_id} has no mask at frame {frame}")
@@ -84,7 +84,7 @@ def read_mask(track_id: DbId, frame: FrameIndex, session: SessionDep, user: Curr
 async def read_outline(track_id: DbId, frame: FrameIndex, session: SessionDep, settings: SettingsDep,
                        user: CurrentUser) -> Response:
     """The frame around the track's box with its mask outline (review evidence, record thumbnails)."""
-    track = get_or_404(session, Track, track_id)
+    track = get_live_or_404(session, Track, track_id)
     row = session.get(TrackFrameRow, (track.id, frame))
     if row is None or row.outside:
         raise HTTPException(status_code=404, detail=f"track {track_id} is not visible at frame {frame}")
