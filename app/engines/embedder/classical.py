@@ -8,8 +8,9 @@ distance to the light, not the lesion. Each block is a probability histogram sto
 the blocks are scaled by sqrt(block weight) and concatenated, so the dot product of two embeddings is
 the weighted mean Bhattacharyya coefficient of the blocks, in [0, 1].
 
-Verification: SIFT keypoints inside the (dilated) mask of each crop, Lowe ratio test, then a RANSAC
-homography (a lesion is a small, roughly planar patch); the number of inliers is the evidence."""
+Verification: SIFT keypoints inside the (dilated) mask of each crop, Lowe ratio test both ways (mutual
+matches only), then a RANSAC homography (a lesion is a small, roughly planar patch); the number of
+inliers is the evidence."""
 
 from __future__ import annotations
 
@@ -81,7 +82,7 @@ def _block(values: np.ndarray, bins: int) -> np.ndarray:
 
 class ClassicalEmbedder(Embedder):
     name = "classical-hist-lbp-sift"
-    version = "1"
+    version = "2"  # 2: verification counts one-to-one (mutual) matches only
 
     def __init__(self, params: ClassicalEmbedderParams | None = None, **_: object) -> None:
         self.params = params or ClassicalEmbedderParams()
@@ -154,14 +155,22 @@ class ClassicalEmbedder(Embedder):
         xy = np.array([kp.pt for kp in kps], np.float32).reshape(-1, 2)
         return xy, desc
 
+    def _ratio_matches(self, da: np.ndarray, db: np.ndarray) -> list:
+        return [pair[0] for pair in self._matcher.knnMatch(da, db, k=2)
+                if len(pair) == 2 and pair[0].distance < self.params.ratio * pair[1].distance]
+
     def inliers(self, fa: tuple[np.ndarray, np.ndarray | None], fb: tuple[np.ndarray, np.ndarray | None]) -> int:
         (xa, da), (xb, db) = fa, fb
         if da is None or db is None or len(da) < 4 or len(db) < 4:
             return 0
-        good = []
-        for pair in self._matcher.knnMatch(da, db, k=2):
-            if len(pair) == 2 and pair[0].distance < self.params.ratio * pair[1].distance:
-                good.append(pair[0])
+        # One-to-one correspondences only: a's keypoint and b's must each be the other's ratio-test
+        # match. A one-way match lets many keypoints of one view land on a few of the other, and RANSAC
+        # then fits a homography to that pile: different smooth synthetic polyps scored 12-43 "inliers"
+        # (one with 33 keypoints matched 43 times), more than the same polyp's tracks (at most 14);
+        # mutual matches leave at most 9 for either there (app.synth seeds 71, 73, 79 at realistic speed).
+        good = self._ratio_matches(da, db)
+        back = {m.queryIdx: m.trainIdx for m in self._ratio_matches(db, da)}
+        good = [m for m in good if back.get(m.trainIdx) == m.queryIdx]
         if len(good) < 4:
             return 0
         src = xa[[g.queryIdx for g in good]]

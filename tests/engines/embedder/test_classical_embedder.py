@@ -5,6 +5,7 @@ import cv2
 import numpy as np
 
 from app.engines.embedder.classical import ClassicalEmbedder
+from app.pipeline.identity import IdentityParams
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "pipeline" / "identity"))
 from identity_helpers import render_lesion  # noqa: E402
@@ -60,3 +61,19 @@ def test_feature_matching_verifies_a_warped_view_and_not_another_lesion():
     f0, f1, f2 = emb.features(crop, mask), emb.features(warped, wmask), emb.features(other, omask)
     assert emb.inliers(f0, f1) >= 15
     assert emb.inliers(f0, f2) < 8
+
+
+def test_many_keypoints_on_a_few_of_the_other_view_are_not_verification():
+    """Issue 14: one-way ratio matches let clusters of one view's keypoints land on a few of the other's,
+    and RANSAC fits a homography to the pile (different synthetic polyps scored up to 43 inliers with 33
+    keypoints on one side). Only one-to-one matches count."""
+    emb = ClassicalEmbedder()
+    rng = np.random.default_rng(5)
+    desc_b = rng.uniform(0, 100, (6, 128)).astype(np.float32)
+    xy_b = np.array([[10, 10], [60, 12], [30, 50], [70, 70], [12, 80], [50, 90]], np.float32)
+    # eight keypoints of a within a pixel of each of b's six, their descriptors a little off b's
+    xy_a = np.repeat(xy_b, 8, axis=0) + rng.uniform(-0.5, 0.5, (48, 2)).astype(np.float32)
+    desc_a = np.repeat(desc_b, 8, axis=0) + rng.normal(0, 1.0, (48, 128)).astype(np.float32)
+    assert emb.inliers((xy_a, desc_a), (xy_b, desc_b)) < IdentityParams().match_min_inliers
+    # the same keypoints, one each, are a correspondence
+    assert emb.inliers((xy_b + 0.3, desc_b + 0.5), (xy_b, desc_b)) == 6
