@@ -104,13 +104,17 @@ def real_ids(client, tmp_path):
     """Ids of rows that exist, so that a refusal cannot be a 404 for a missing row."""
     from tests.utils.videos import write_video
 
+    token = client.headers["X-CSRF-Token"]
     video = write_video(tmp_path / "walk.mp4", frames=8)
     created = client.post("/api/procedures", params={"filename": "walk.mp4"}, content=video.read_bytes()).json()
     pid = created["procedure"]["id"]
     prompt = client.post(f"/api/procedures/{pid}/prompts", json={"frame": 1, "box": [2, 2, 20, 20]}).json()
     upload = client.post("/api/uploads", json={"filename": "x.mp4", "size": 10}).json()
-    return {"procedure_id": pid, "prompt_id": prompt["id"], "job_id": created["job"]["id"], "upload_id": upload["id"],
-            "track_id": 1, "registry_index": 0, "frame": 0}
+    yield {"procedure_id": pid, "prompt_id": prompt["id"], "job_id": created["job"]["id"], "upload_id": upload["id"],
+           "track_id": 1, "registry_index": 0, "frame": 0}
+    # Other tests count what uploads/ holds; the CSRF walk has dropped the client's header by now.
+    gone = client.delete(f"/api/uploads/{upload['id']}", headers={"X-CSRF-Token": token})
+    assert gone.status_code == 204, gone.text
 
 
 def _url(path: str, ids: dict) -> str:
