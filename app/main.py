@@ -10,7 +10,6 @@ import re
 from collections.abc import Callable
 from pathlib import Path
 
-import swagger_ui_bundle
 from fastapi import Depends, FastAPI, HTTPException, Request
 from fastapi.responses import RedirectResponse
 from fastapi.staticfiles import StaticFiles
@@ -200,7 +199,7 @@ def create_app() -> FastAPI:
     async def _to_login(request: Request, exc: LoginRequired) -> RedirectResponse:
         return RedirectResponse(f"/login?next={request.url.path}", status_code=303)
 
-    app.mount("/static/swagger", StaticFiles(directory=swagger_ui_bundle.swagger_ui_path), name="swagger")
+    app.mount("/static/swagger", StaticFiles(directory=docs.SWAGGER_STATIC), name="swagger")
     app.mount("/static", StaticFiles(directory=STATIC_DIR), name="static")
     # viser's self-contained client, same origin, no websocket: it plays back a .viser file given as
     # ?playbackPath=/api/tracks/N/local3d/cloud.viser (which is behind login).

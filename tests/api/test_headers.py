@@ -198,6 +198,9 @@ def test_pages_swagger_and_viser_load_under_the_policy(live, tmp_path):
         page.goto(f"{live}/docs")
         # The bundle's own markup: its script and the inline start-up script both ran.
         page.wait_for_selector("#swagger-ui .swagger-ui", state="attached", timeout=30_000)
+        # ... and it read the schema: Swagger UI 4 refused OpenAPI 3.1 with "no valid version field".
+        page.wait_for_selector("#swagger-ui .opblock", timeout=30_000)
+        assert "valid version field" not in page.inner_text("#swagger-ui")
 
         page.goto(f"{live}/procedures/{pid}")
         page.locator("#track-list").get_by_role("button", name="Show 3D & details").first.click()
