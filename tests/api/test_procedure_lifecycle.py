@@ -116,8 +116,14 @@ def test_ids_and_offsets_past_int64_are_422_not_500(client):
 def test_rows_a_stage_writes_during_the_delete_are_not_served(client, tmp_path):
     from app.models import Track
 
-    procedure = _upload(client, write_video(tmp_path / "r.mp4", frames=8, size=(64, 48)))
+    response = client.post("/api/procedures", params={"filename": "r.mp4"},
+                           content=write_video(tmp_path / "r.mp4", frames=8, size=(64, 48)).read_bytes())
+    procedure, job = response.json()["procedure"], response.json()["job"]
+    prompt = client.post(f"/api/procedures/{procedure['id']}/prompts", json={"frame": 1, "box": [2, 2, 20, 20]}).json()
     assert client.delete(f"/api/procedures/{procedure['id']}").status_code == 204
+    assert client.get(f"/api/jobs/{job['id']}").status_code == 404
+    assert client.post(f"/api/jobs/{job['id']}/retry").status_code == 404
+    assert client.get(f"/api/prompts/{prompt['id']}").status_code == 404
     with session_scope() as session:  # a tracking job that finished writing after the delete
         track = Track(procedure_id=procedure["id"], source_width=64, source_height=48, work_width=64,
                       work_height=48, engine_name="e", engine_version="1", tracked_frames=1)

@@ -8,7 +8,7 @@ from fastapi import APIRouter, HTTPException, status
 from pydantic import BaseModel, Field, ValidationError
 from sqlmodel import func, select
 
-from app.api.deps import CurrentUser, ProcedureDep, SessionDep, WriterUser, get_or_404
+from app.api.deps import CurrentUser, ProcedureDep, SessionDep, WriterUser, get_live_or_404
 from app.api.fields import DbId
 from app.models import AuditEvent, Job, JobPublic, JobsPublic
 from app.workers import runner
@@ -63,12 +63,12 @@ def create_job(procedure: ProcedureDep, body: JobCreate, session: SessionDep, us
 
 @router.get("/jobs/{job_id}", response_model=JobPublic)
 def read_job(job_id: DbId, session: SessionDep, user: CurrentUser) -> Job:
-    return get_or_404(session, Job, job_id)
+    return get_live_or_404(session, Job, job_id)
 
 
 @router.post("/jobs/{job_id}/cancel", response_model=JobPublic)
 def cancel_job(job_id: DbId, session: SessionDep, user: WriterUser) -> Job:
-    job = get_or_404(session, Job, job_id)
+    job = get_live_or_404(session, Job, job_id)
     if job.status in ("done", "failed", "cancelled"):
         raise HTTPException(status_code=409, detail=f"the job is already {job.status}")
     session.add(AuditEvent(user_id=user.id, action="cancel", target_type="job", target_id=job.id))
@@ -77,7 +77,7 @@ def cancel_job(job_id: DbId, session: SessionDep, user: WriterUser) -> Job:
 
 @router.post("/jobs/{job_id}/retry", response_model=JobPublic)
 def retry_job(job_id: DbId, session: SessionDep, user: WriterUser) -> Job:
-    job = get_or_404(session, Job, job_id)
+    job = get_live_or_404(session, Job, job_id)
     try:
         session.add(AuditEvent(user_id=user.id, action="retry", target_type="job", target_id=job.id))
         return runner.retry(session, job)

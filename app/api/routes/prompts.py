@@ -9,7 +9,7 @@ from fastapi.concurrency import run_in_threadpool
 from pydantic import BaseModel, Field
 from sqlmodel import col, select
 
-from app.api.deps import CurrentUser, ProcedureDep, SessionDep, WriterUser, get_or_404
+from app.api.deps import CurrentUser, ProcedureDep, SessionDep, WriterUser, get_live_or_404
 from app.api.fields import INT64_MAX, DbId, Label
 from app.models import AuditEvent, LesionPrompt, Procedure, PromptPublic, Track
 from app.pipeline.prompts import (
@@ -104,7 +104,7 @@ def create_prompt(procedure: ProcedureDep, body: PromptCreate, session: SessionD
 @router.patch("/prompts/{prompt_id}", response_model=PromptPublic)
 def update_prompt(prompt_id: DbId, body: PromptUpdate, session: SessionDep, user: WriterUser):
     """Move or resize a box. Its track (if any) is kept until it is tracked again."""
-    row = get_or_404(session, LesionPrompt, prompt_id)
+    row = get_live_or_404(session, LesionPrompt, prompt_id)
     procedure = session.get(Procedure, row.procedure_id)
     prompt = _checked(procedure, row.frame if body.frame is None else body.frame,
                       body.box or [row.x0, row.y0, row.x1, row.y1],
@@ -121,7 +121,7 @@ def update_prompt(prompt_id: DbId, body: PromptUpdate, session: SessionDep, user
 @router.delete("/prompts/{prompt_id}", status_code=status.HTTP_204_NO_CONTENT)
 def delete_prompt(prompt_id: DbId, session: SessionDep, user: WriterUser) -> None:
     """Deletes the box and the track made from it."""
-    row = get_or_404(session, LesionPrompt, prompt_id)
+    row = get_live_or_404(session, LesionPrompt, prompt_id)
     session.add(AuditEvent(user_id=user.id, action="prompt_delete", target_type="prompt", target_id=row.id,
                            detail={"frame": row.frame, "box": [row.x0, row.y0, row.x1, row.y1]}))
     session.delete(row)
@@ -177,4 +177,4 @@ async def import_prompts_voc(procedure: ProcedureDep, files: list[UploadFile], s
 
 @router.get("/prompts/{prompt_id}", response_model=PromptPublic)
 def read_prompt(prompt_id: DbId, session: SessionDep, user: CurrentUser) -> PromptPublic:
-    return _public(session, [get_or_404(session, LesionPrompt, prompt_id)])[0]
+    return _public(session, [get_live_or_404(session, LesionPrompt, prompt_id)])[0]
