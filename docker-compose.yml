@@ -44,6 +44,7 @@ services:
     <<: *lesionmap-hardening
     build: .
     command: ["lesionmap", "serve", "--no-worker", "--host", "0.0.0.0", "--port", "8000"]
+    restart: unless-stopped
     environment: *lesionmap-env
     volumes: ["data:/data"]
     ports: ["127.0.0.1:8000:8000"]
@@ -58,6 +59,9 @@ services:
     <<: *lesionmap-hardening
     build: .
     command: ["lesionmap", "worker"]
+    # A worker that dies is started again; the job it held is re-queued by the other workers' sweep
+    # (or its own, at start) once its heartbeat is 30 s old.
+    restart: unless-stopped
     environment: *lesionmap-env
     volumes: ["data:/data", "${LESIONMAP_CHECKPOINTS:-./checkpoints}:/checkpoints:ro"]
     depends_on:
