@@ -11,7 +11,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from app.pipeline.identity.shape import shape_agreement, solidity, whole_outline_median
+from app.pipeline.identity.shape import shape_agreement, solidity, whole_outline_median, whole_outline_spread
 from app.pipeline.identity.types import IdentityParams, TrackInput
 
 
@@ -67,6 +67,13 @@ class AppearanceIndex:
         views = np.asarray(views, dtype=np.int64)
         return whole_outline_median(self.solidity[views], None if self.cut is None else self.cut[views])
 
+    def track_solidity_spread(self, views: np.ndarray) -> float:
+        """How much the given views of a track disagree on its solidity (shape.whole_outline_spread)."""
+        if self.solidity is None:
+            return 0.0
+        views = np.asarray(views, dtype=np.int64)
+        return whole_outline_spread(self.solidity[views], None if self.cut is None else self.cut[views])
+
 
 def appearance_terms(index: AppearanceIndex, a: int, b: int, params: IdentityParams,
                      verifier: Verifier | None = None) -> dict[str, Any]:
@@ -74,12 +81,22 @@ def appearance_terms(index: AppearanceIndex, a: int, b: int, params: IdentityPar
     pairs), match, appearance."""
     va, vb = index.usable(a, params.min_view_pixels), index.usable(b, params.min_view_pixels)
     sim = index.embeddings[va] @ index.embeddings[vb].T
-    ka, kb = np.unravel_index(int(np.argmax(sim)), sim.shape)
+    # The view pair with the most evidence, ramped similarity times the reliability of the smaller
+    # view, not merely the most similar pair, whose small view could scale away an as similar pair of
+    # large views (app.synth seed 11 at realistic speed: one polyp's two tracks, raw 0.986 with a
+    # 196-pixel view gave 0.43, the same similarity between larger views 0.64). Nothing above the
+    # floor: the most similar pair, as before.
+    rel = np.minimum(np.minimum.outer(index.pixels[va], index.pixels[vb]) / max(params.reliable_view_pixels, 1), 1.0)
+    ramp = np.clip((sim - params.hist_floor) / (params.hist_ceiling - params.hist_floor), 0.0, 1.0)
+    evidence = rel * ramp
+    pick = evidence if evidence.max() > 0 else sim
+    ka, kb = np.unravel_index(int(np.argmax(pick)), sim.shape)
     ia, ib = int(va[ka]), int(vb[kb])
     raw = float(sim[ka, kb])
-    reliability = min(1.0, min(index.pixels[ia], index.pixels[ib]) / max(params.reliable_view_pixels, 1))
+    reliability = float(rel[ka, kb])
+    noise = params.shape_noise_scale * (index.track_solidity_spread(va) + index.track_solidity_spread(vb))
     shape = shape_agreement(index.track_solidity(va), index.track_solidity(vb), params.shape_tolerance,
-                            params.shape_limit)
+                            params.shape_limit, noise)
     hist = reliability * float(np.clip((raw - params.hist_floor) / (params.hist_ceiling - params.hist_floor),
                                        0.0, 1.0)) * (1.0 if shape is None else shape)
     best_inliers = 0

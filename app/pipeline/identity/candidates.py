@@ -104,6 +104,37 @@ def node_coassignment(nodes_a: np.ndarray, nodes_b: np.ndarray, hops: int,
     return min(a_close, b_close)
 
 
+def apparent_sides(track: TrackInput) -> np.ndarray | None:
+    """Apparent size (sqrt of box area, px) per frame of the track; None without boxes."""
+    if track.boxes is None:
+        return None
+    boxes = np.asarray(track.boxes, dtype=np.float64).reshape(-1, 4)
+    return np.sqrt(np.clip(boxes[:, 2] - boxes[:, 0], 0, None) * np.clip(boxes[:, 3] - boxes[:, 1], 0, None))
+
+
+def near_nodes(track: TrackInput, near_share: float) -> np.ndarray:
+    """Layer 1 nodes of the visible frames in which the lesion looks at least `near_share` times as
+    large as it ever does in the track (-1 = not placed): where the camera was close to it.
+
+    A lesion is seen from far away for a long time (app.synth at realistic speed: 350-450 frames, the
+    camera travelling 60-75 mm towards or away from it), and Layer 1 places the camera, not the lesion:
+    the far frames' nodes are where the camera was, tens of millimetres from the lesion, and a short
+    track of the same lesion seen close up shares only the close end. The largest apparent size is
+    taken over all visible frames, placed or not, so a track whose close frames Layer 1 did not place
+    has no place evidence rather than the place of its far frames. All visible frames without boxes."""
+    vis = ~track.outside
+    if track.nodes is None:
+        return np.zeros(0, dtype=np.int64)
+    side = apparent_sides(track)
+    if side is None or near_share <= 0 or not np.isfinite(side[vis]).any():
+        return track.nodes[vis]
+    placed = vis & (track.nodes >= 0) & np.isfinite(side)
+    if not placed.any():
+        return track.nodes[vis]
+    near = placed & (side >= near_share * side[placed].max())
+    return track.nodes[near]
+
+
 def node_sizes(track: TrackInput) -> dict[int, float]:
     """Median apparent size (sqrt of box area, px) of the lesion per Layer 1 node, over the visible
     placed frames with a box; empty without nodes or boxes."""

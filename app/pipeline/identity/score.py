@@ -17,6 +17,7 @@ from typing import Any
 from app.pipeline.identity.appearance import AppearanceIndex, Verifier, appearance_terms
 from app.pipeline.identity.candidates import (
     Candidate,
+    near_nodes,
     node_coassignment,
     node_sizes,
     size_ratio,
@@ -159,8 +160,8 @@ def score_pair(cand: Candidate, ta: TrackInput, tb: TrackInput, index: Appearanc
     terms: dict[str, Any] = appearance_terms(index, cand.a, cand.b, params, verifier)
     node = None
     if ta.nodes is not None and tb.nodes is not None:
-        node = node_coassignment(ta.nodes[~ta.outside], tb.nodes[~tb.outside], params.node_hops,
-                                 params.node_support_share)
+        node = node_coassignment(near_nodes(ta, params.near_share), near_nodes(tb, params.near_share),
+                                 params.node_hops, params.node_support_share)
     components: dict[str, float | None] = {
         "appearance": terms["appearance"],
         "node": node,

@@ -52,6 +52,13 @@ class IdentityParams:
     # A node holding fewer than this share of a track's placed frames is not part of its place (a
     # mislocalized frame); see candidates.node_coassignment.
     node_support_share: float = 0.05
+    # A track's place is read from the frames where the lesion looks at least this share of its largest
+    # apparent size among the frames Layer 1 placed (candidates.near_nodes): Layer 1 places the camera,
+    # and a lesion seen from afar for hundreds of frames would otherwise "be" everywhere the camera was
+    # on its way. 0 = every frame (the rule before issue 14). Set on the six realistic-speed development
+    # procedures of issue 14 (app.synth seeds 7, 11, 23, 71, 73, 79, the pipeline's own tracks): same-
+    # lesion auto-merges at 0.5, purity 1.0 throughout, 36 at 0.5, 38 at 0.7, 36 at 0.8-0.9.
+    near_share: float = 0.7
     # Temporal separation: exp(-gap / temporal_scale), gap in registry frames between the two tracks'
     # visible intervals. Short gaps are track fragmentation (the masklet was lost and restarted).
     temporal_scale: float = 150.0
@@ -61,6 +68,11 @@ class IdentityParams:
     # per track): the same lesion differed by <= 0.066, look-alike lesions of one colour by up to 0.24.
     shape_tolerance: float = 0.04
     shape_limit: float = 0.12
+    # The solidity difference is first reduced by this many times the sum of the two tracks' own view
+    # scatter (median absolute deviation over their whole-outline views, shape.whole_outline_spread):
+    # tracker masks regrow ragged after an occlusion, and a difference the masks' own noise explains is
+    # no evidence of another outline. GT masks scatter little, so clean tracks keep the plain ramp.
+    shape_noise_scale: float = 1.0
     # Node veto: a pair whose node component (when there is one) is below `node_merge_min` is not
     # auto-merged whatever its score, but reviewed: Layer 1 places most of their frames apart.
     node_merge_min: float = 0.5
@@ -97,8 +109,12 @@ class IdentityParams:
             raise ValueError("hist_ceiling must exceed hist_floor")
         if self.shape_limit <= self.shape_tolerance:
             raise ValueError("shape_limit must exceed shape_tolerance")
+        if self.shape_noise_scale < 0:
+            raise ValueError("shape_noise_scale must be non-negative")
         if self.size_ratio_max < 1:
             raise ValueError("size_ratio_max is a ratio of the larger to the smaller size: at least 1")
+        if not 0 <= self.near_share <= 1:
+            raise ValueError("near_share must lie in [0, 1]")
         if not 0 <= self.node_support_share < 1:
             raise ValueError("node_support_share must lie in [0, 1)")
         if self.ambiguity_margin < 0:

@@ -86,3 +86,30 @@ def test_same_look_same_place_but_different_size_from_there_goes_to_review():
     far = pair(100.0)  # one lesion looks 5x the other from the same node: two lesions
     assert far.score == pytest.approx(same.score)  # the score is unchanged; only the proposal is gated
     assert far.proposal == "review" and "size" in far.reason
+
+
+def test_a_track_is_placed_where_the_lesion_looked_large_not_where_it_was_seen_from_afar():
+    """Issue 14: at realistic speed a lesion is seen for hundreds of frames while the camera travels
+    60-75 mm towards it, and Layer 1 places the camera: the insertion track's frames spread over most of
+    the map, and the min-direction node share with the lesion's close-up withdrawal track was 0.25
+    (app.synth seed 71, vetoed). Its place is read where it looked at least near_share of its largest."""
+    from app.pipeline.identity.candidates import near_nodes
+
+    p = IdentityParams()
+    emb = ClassicalEmbedder()
+    approach = make_track(1, 0, 300, lesion=0, nodes=[n for n in range(10) for _ in range(30)])
+    side = 300.0 / np.linspace(70.0, 5.0, 300)  # apparent size ~ 1 / distance as the camera closes in
+    approach.boxes = np.stack([np.full(300, 10.0), np.full(300, 10.0), 10 + side, 10 + side], axis=1)
+    close = with_boxes(make_track(2, 900, 930, lesion=0, nodes=[9] * 15 + [8] * 15, view_offset=5), 55.0)
+    elsewhere = with_boxes(make_track(3, 1000, 1030, lesion=0, nodes=[2] * 15 + [3] * 15, view_offset=3), 55.0)
+    assert set(near_nodes(approach, p.near_share).tolist()) == {9}
+    all_frames = node_coassignment(approach.nodes, close.nodes, p.node_hops, p.node_support_share)
+    assert all_frames == pytest.approx(0.3)  # what the node component was before: a veto
+    pairs = {(q.a, q.b): q for q in score_tracks([approach, close, elsewhere], emb, p, verifier=emb)}
+    assert pairs[(1, 2)].components["node"] == pytest.approx(1.0)
+    assert pairs[(1, 2)].proposal == "auto-merge"
+    # A lesion seen close up at nodes 2-3 is not where the approaching camera passed on its way.
+    assert pairs[(1, 3)].components["node"] == pytest.approx(0.0)
+    assert pairs[(1, 3)].proposal == "review" and "places them apart" in pairs[(1, 3)].reason
+    # Without boxes every visible frame counts, as before.
+    assert near_nodes(make_track(4, 0, 5, lesion=0, nodes=[1, 2, 3, -1, 4]), p.near_share).tolist() == [1, 2, 3, -1, 4]

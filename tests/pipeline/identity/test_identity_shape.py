@@ -138,3 +138,44 @@ def test_shape_of_a_track_sliding_out_of_frame_comes_from_its_whole_outlines():
     assert pair.components["shape"] == 1.0 and pair.components["hist"] > 0.5
     # With every view cut the track keeps a value (the cut outlines are all there is).
     assert track_solidity(b_views[:3], 50) == solidity(b_views[0].mask)
+
+
+def bitten(degrees, size=64, r=20):
+    """A disc with a wedge missing: the ragged mask of a tracker regrowing after an occlusion."""
+    yy, xx = np.mgrid[:size, :size]
+    angle = np.degrees(np.arctan2(yy - size / 2, xx - size / 2)) % 360
+    return disc(size, r) & ~(angle < degrees)
+
+
+def test_a_solidity_difference_within_the_tracks_own_mask_scatter_is_no_shape_evidence():
+    """Issue 14: one sessile polyp's track whose masks regrew ragged (app.synth seed 79 at realistic
+    speed: whole-outline views 0.61-0.98) lost its colour credit against the polyp's clean tracks. The
+    difference is judged against the scatter of each track's own views; a track whose views agree on a
+    concave outline still gets none."""
+    from app.engines.embedder.classical import ClassicalEmbedder
+    from app.pipeline.identity import TrackInput, score_tracks
+    from app.pipeline.identity.shape import whole_outline_spread
+
+    rng = np.random.default_rng(0)
+    crop = np.clip(rng.normal((200, 90, 90), 4, (64, 64, 3)), 0, 255).astype(np.uint8)
+
+    def track(tid, start, masks):
+        frames = np.arange(start, start + len(masks))
+        return TrackInput(tid, frames, np.zeros(len(masks), bool),
+                          [TrackView(start + i, crop, m) for i, m in enumerate(masks)])
+
+    ragged = [disc(), disc(), bitten(90), bitten(120)]
+    spread = whole_outline_spread(np.array([solidity(m) for m in ragged]), None)
+    assert spread > 0.08
+    assert whole_outline_spread(np.array([solidity(disc())] * 3), None) == 0.0
+    pairs = {(p.a, p.b): p for p in score_tracks(
+        [track(1, 0, [disc()] * 3), track(2, 100, ragged), track(3, 200, [head_on_stalk()] * 3)],
+        ClassicalEmbedder(), IdentityParams())}
+    assert pairs[(1, 2)].components["shape"] == 1.0 and pairs[(1, 2)].components["hist"] > 0.5
+    assert pairs[(1, 3)].components["shape"] == 0.0
+    strict = {(p.a, p.b): p for p in score_tracks(
+        [track(1, 0, [disc()] * 3), track(2, 100, ragged)], ClassicalEmbedder(),
+        IdentityParams(shape_noise_scale=0.0))}
+    assert strict[(1, 2)].components["shape"] < 0.5  # the plain ramp
+    assert shape_agreement(0.9, 0.7, 0.04, 0.12, noise=0.17) == 1.0
+    assert abs(shape_agreement(0.9, 0.7, 0.04, 0.12, noise=0.12) - 0.5) < 1e-9
