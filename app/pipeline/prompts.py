@@ -16,7 +16,7 @@ from defusedxml import DefusedXmlException
 from defusedxml import ElementTree as SafeET
 from pydantic import TypeAdapter, ValidationError
 
-from app.api.fields import INT64_MAX, LABEL_MAX, NAME_MAX, Label
+from app.fields import INT64_MAX, LABEL_MAX, NAME_MAX, Label
 
 Box = tuple[float, float, float, float]
 SOURCES = ("api", "voc", "json")

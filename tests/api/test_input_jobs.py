@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import pytest
 
-from app.api.fields import INT64_MAX
+from app.fields import INT64_MAX
 from app.workers.stages import STAGES
 from tests.utils.videos import write_blob_video
 

@@ -11,7 +11,8 @@ from pydantic import BaseModel
 from sqlmodel import col, select
 
 from app.api.deps import AdminUser, SessionDep, get_or_404
-from app.api.fields import INT64_MAX, DbId
+from app.api.fields import DbId
+from app.fields import INT64_MAX
 from app.identity_store import decision_log
 from app.models import AuditEvent, DecisionPublic, Procedure, ProcedurePublic
 

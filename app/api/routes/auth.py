@@ -6,7 +6,7 @@ from fastapi import APIRouter, Depends, HTTPException, Request
 from pydantic import BaseModel, Field
 
 from app.api.deps import CurrentUser, SessionDep, check_csrf
-from app.api.fields import NAME_MAX, PASSWORD_MAX
+from app.fields import NAME_MAX, PASSWORD_MAX
 from app.logins import Throttled, authenticate, change_password, end_session, start_session
 from app.models import User, UserPublic
 

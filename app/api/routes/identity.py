@@ -10,7 +10,7 @@ from pydantic import BaseModel, Field
 from sqlmodel import select
 
 from app.api.deps import ProcedureDep, SessionDep, SettingsDep, WriterUser
-from app.api.fields import INT64_MAX, Note
+from app.fields import INT64_MAX, Note
 from app.identity_store import current, decision_log, track_keys
 from app.models import AuditEvent, Decision, DecisionPublic, IdentityPair, IdentityRun
 from app.pipeline.identity import pair_key

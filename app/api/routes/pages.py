@@ -8,8 +8,8 @@ from fastapi import APIRouter, Depends, Form, HTTPException, Request
 from fastapi.responses import HTMLResponse, RedirectResponse
 
 from app.api.deps import CurrentUser, ProcedureDep, SessionDep, check_csrf
-from app.api.fields import NAME_MAX, PASSWORD_MAX
 from app.api.routes.auth import login_or_raise
+from app.fields import NAME_MAX, PASSWORD_MAX
 from app.logins import end_session, start_session
 from app.security import csrf_matches, new_csrf_token
 from app.templating import templates

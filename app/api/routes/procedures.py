@@ -10,8 +10,8 @@ from sqlmodel import func, select
 
 from app import procedures
 from app.api.deps import CurrentUser, ProcedureDep, SessionDep, SettingsDep, WriterUser
-from app.api.fields import INT64_MAX
 from app.audit import audit_read
+from app.fields import INT64_MAX
 from app.models import (
     Procedure,
     ProcedurePublic,

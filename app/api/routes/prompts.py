@@ -10,7 +10,8 @@ from pydantic import BaseModel, Field
 from sqlmodel import col, select
 
 from app.api.deps import CurrentUser, ProcedureDep, SessionDep, WriterUser, get_live_or_404
-from app.api.fields import INT64_MAX, DbId, Label
+from app.api.fields import DbId
+from app.fields import INT64_MAX, MAX_PROMPTS_PER_REQUEST, Label
 from app.models import AuditEvent, LesionPrompt, Procedure, PromptPublic, Track
 from app.pipeline.prompts import (
     MAX_XML_BYTES,
@@ -26,9 +27,8 @@ from app.pipeline.prompts import (
 router = APIRouter(prefix="/api", tags=["prompts"])
 
 MAX_VOC_FILES = 100_000
-# Each prompt becomes a track, and tracking one reads its whole stretch of video: a batch beyond this
-# is a mistake (every box of a VOC folder instead of one seed per appearance), not a review.
-MAX_PROMPTS_PER_REQUEST = 1000
+# Each prompt becomes a track, and tracking one reads its whole stretch of video: a batch beyond
+# MAX_PROMPTS_PER_REQUEST is a mistake (every box of a VOC folder instead of one seed per appearance).
 
 Frame = Annotated[int, Field(ge=0, le=INT64_MAX, description="video frame index")]
 

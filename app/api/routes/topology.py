@@ -14,7 +14,7 @@ from pydantic import BaseModel, Field
 from sqlmodel import func, select
 
 from app.api.deps import ProcedureDep, SessionDep, SettingsDep, WriterUser
-from app.api.fields import INT64_MAX
+from app.fields import INT64_MAX
 from app.models import AuditEvent, JobPublic, NodePublic, RevisitEvent, TopologyPublic, TopologyRun, TopoNode
 from app.workers.runner import enqueue
 

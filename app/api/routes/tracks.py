@@ -10,8 +10,8 @@ from pydantic import BaseModel, Field
 from sqlmodel import col, func, select
 
 from app.api.deps import CurrentUser, ProcedureDep, SessionDep, SettingsDep, WriterUser, get_live_or_404
-from app.api.fields import INT64_MAX, DbId, FrameIndex
-from app.api.routes.prompts import MAX_PROMPTS_PER_REQUEST
+from app.api.fields import DbId, FrameIndex
+from app.fields import INT64_MAX, MAX_PROMPTS_PER_REQUEST
 from app.frames import decode_frame
 from app.models import AuditEvent, Job, JobPublic, LesionPrompt, Procedure, Track, TrackFrameRow, TrackPublic
 from app.pipeline.masks import mask_to_png, rle_decode

@@ -9,7 +9,7 @@ from fastapi import APIRouter, HTTPException, Query, Request, status
 from pydantic import BaseModel, Field
 
 from app.api.deps import CurrentUser, SessionDep, SettingsDep, WriterUser
-from app.api.fields import NAME_MAX, Name
+from app.fields import NAME_MAX, Name
 from app.models import JobPublic, ProcedurePublic
 from app.procedures import register_video
 from app.uploads import ResumableUploads, StoredVideo, UploadError, store_stream
