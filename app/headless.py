@@ -6,7 +6,6 @@ the config snapshot and a validation report, so one config file reproduces the r
 
 from __future__ import annotations
 
-import hashlib
 import json
 import sys
 import time
@@ -36,6 +35,7 @@ from app.pipeline.topology import TopologyParams, run_topology
 from app.pipeline.tracking import track_prompt
 from app.pipeline.video import VideoFrames, scan
 from app.thumbnails import outline_jpeg
+from app.uploads import sha256_of
 
 Log = Callable[[str], None]
 
@@ -46,14 +46,6 @@ def _stderr(message: str) -> None:
 
 def _write_json(path: Path, doc: Any) -> None:
     path.write_text(json.dumps(doc, indent=1, sort_keys=False))
-
-
-def _sha256(path: Path) -> str:
-    digest = hashlib.sha256()
-    with path.open("rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
 
 
 def load_prompts(video_info: Any, prompts: Path | None, voc: Path | None) -> list[Prompt]:
@@ -86,7 +78,7 @@ def analyze(video: Path, out: Path, settings: Settings, prompts: Path | None = N
     t0 = time.perf_counter()
     info, timestamps = scan(video)
     stride = settings.stride_for(info.frame_count)
-    sha = _sha256(video)
+    sha = sha256_of(video)
     prompt_list = load_prompts(info, prompts, voc)
     procedure = {"name": video.name, "video_sha256": sha, "fps": info.fps, "frames": info.frame_count,
                  "stride": stride, "width": info.width, "height": info.height,

@@ -127,7 +127,7 @@ def _hash_and_write(digest, out, data: bytes) -> None:
     out.write(data)
 
 
-def _sha256_of(path: Path) -> str:
+def sha256_of(path: Path) -> str:
     digest = hashlib.sha256()
     with path.open("rb") as f:
         for block in iter(lambda: f.read(1 << 20), b""):
@@ -241,7 +241,7 @@ class ResumableUploads:
         if upload.offset != upload.size:
             raise UploadError(409, f"upload incomplete: {upload.offset} of {upload.size} bytes received")
         part = self._part(upload.id)
-        digest = _sha256_of(part)
+        digest = sha256_of(part)
         self._meta(upload.id).unlink(missing_ok=True)
         return _finalise(self.settings, part, _suffix(upload.filename), digest, upload.size)
 

@@ -18,14 +18,6 @@ from tests.utils.users import PASSWORD, login, new_user
 from tests.utils.videos import blob_box, write_blob_video
 
 
-@pytest.fixture
-def procedure(client, tmp_path):
-    video = write_blob_video(tmp_path / "blob.mp4", frames=30)
-    response = client.post("/api/procedures", params={"filename": "blob.mp4"}, content=video.read_bytes())
-    assert response.status_code == 201
-    return response.json()["procedure"]
-
-
 def _policy(response) -> dict[str, str]:
     parts = (p.strip().split(None, 1) for p in response.headers["content-security-policy"].split(";"))
     return {p[0]: p[1] if len(p) > 1 else "" for p in parts}

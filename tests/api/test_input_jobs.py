@@ -7,15 +7,6 @@ import pytest
 
 from app.fields import INT64_MAX
 from app.workers.stages import STAGES
-from tests.utils.videos import write_blob_video
-
-
-@pytest.fixture
-def procedure(client, tmp_path):
-    video = write_blob_video(tmp_path / "blob.mp4", frames=30)
-    response = client.post("/api/procedures", params={"filename": "blob.mp4"}, content=video.read_bytes())
-    assert response.status_code == 201
-    return response.json()["procedure"]
 
 
 def _jobs(client, pid):

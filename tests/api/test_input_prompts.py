@@ -7,20 +7,12 @@ from __future__ import annotations
 import pytest
 
 from app.fields import INT64_MAX, LABEL_MAX, MAX_PROMPTS_PER_REQUEST
-from tests.utils.videos import blob_box, write_blob_video
+from tests.utils.videos import blob_box
 
 VOC = """<annotation><filename>{name}</filename><size><width>160</width><height>120</height></size>
 <object><name>{label}</name><unique_id>case_1</unique_id>
 <bndbox><xmin>{x0}</xmin><ymin>{y0}</ymin><xmax>{x1}</xmax><ymax>{y1}</ymax></bndbox></object></annotation>"""
 LONG = "x" * (LABEL_MAX + 1)
-
-
-@pytest.fixture
-def procedure(client, tmp_path):
-    video = write_blob_video(tmp_path / "blob.mp4", frames=30)
-    response = client.post("/api/procedures", params={"filename": "blob.mp4"}, content=video.read_bytes())
-    assert response.status_code == 201
-    return response.json()["procedure"]
 
 
 def _voc(name: str, frame: int, label: str = "lesion", head: str = "") -> tuple[str, bytes, str]:

@@ -4,19 +4,11 @@ from __future__ import annotations
 
 import pytest
 
-from tests.utils.videos import blob_box, write_blob_video
+from tests.utils.videos import blob_box
 
 VOC = """<annotation><filename>{name}</filename><size><width>160</width><height>120</height></size>
 <object><name>lesion</name><unique_id>case_1</unique_id>
 <bndbox><ymax>{y1}</ymax><xmin>{x0}</xmin><ymin>{y0}</ymin><xmax>{x1}</xmax></bndbox></object></annotation>"""
-
-
-@pytest.fixture
-def procedure(client, tmp_path):
-    video = write_blob_video(tmp_path / "blob.mp4", frames=30)
-    response = client.post("/api/procedures", params={"filename": "blob.mp4"}, content=video.read_bytes())
-    assert response.status_code == 201
-    return response.json()["procedure"]
 
 
 def test_draw_move_delete_prompt(client, procedure):

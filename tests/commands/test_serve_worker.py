@@ -49,21 +49,24 @@ def env(tmp_path):
 
 
 REDIS_URL = os.environ.get("LESIONMAP_TEST_REDIS_URL")
+BACKENDS = ["sqlite", pytest.param("redis", marks=pytest.mark.skipif(
+    not REDIS_URL, reason="no loopback Redis (scripts/test.sh starts one when redis-server is installed)"))]
 
 
-@pytest.mark.parametrize("backend", [
-    "sqlite",
-    pytest.param("redis", marks=pytest.mark.skipif(
-        not REDIS_URL, reason="no loopback Redis (scripts/test.sh starts one when redis-server is installed)")),
-])
-def test_separate_worker_takes_jobs_from_the_queue(env, tmp_path, backend):
+def _queue_and_doctor(env, backend: str, name: str) -> None:
+    """Point `env` at the queue backend and create the doctor@example.org physician through the CLI."""
     env["LESIONMAP_QUEUE_BACKEND"] = backend
     if backend == "redis":
         env["LESIONMAP_REDIS_URL"] = REDIS_URL
     created = subprocess.run([sys.executable, "-m", "app.cli", "createuser", "doc@example.org",
-                              "--password-stdin", "--name", "Dr W"], input="s3cret-pass\n", text=True,
+                              "--password-stdin", "--name", name], input="s3cret-pass\n", text=True,
                              env=env, capture_output=True, timeout=120)
     assert created.returncode == 0, created.stderr
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_separate_worker_takes_jobs_from_the_queue(env, tmp_path, backend):
+    _queue_and_doctor(env, backend, "Dr W")
     port = _free_port()
     server = _cli(["serve", "--no-worker", "--port", str(port)], env, stdout=subprocess.PIPE,
                   stderr=subprocess.STDOUT, text=True)
@@ -125,19 +128,9 @@ def _topology(client, procedure_id) -> dict:
 
 @pytest.mark.slow
 @pytest.mark.skipif(not Path("/proc/self/task").is_dir(), reason="finds serve's worker through /proc")
-@pytest.mark.parametrize("backend", [
-    "sqlite",
-    pytest.param("redis", marks=pytest.mark.skipif(
-        not REDIS_URL, reason="no loopback Redis (scripts/test.sh starts one when redis-server is installed)")),
-])
+@pytest.mark.parametrize("backend", BACKENDS)
 def test_worker_killed_mid_job_is_restarted_and_the_job_finishes_as_uninterrupted(env, tmp_path, backend):
-    env["LESIONMAP_QUEUE_BACKEND"] = backend
-    if backend == "redis":
-        env["LESIONMAP_REDIS_URL"] = REDIS_URL
-    created = subprocess.run([sys.executable, "-m", "app.cli", "createuser", "doc@example.org",
-                              "--password-stdin", "--name", "Dr K"], input="s3cret-pass\n", text=True,
-                             env=env, capture_output=True, timeout=120)
-    assert created.returncode == 0, created.stderr
+    _queue_and_doctor(env, backend, "Dr K")
     port = _free_port()
     log_path = tmp_path / "serve.log"
     with log_path.open("w") as log:
