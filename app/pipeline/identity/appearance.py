@@ -67,6 +67,16 @@ class AppearanceIndex:
         views = np.asarray(views, dtype=np.int64)
         return whole_outline_median(self.solidity[views], None if self.cut is None else self.cut[views])
 
+    def whole_views(self, views: np.ndarray) -> int:
+        """How many of the given views show the lesion's whole outline (not cut, mask not empty)."""
+        if self.solidity is None:
+            return 0
+        views = np.asarray(views, dtype=np.int64)
+        whole = np.isfinite(self.solidity[views])
+        if self.cut is not None:
+            whole &= ~self.cut[views]
+        return int(whole.sum())
+
     def track_solidity_spread(self, views: np.ndarray) -> float:
         """How much the given views of a track disagree on its solidity (shape.whole_outline_spread)."""
         if self.solidity is None:
@@ -94,9 +104,11 @@ def appearance_terms(index: AppearanceIndex, a: int, b: int, params: IdentityPar
     ia, ib = int(va[ka]), int(vb[kb])
     raw = float(sim[ka, kb])
     reliability = float(rel[ka, kb])
-    noise = params.shape_noise_scale * (index.track_solidity_spread(va) + index.track_solidity_spread(vb))
-    shape = shape_agreement(index.track_solidity(va), index.track_solidity(vb), params.shape_tolerance,
-                            params.shape_limit, noise)
+    shape = None
+    if min(index.whole_views(va), index.whole_views(vb)) >= params.shape_min_views:
+        noise = params.shape_noise_scale * (index.track_solidity_spread(va) + index.track_solidity_spread(vb))
+        shape = shape_agreement(index.track_solidity(va), index.track_solidity(vb), params.shape_tolerance,
+                                params.shape_limit, noise)
     hist = reliability * float(np.clip((raw - params.hist_floor) / (params.hist_ceiling - params.hist_floor),
                                        0.0, 1.0)) * (1.0 if shape is None else shape)
     best_inliers = 0

@@ -64,13 +64,19 @@ def place_disagreement(node: float | None, size: float | None, gap_registry: int
 
 def propose(score: float, cannot_link_frame: int | None, params: IdentityParams,
             node: float | None = None, gap_registry: int | None = None,
-            size: float | None = None) -> tuple[str, str]:
+            size: float | None = None, appearance: float | None = None) -> tuple[str, str]:
     """Auto-merge needs the score AND place agreement (`place_disagreement`): appearance alone cannot
     auto-merge, because lesions of one colour and type look alike and a wrong merge costs more than a
-    pair sent to review."""
+    pair sent to review. Nor can place and time alone: a pair whose appearance is 0 (no view pair
+    above the colour ramp's floor, no feature match) is reviewed whatever its node and temporal terms
+    (app.synth seed 41 at the fast speed: two lesions of raw colour similarity 0.41, 57 frames apart at
+    one node, scored 0.353)."""
     if cannot_link_frame is not None:
         return "reject", f"cannot-link: co-visible in frame {cannot_link_frame}"
     if score >= params.merge_threshold:
+        if appearance is not None and appearance <= 0:
+            return "review", (f"score {score:.3f} >= merge threshold {params.merge_threshold}, but the two do "
+                              "not look alike (appearance 0): place and time alone do not auto-merge")
         apart = place_disagreement(node, size, gap_registry, params)
         if apart is not None:
             return "review", f"score {score:.3f} >= merge threshold {params.merge_threshold}, but {apart}"
@@ -176,7 +182,7 @@ def score_pair(cand: Candidate, ta: TrackInput, tb: TrackInput, index: Appearanc
     }
     score = combine(components, params)
     proposal, reason = propose(score, cand.cannot_link_frame, params, node, cand.gap_registry,
-                               components["size_ratio"])
+                               components["size_ratio"], components["appearance"])
     return PairScore(
         a=cand.a,
         b=cand.b,
@@ -198,6 +204,6 @@ def reclassify(pairs: list[PairScore], params: IdentityParams) -> list[PairScore
     out = []
     for p in pairs:
         proposal, reason = propose(p.score, p.cannot_link_frame, params, p.components.get("node"),
-                                   p.gap_registry, p.components.get("size_ratio"))
+                                   p.gap_registry, p.components.get("size_ratio"), p.components.get("appearance"))
         out.append(PairScore(**{**p.__dict__, "proposal": proposal, "reason": reason}))
     return resolve_conflicts(out, params)

@@ -73,6 +73,14 @@ class IdentityParams:
     # tracker masks regrow ragged after an occlusion, and a difference the masks' own noise explains is
     # no evidence of another outline. GT masks scatter little, so clean tracks keep the plain ramp.
     shape_noise_scale: float = 1.0
+    # The shape cue needs at least this many whole-outline views (not cut by the frame edge or scope
+    # border, usable size) on each track, else it abstains (no factor): a median of one or two views is
+    # not outvoting a fold or a regrown mask, and cut views read convex whatever the lesion. On the six
+    # realistic-speed development procedures of issue 14 the cue judged pairs on 0-2 whole views and
+    # zeroed the colour of three same-lesion pairs (one stalked polyp's withdrawal track all cut, 0.96,
+    # against 0.85 on insertion); 3 gave 47 of 84 same-lesion auto-merges at 0.5 and purity 1.0 down
+    # to 0.35, against 44 of 45 (one wrong) with the cut-view fallback (0) and 45 of 46 with 1 or 2.
+    shape_min_views: int = 3
     # Node veto: a pair whose node component (when there is one) is below `node_merge_min` is not
     # auto-merged whatever its score, but reviewed: Layer 1 places most of their frames apart.
     node_merge_min: float = 0.5
@@ -111,6 +119,8 @@ class IdentityParams:
             raise ValueError("shape_limit must exceed shape_tolerance")
         if self.shape_noise_scale < 0:
             raise ValueError("shape_noise_scale must be non-negative")
+        if self.shape_min_views < 0:
+            raise ValueError("shape_min_views must be non-negative")
         if self.size_ratio_max < 1:
             raise ValueError("size_ratio_max is a ratio of the larger to the smaller size: at least 1")
         if not 0 <= self.near_share <= 1:

@@ -113,3 +113,21 @@ def test_a_track_is_placed_where_the_lesion_looked_large_not_where_it_was_seen_f
     assert pairs[(1, 3)].proposal == "review" and "places them apart" in pairs[(1, 3)].reason
     # Without boxes every visible frame counts, as before.
     assert near_nodes(make_track(4, 0, 5, lesion=0, nodes=[1, 2, 3, -1, 4]), p.near_share).tolist() == [1, 2, 3, -1, 4]
+
+
+def test_place_and_time_alone_do_not_auto_merge_two_lesions_that_do_not_look_alike():
+    """Issue 14 (app.synth seed 41, fast speed, GT tracks): two lesions of colour similarity 0.41 at
+    one Layer 1 node, 57 frames apart, scored 0.353 on node and temporal terms alone and auto-merged at
+    merge threshold 0.35. Appearance 0 sends the pair to review at any threshold."""
+    p = IdentityParams(merge_threshold=0.35)
+    proposal, reason = propose(0.353, None, p, node=1.0, gap_registry=57, appearance=0.0)
+    assert proposal == "review" and "do not look alike" in reason
+    assert propose(0.353, None, p, node=1.0, gap_registry=57, appearance=0.05)[0] == "auto-merge"
+    assert propose(0.2, None, p, node=1.0, gap_registry=57, appearance=0.0)[0] == "reject"
+    # end to end: two differently coloured lesions at one node, a short gap apart
+    emb = ClassicalEmbedder()
+    a = make_track(1, 0, 30, lesion=0, nodes=4)
+    b = make_track(2, 40, 70, lesion=3, nodes=4)
+    (pair,) = score_tracks([a, b], emb, p, verifier=emb)
+    assert pair.components["appearance"] == 0.0 and pair.score >= p.merge_threshold
+    assert pair.proposal == "review"

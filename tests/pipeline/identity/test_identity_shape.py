@@ -62,8 +62,9 @@ def test_same_colour_with_a_different_outline_gets_no_colour_credit():
     crop = np.clip(rng.normal((200, 90, 90), 4, (64, 64, 3)), 0, 255).astype(np.uint8)  # one flat colour
 
     def track(tid, start, mask):
+        # three whole-outline views: the cue abstains on fewer (shape_min_views)
         frames = np.arange(start, start + 5)
-        return TrackInput(tid, frames, np.zeros(5, bool), [TrackView(start, crop, mask)])
+        return TrackInput(tid, frames, np.zeros(5, bool), [TrackView(start + i, crop, mask) for i in range(3)])
 
     pairs = {(p.a, p.b): p for p in score_tracks(
         [track(1, 0, disc()), track(2, 100, disc()), track(3, 200, head_on_stalk())],
@@ -127,15 +128,22 @@ def test_shape_of_a_track_sliding_out_of_frame_comes_from_its_whole_outlines():
         return [make_view(_paint(frame, m), start + i, box(m), m) for i, m in enumerate(masks)]
 
     a_views = views([stalked] * 3, 0)
-    b_views = views([leaving, leaving, leaving, stalked, stalked], 100)
+    b_views = views([leaving, leaving, leaving, stalked, stalked, stalked], 100)
     assert not any(v.cut for v in a_views)
-    assert [v.cut for v in b_views] == [True, True, True, False, False]
+    assert [v.cut for v in b_views] == [True, True, True, False, False, False]
     assert solidity(b_views[0].mask) - solidity(a_views[0].mask) > 0.12  # cut views alone: no agreement
     assert abs(track_solidity(b_views, 50) - track_solidity(a_views, 50)) < 1e-9
-    pair = score_tracks([TrackInput(1, np.arange(0, 3), np.zeros(3, bool), a_views),
-                         TrackInput(2, np.arange(100, 105), np.zeros(5, bool), b_views)],
-                        ClassicalEmbedder(), IdentityParams())[0]
-    assert pair.components["shape"] == 1.0 and pair.components["hist"] > 0.5
+
+    def pair(b):
+        return score_tracks([TrackInput(1, np.arange(0, 3), np.zeros(3, bool), a_views),
+                             TrackInput(2, np.arange(100, 100 + len(b)), np.zeros(len(b), bool), b)],
+                            ClassicalEmbedder(), IdentityParams())[0]
+
+    assert pair(b_views).components["shape"] == 1.0 and pair(b_views).components["hist"] > 0.5
+    # Fewer than shape_min_views whole outlines (here two, the rest cut): the cue abstains (no factor),
+    # it does not judge the lesion by its cut views.
+    few = pair(b_views[:5])
+    assert few.components["shape"] is None and few.components["hist"] > 0.5
     # With every view cut the track keeps a value (the cut outlines are all there is).
     assert track_solidity(b_views[:3], 50) == solidity(b_views[0].mask)
 
@@ -179,3 +187,27 @@ def test_a_solidity_difference_within_the_tracks_own_mask_scatter_is_no_shape_ev
     assert strict[(1, 2)].components["shape"] < 0.5  # the plain ramp
     assert shape_agreement(0.9, 0.7, 0.04, 0.12, noise=0.17) == 1.0
     assert abs(shape_agreement(0.9, 0.7, 0.04, 0.12, noise=0.12) - 0.5) < 1e-9
+
+
+def test_a_track_without_three_whole_outlines_has_no_shape_evidence():
+    """Issue 14 (app.synth seed 73 at realistic speed): a stalked polyp's withdrawal track had every
+    view cut by the frame edge (solidity 0.94-0.99, a convex remainder), its insertion track showed the
+    stalk (0.85): the cut-view fallback zeroed the pair's colour credit. A median of fewer than
+    shape_min_views whole outlines is no shape evidence: the cue abstains instead."""
+    from app.engines.embedder.classical import ClassicalEmbedder
+    from app.pipeline.identity import TrackInput, make_view, score_tracks
+
+    frame = _frame()
+    stalked = _place(head_on_stalk())
+    leaving = _place(head_on_stalk()[:34, 24:50], x0=0, y0=20)
+    box = lambda m: (float(np.nonzero(m)[1].min()), float(np.nonzero(m)[0].min()),  # noqa: E731
+                     float(np.nonzero(m)[1].max() + 1), float(np.nonzero(m)[0].max() + 1))
+    whole = [make_view(_paint(frame, stalked), i, box(stalked), stalked) for i in range(4)]
+    cut = [make_view(_paint(frame, leaving), 100 + i, box(leaving), leaving) for i in range(4)]
+    assert all(v.cut for v in cut) and not any(v.cut for v in whole)
+    (pair,) = score_tracks([TrackInput(1, np.arange(0, 4), np.zeros(4, bool), whole),
+                            TrackInput(2, np.arange(100, 104), np.zeros(4, bool), cut)],
+                           ClassicalEmbedder(), IdentityParams())
+    assert pair.components["shape"] is None
+    assert pair.components["hist"] > 0.5  # the colour counts in full
+    assert IdentityParams().shape_min_views == 3
