@@ -45,7 +45,6 @@ def check_throttle(session: Session, email: str, client: str) -> None:
         count, oldest = session.exec(select(func.count(), func.min(LoginFailure.at))
                                      .where(column == value, LoginFailure.at >= since)).one()
         if count >= limit:
-            oldest = oldest if oldest.tzinfo else oldest.replace(tzinfo=since.tzinfo)
             raise Throttled(max(1, int((oldest + THROTTLE_WINDOW - utcnow()).total_seconds()) + 1))
 
 
@@ -84,7 +83,7 @@ def session_user(request, session: Session) -> User | None:  # noqa: ANN001
     if not isinstance(token, str):
         return None
     row = session.get(UserSession, _digest(token))
-    if row is None or row.revoked_at is not None or _aware(row.expires_at) <= utcnow():
+    if row is None or row.revoked_at is not None or row.expires_at <= utcnow():
         return None
     user = session.get(User, row.user_id)
     return user if user is not None and user.is_active else None
@@ -111,7 +110,3 @@ def change_password(request, session: Session, user: User, current: str, new: st
     session.add(AuditEvent(user_id=user.id, action="password_change", target_type="user", target_id=user.id))
     session.commit()
     return start_session(request, session, user)
-
-
-def _aware(moment):  # noqa: ANN001, ANN202 - SQLite hands datetimes back without their zone
-    return moment if moment.tzinfo else moment.replace(tzinfo=utcnow().tzinfo)

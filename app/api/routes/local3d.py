@@ -10,9 +10,9 @@ from fastapi import APIRouter, HTTPException
 from fastapi.responses import FileResponse
 from sqlmodel import select
 
-from app.api.deps import CurrentUser, SessionDep, SettingsDep
+from app.api.deps import CurrentUser, SessionDep, SettingsDep, get_live_or_404
 from app.api.fields import DbId
-from app.models import LocalCloudPublic, LocalCloudRow, Procedure
+from app.models import LocalCloudPublic, LocalCloudRow, Track
 
 router = APIRouter(prefix="/api", tags=["local3d"])
 
@@ -20,8 +20,9 @@ VISER_CLIENT = Path(viser.__file__).parent / "client" / "build"
 
 
 def _cloud(session: SessionDep, track_id: int) -> LocalCloudRow:
+    get_live_or_404(session, Track, track_id)
     row = session.exec(select(LocalCloudRow).where(LocalCloudRow.track_id == track_id)).first()
-    if row is None or session.get(Procedure, row.procedure_id).deleted_at is not None:
+    if row is None:
         raise HTTPException(status_code=404, detail=f"track {track_id} has no local 3D yet")
     return row
 
