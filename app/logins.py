@@ -98,6 +98,12 @@ def end_session(request, session: Session) -> None:  # noqa: ANN001
     request.session.clear()
 
 
+def revoke_sessions(session: Session, user_id: int) -> None:
+    """Ends every live session of the user (the caller commits)."""
+    session.exec(update(UserSession).where(UserSession.user_id == user_id, col(UserSession.revoked_at).is_(None))
+                 .values(revoked_at=utcnow()))
+
+
 def change_password(request, session: Session, user: User, current: str, new: str) -> str | None:  # noqa: ANN001
     """Sets the new password and ends every session of the user, then logs this request in again.
     Returns the new CSRF token, or None when `current` is wrong."""
@@ -105,8 +111,7 @@ def change_password(request, session: Session, user: User, current: str, new: st
         return None
     user.hashed_password = hash_password(new)
     session.add(user)
-    session.exec(update(UserSession).where(UserSession.user_id == user.id, col(UserSession.revoked_at).is_(None))
-                 .values(revoked_at=utcnow()))
+    revoke_sessions(session, user.id)
     session.add(AuditEvent(user_id=user.id, action="password_change", target_type="user", target_id=user.id))
     session.commit()
     return start_session(request, session, user)

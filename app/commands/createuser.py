@@ -23,6 +23,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def create_user(email: str, password: str, role: str = "physician", name: str = "", update: bool = False):
     from app.db import session_scope
+    from app.logins import revoke_sessions
     from app.models import User, UserCreate
     from app.security import hash_password
 
@@ -36,6 +37,8 @@ def create_user(email: str, password: str, role: str = "physician", name: str = 
         user.role, user.full_name, user.is_active = data.role, data.full_name, True
         session.add(user)
         session.flush()
+        if update:  # a reset password, like a changed one, ends every session logged in with the old
+            revoke_sessions(session, user.id)
         return user.id
 
 

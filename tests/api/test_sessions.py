@@ -98,3 +98,14 @@ def test_the_login_page_shows_the_throttle(app, forget_failures):
 def test_a_huge_password_is_refused_before_hashing(anon):
     response = anon.post("/api/login", json={"email": "a@example.org", "password": "x" * 100_000})
     assert response.status_code == 422
+
+
+def test_a_password_reset_from_the_cli_ends_the_users_sessions(app):
+    from app.commands.createuser import create_user
+
+    email = new_user("physician")
+    with TestClient(app) as client:
+        login(client, email)
+        create_user(email, "r3set-passw0rd", update=True)
+        assert client.get("/api/me").status_code == 401
+        login(client, email, "r3set-passw0rd")
