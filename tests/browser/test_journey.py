@@ -35,7 +35,7 @@ def _drag(page, start, end):
 def _draw_box(page, frame):
     page.locator("#goto").fill(str(frame))
     page.locator("#goto").press("Enter")
-    page.wait_for_function(f"() => document.getElementById('frame').dataset.index === '{frame}'")
+    page.wait_for_function(f"() => document.getElementById('frame-wrap').dataset.index === '{frame}'")
     page.locator("#boxes").click(position={"x": 3, "y": 3})  # focus the page, not the number field, so keys reach the viewer
     page.keyboard.press("n")
     x0, y0, x1, y1 = blob_box(frame)

@@ -12,7 +12,7 @@ const status = $("viewer-status");
 const timelineStatus = $("timeline-status");
 const say = (text, kind = "") => showStatus(status, text, kind);
 
-const player = new Player(info, { img: $("frame"), scrub: $("scrub"), label: $("frame-label"), gotoInput: $("goto"), playButton: $("play") });
+const player = new Player(info, { img: $("frame"), video: $("video"), wrap: $("frame-wrap"), scrub: $("scrub"), label: $("frame-label"), gotoInput: $("goto"), playButton: $("play") });
 const boxes = new BoxEditor(info, $("boxes"), { onStatus: say, onChange: renderPrompts });
 const tracks = new Tracks(info, { lanes: $("lanes"), list: $("track-list"), detail: $("track-detail"), masks: $("masks"),
   onSeek: (frame) => player.showVideoFrame(frame), onBoxes: (b) => boxes.setTrackBoxes(b) });
@@ -21,12 +21,14 @@ const timeline = new Timeline(info, $("timeline"), $("timeline-overlay"), { writ
   onCutDrag: (frame) => setCut(frame) });
 window.lesionmapViewer = { player, boxes, tracks, timeline };  // for the browser tests' measurements
 
+let toldVideoProblem = false;
 player.onChange((p) => {
   boxes.setFrame(p.videoFrame);
   tracks.setFrame(p.videoFrame);
   timeline.setPlayhead(p.videoFrame);
   if (timeline.data) showNode(timeline.assignmentAt(p.videoFrame));  // the matched node follows the playhead
   if (p.error) say(p.error, "error");
+  if (p.videoProblem && !toldVideoProblem) { toldVideoProblem = true; say(`Frames are decoded by the server: ${p.videoProblem}.`); }
 });
 
 // --- matched node beside the frame
