@@ -3,7 +3,7 @@
 # several hosts. Not runnable on the development machines (no Docker engine); the same topology is
 # tested there as processes on loopback (scripts/test-scaleout.sh: Debian's postgresql and
 # redis-server, two `lesionmap worker` processes). Every LESIONMAP_ variable here is a field of
-# app/config.py's Settings.
+# app/core/config.py's Settings.
 #
 #   LESIONMAP_SECRET_KEY=... LESIONMAP_DB_PASSWORD=... LESIONMAP_WORKERS=4 docker compose up -d
 #   LESIONMAP_GPU_WORKERS=1 docker compose --profile gpu up -d     # plus workers on the host's GPU

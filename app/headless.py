@@ -16,9 +16,10 @@ from pathlib import Path
 from typing import Any
 
 from app import __version__
-from app.config import Settings
+from app.core.config import Settings
 from app.engines.base import verifier_of
 from app.engines.load import load_engine
+from app.media.thumbnails import outline_jpeg
 from app.pipeline.assemble import (
     FrameBox,
     identity_input,
@@ -27,16 +28,15 @@ from app.pipeline.assemble import (
     registry_nodes,
     write_cloud_dir,
 )
-from app.pipeline.geometry import default_intrinsics, reconstruct_track
 from app.pipeline.identity import IdentityParams, apply_decisions, score_tracks
 from app.pipeline.linking import FrameNodes, node_context
-from app.pipeline.prompts import Prompt, load_prompt_file, load_voc_dir, seed_prompts
+from app.pipeline.local3d import default_intrinsics, reconstruct_track
 from app.pipeline.record import build_record, config_hash, validate_record
 from app.pipeline.topology import TopologyParams, run_topology
 from app.pipeline.tracking import track_prompt
+from app.pipeline.tracking.prompts import Prompt, load_prompt_file, load_voc_dir, seed_prompts
 from app.pipeline.video import VideoFrames, scan
-from app.thumbnails import outline_jpeg
-from app.uploads import sha256_of
+from app.services.uploads import sha256_of
 
 Log = Callable[[str], None]
 
@@ -180,7 +180,7 @@ def _engine(engine: Any) -> dict[str, str]:
 
 
 def _representative_images(video: Path, out: Path, track_docs: list[dict], mask_docs: dict) -> dict[int, str]:
-    from app.pipeline.masks import rle_decode
+    from app.pipeline.tracking.masks import rle_decode
 
     images: dict[int, str] = {}
     (out / "images").mkdir(exist_ok=True)

@@ -32,7 +32,7 @@ from app.api.routes import (
     uploads,
 )
 from app.api.security_headers import SecurityHeaders, docs_csp
-from app.config import get_settings
+from app.core.config import get_settings
 
 STATIC_DIR = Path(__file__).parent / "static"
 

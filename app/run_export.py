@@ -9,12 +9,12 @@ from pathlib import Path
 
 from sqlmodel import Session, select
 
-from app.artifacts import artifacts_of
-from app.config import Settings
-from app.identity_store import current
+from app.core.config import Settings
 from app.models import LocalCloudRow, Procedure
 from app.pipeline.record import config_hash
-from app.record_export import procedure_facts, tracks_of
+from app.services.artifacts import artifacts_of
+from app.services.identity_state import current
+from app.services.record import procedure_facts, tracks_of
 
 
 def write_run_dir(session: Session, procedure: Procedure, settings: Settings, out: Path) -> Path:
@@ -31,8 +31,8 @@ def write_run_dir(session: Session, procedure: Procedure, settings: Settings, ou
     clouds = [{"track_id": c.track_id, **c.summary, "ply": c.ply_file, "viser": c.viser_file}
               for c in session.exec(select(LocalCloudRow).where(LocalCloudRow.procedure_id == procedure.id)).all()]
     (out / "local3d.json").write_text(json.dumps({"clouds": clouds}))
-    pairs, clustering, _, params, _ = current(session, procedure.id, settings)
+    identity = current(session, procedure.id, settings)
     (out / "identity.json").write_text(json.dumps({
-        "params": params.to_dict(), "pairs": [p.to_dict() for p in pairs],
-        "lesions": [lesion.to_dict() for lesion in clustering.lesions]}))
+        "params": identity.params.to_dict(), "pairs": [p.to_dict() for p in identity.pairs],
+        "lesions": [lesion.to_dict() for lesion in identity.clustering.lesions]}))
     return out

@@ -42,7 +42,7 @@ def _workload(n: int, seed: int):
         frames.append(cv2.resize(fr.rgb, (1240, 1080), interpolation=cv2.INTER_LINEAR))
         m = (fr.object_map > 0).astype(np.uint8)
         masks.append(cv2.resize(m, (1240, 1080), interpolation=cv2.INTER_NEAREST).astype(bool))
-    from app.pipeline.geometry.intrinsics import scale_intrinsics
+    from app.pipeline.local3d.intrinsics import scale_intrinsics
 
     K = scale_intrinsics(np.asarray(big.intrinsics, float), 2.0)
     return frames, masks, K, start
@@ -77,7 +77,7 @@ def main() -> None:
     args = ap.parse_args()
 
     from app.engines.depth.classical import ClassicalDepth
-    from app.pipeline.geometry import reconstruct_track, subsample_interval
+    from app.pipeline.local3d import reconstruct_track, subsample_interval
 
     t = time.perf_counter()
     frames, masks, K, start = _workload(args.frames, args.seed)

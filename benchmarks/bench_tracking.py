@@ -41,8 +41,9 @@ from app.pipeline.evaluate.tracking import (  # noqa: E402
     first_appearance,
     seeded_coverage,
 )
-from app.pipeline.prompts import Prompt, load_voc_dir, seed_prompts  # noqa: E402
-from app.pipeline.tracking import VideoFrames, track_prompt  # noqa: E402
+from app.pipeline.tracking import track_prompt  # noqa: E402
+from app.pipeline.tracking.prompts import Prompt, load_voc_dir, seed_prompts  # noqa: E402
+from app.pipeline.video import VideoFrames  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import real_devset  # noqa: E402
@@ -243,7 +244,7 @@ class StockTracker:
         self.name = kind
 
     def propagate_iter(self, frames, prompt_box, direction):
-        from app.pipeline.tracking import MaskletFrame
+        from app.values import MaskletFrame
 
         it = iter(frames)
         tracker = BoxProposer(self.name, next(it), prompt_box)
@@ -257,7 +258,7 @@ class HeldStill:
     name = "still"
 
     def propagate_iter(self, frames, prompt_box, direction):
-        from app.pipeline.tracking import MaskletFrame
+        from app.values import MaskletFrame
 
         for _ in frames:
             yield MaskletFrame(prompt_box, None, 1.0)
@@ -275,7 +276,7 @@ def real_trackers(args: argparse.Namespace) -> dict:
 
 
 def _best_iou(box, gt_boxes) -> float:
-    from app.pipeline.boxes import box_iou
+    from app.values import box_iou
 
     return max((box_iou(box, g) for g in gt_boxes), default=0.0) if box is not None else 0.0
 

@@ -7,7 +7,7 @@ from alembic import context
 from sqlmodel import SQLModel
 
 import app.models  # noqa: F401  (registers every table)
-from app.db import WRITE_LOCK_KEY, make_engine
+from app.core.db import WRITE_LOCK_KEY, make_engine
 
 config = context.config
 if config.config_file_name is not None and config.attributes.get("configure_logging", True):
@@ -17,7 +17,7 @@ target_metadata = SQLModel.metadata
 
 
 def _url() -> str:
-    from app.config import get_settings
+    from app.core.config import get_settings
 
     return config.attributes.get("url") or get_settings().db_url
 

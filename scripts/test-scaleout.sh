@@ -57,7 +57,7 @@ export LESIONMAP_TEST_DATABASE_URL="postgresql+psycopg://lesionmap@127.0.0.1:$pg
 export LESIONMAP_TEST_REDIS_URL="redis://127.0.0.1:$redis_port/0"
 echo "test-scaleout: PostgreSQL $("$pg_bin/postgres" --version | awk '{print $3}') on 127.0.0.1:$pg_port, Redis on 127.0.0.1:$redis_port"
 
-python -m pytest -q -p no:cacheprovider -m "not slow and not browser" tests/api tests/test_migrations.py tests/test_db.py \
+python -m pytest -q -p no:cacheprovider -m "not slow and not browser" tests/api tests/core/test_migrations.py tests/core/test_db.py \
   tests/workers "$@"
 python -m pytest -q -p no:cacheprovider -m slow -s tests/commands/test_serve_worker.py \
   -k "two_workers_on_postgresql" "$@"

@@ -61,7 +61,7 @@ def fresh_db_url(tmp_path) -> str:
 
 @pytest.fixture(scope="session", autouse=True)
 def _migrated(data_dir: Path) -> None:
-    from app.migrate import upgrade
+    from app.core.migrate import upgrade
 
     upgrade()
 

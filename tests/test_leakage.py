@@ -59,7 +59,7 @@ def _top_level_imports(path: Path) -> set[str]:
 def test_pipeline_is_pure_at_module_level():
     """app/pipeline: numpy and dataclasses in and out; no database, HTTP or GPU framework at import."""
     forbidden = ("torch", "viser", "sqlmodel", "sqlalchemy", "fastapi", "starlette", "httpx", "huey",
-                 "app.db", "app.models", "app.workers", "app.api")
+                 "app.core.db", "app.models", "app.workers", "app.api")
     files = list((APP / "pipeline").rglob("*.py"))
     assert len(files) > 30
     offenders = [(p.relative_to(APP).as_posix(), sorted(m for m in _top_level_imports(p)

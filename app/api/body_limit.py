@@ -10,7 +10,7 @@ from collections.abc import Callable
 from fastapi import HTTPException
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
-from app.config import Settings
+from app.core.config import Settings
 
 # The video upload routes stream to disk under their own cap (LESIONMAP_UPLOAD_MAX_BYTES).
 _UPLOAD_ROUTES = [("POST", re.compile(r"/api/procedures/?")), ("PUT", re.compile(r"/api/uploads/[^/]+/?"))]

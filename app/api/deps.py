@@ -9,11 +9,11 @@ from fastapi import Depends, HTTPException, Request
 from sqlmodel import Session
 
 from app.api.fields import DbId
-from app.config import Settings, get_settings
-from app.db import get_engine, write_bind
-from app.logins import session_user
+from app.core.config import Settings, get_settings
+from app.core.db import get_engine, write_bind
+from app.core.security import csrf_matches
 from app.models import Procedure, Role, User
-from app.security import csrf_matches
+from app.services.logins import Throttled, authenticate, session_user
 
 SAFE_METHODS = {"GET", "HEAD", "OPTIONS"}
 Row = TypeVar("Row")
@@ -110,3 +110,19 @@ def get_procedure(procedure_id: DbId, session: SessionDep, user: CurrentUser) ->
 
 
 ProcedureDep = Annotated[Procedure, Depends(get_procedure)]
+
+
+def client_of(request: Request) -> str:
+    return request.client.host if request.client else "unknown"
+
+
+def login_or_raise(request: Request, session: SessionDep, email: str, password: str) -> User:
+    """The user, or 401 (wrong) / 429 (throttled, with Retry-After)."""
+    try:
+        user = authenticate(session, email, password, client_of(request))
+    except Throttled as exc:
+        raise HTTPException(status_code=429, detail="too many failed logins; try again later",
+                            headers={"Retry-After": str(exc.retry_after_s)}) from exc
+    if user is None:
+        raise HTTPException(status_code=401, detail="wrong e-mail or password")
+    return user

@@ -19,7 +19,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from app.config import Settings, load_config_file
+    from app.core.config import Settings, load_config_file
     from app.headless import analyze
 
     if not args.video.is_file():

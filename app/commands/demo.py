@@ -35,7 +35,7 @@ def _size(text: str) -> tuple[int, int]:
 
 
 def synth_dir(args: argparse.Namespace) -> Path:
-    from app.config import get_settings
+    from app.core.config import get_settings
 
     w, h = _size(args.size)
     return get_settings().data_dir / "demo" / f"synth-s{args.seed}-f{args.frames}-{w}x{h}-l{args.lesions}"
@@ -60,7 +60,7 @@ def ensure_synthetic(args: argparse.Namespace) -> Path:
 
 
 def demo_login() -> tuple[str, str]:
-    from app.commands.createuser import create_user
+    from app.services.users import create_user
 
     password = secrets.token_urlsafe(9)
     create_user(DEMO_EMAIL, password, role="physician", name="Demo physician", update=True)
@@ -71,13 +71,13 @@ def prepare(args: argparse.Namespace) -> int:
     """Register the video, import its VOC boxes as prompts, and run every stage (immediate queue)."""
     from sqlmodel import select
 
-    from app.config import get_settings
-    from app.db import session_scope
+    from app.core.config import get_settings
+    from app.core.db import session_scope
     from app.models import LesionPrompt, Procedure, User
-    from app.pipeline.prompts import load_voc_dir, seed_prompts
-    from app.procedures import live, register_video
+    from app.pipeline.tracking.prompts import load_voc_dir, seed_prompts
+    from app.services.procedures import live, register_video
+    from app.services.uploads import store_file
     from app.synth import load_truth
-    from app.uploads import store_file
     from app.workers.runner import enqueue
 
     settings = get_settings()
@@ -109,10 +109,10 @@ def prepare(args: argparse.Namespace) -> int:
 
 def evaluate_procedure(session, procedure, gt_dir: Path) -> None:
     """The paper's tables and figures for a procedure whose ground truth is known."""
-    from app.artifacts import artifacts_of
     from app.commands.evaluate import evaluate_run
-    from app.config import get_settings
+    from app.core.config import get_settings
     from app.run_export import write_run_dir
+    from app.services.artifacts import artifacts_of
 
     settings = get_settings()
     base = artifacts_of(settings, procedure)
@@ -124,7 +124,7 @@ def evaluate_procedure(session, procedure, gt_dir: Path) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from app.commands.serve import serve
-    from app.migrate import upgrade
+    from app.core.migrate import upgrade
 
     if args.prepare:
         return prepare(args)

@@ -39,7 +39,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _engine(name: str | None) -> Any:
-    from app.config import Settings, get_settings
+    from app.core.config import Settings, get_settings
     from app.engines.load import load_engine
 
     settings = get_settings() if name is None else Settings(depth_engine=name)
@@ -60,7 +60,7 @@ def evaluate_folders(folders: list[Path], out: Path, engine: Any, frames_per_vid
     )
     from app.pipeline.evaluate.depth_c3vd import export_synth, is_synth_dir, read_c3vd_folder
     from app.pipeline.fov import DEPTH_FOV_PARAMS, border_mask, fov_params_json
-    from app.pipeline.geometry.intrinsics import default_intrinsics
+    from app.pipeline.local3d.intrinsics import default_intrinsics
 
     protocol = DepthProtocol(frames_per_video=frames_per_video)
     out.mkdir(parents=True, exist_ok=True)

@@ -19,13 +19,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from app.audit import audit_read
-    from app.config import get_settings
-    from app.db import session_scope
-    from app.migrate import upgrade
+    from app.core.config import get_settings
+    from app.core.db import session_scope
+    from app.core.migrate import upgrade
     from app.models import Procedure
     from app.pipeline.record import validate_record
-    from app.record_export import record_for
+    from app.services.audit import audit_read
+    from app.services.record import record_for
 
     upgrade()
     with session_scope(write=False) as session:

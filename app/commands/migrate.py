@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from app.config import get_settings
+from app.core.config import get_settings
 
 NAME = "migrate"
 HELP = "Create or upgrade the database schema (Alembic); --check verifies models and migrations agree"
@@ -16,7 +16,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from app.migrate import check, upgrade
+    from app.core.migrate import check, upgrade
 
     settings = get_settings()
     settings.data_dir.mkdir(parents=True, exist_ok=True)

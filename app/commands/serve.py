@@ -7,7 +7,7 @@ import argparse
 import os
 import sys
 
-from app.config import get_settings
+from app.core.config import get_settings
 
 NAME = "serve"
 HELP = "Serve the review tool (binds 127.0.0.1 by default) with one background worker"
@@ -27,7 +27,7 @@ def worker_argv() -> list[str]:
 def serve(host: str, port: int, start_worker: bool) -> int:
     import uvicorn
 
-    from app.migrate import upgrade
+    from app.core.migrate import upgrade
     from app.workers.supervisor import Supervisor
 
     settings = get_settings()

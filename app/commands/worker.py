@@ -8,7 +8,7 @@ import logging
 import os
 import signal
 
-from app.config import get_settings
+from app.core.config import get_settings
 
 NAME = "worker"
 HELP = "Run a background worker that takes jobs from the queue (SQLite file or Redis)"
@@ -35,7 +35,7 @@ def _exit_with_parent(parent_pid: int) -> None:
 def run(args: argparse.Namespace) -> int:
     from huey.consumer import Consumer
 
-    from app.migrate import upgrade
+    from app.core.migrate import upgrade
     from app.workers.monitor import WorkerMonitor
     from app.workers.tasks import huey
 

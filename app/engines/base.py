@@ -45,7 +45,7 @@ class Tracker(Engine):
 class DepthEngine(Engine):
     """Engines implement `estimate`; callers call `reconstruct`, the one place where the field-of-view
     rule holds for every engine: outside the scope's view (its black border) depth is NaN and
-    confidence 0 (app/pipeline/geometry/fov_depth.py), so no engine can put depth or points there."""
+    confidence 0 (app/pipeline/local3d/fov_depth.py), so no engine can put depth or points there."""
 
     # Frames are downscaled to this width to find the border (the mask is scaled back): the view's
     # outline does not need full resolution, and 48 frames at 1240 px would cost seconds.
@@ -71,7 +71,7 @@ class DepthEngine(Engine):
         no border. The result's diagnostics["fov"] says whether a mask was applied and what share
         of the working pixels it took out."""
         from app.pipeline.fov import border_mask
-        from app.pipeline.geometry.fov_depth import restrict_to_fov
+        from app.pipeline.local3d.fov_depth import restrict_to_fov
 
         result = self.estimate(frames, masks, intrinsics, ref=ref)
         if isinstance(fov, str):

@@ -55,7 +55,7 @@ class Decision(SQLModel, table=True):
     procedure_id: int = Field(foreign_key="procedure.id", ondelete="CASCADE")
     a: int  # track ids (a < b); not foreign keys, the history outlives re-tracked tracks
     b: int
-    # What the physician saw (app/identity_store.py track_key): a decision applies only while both
+    # What the physician saw (app/services/identity_state.py track_key): a decision applies only while both
     # tracks still carry these keys; after a re-run it is stale, shown in the log and not applied.
     a_key: str | None = Field(default=None, max_length=80)
     b_key: str | None = Field(default=None, max_length=80)

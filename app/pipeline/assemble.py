@@ -12,10 +12,10 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from app.pipeline.geometry import LocalCloud, subsample_interval
-from app.pipeline.geometry.reconstruct import write_outputs
 from app.pipeline.identity import TrackInput, TrackView, make_view, nodes_for_frames, spread_view_frames
-from app.pipeline.masks import rle_decode
+from app.pipeline.local3d import LocalCloud, subsample_interval
+from app.pipeline.local3d.reconstruct import write_outputs
+from app.pipeline.tracking.masks import rle_decode
 from app.pipeline.video import VideoFrames
 
 Box = tuple[float, float, float, float]

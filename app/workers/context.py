@@ -9,10 +9,10 @@ from typing import Any
 
 from sqlmodel import Session, select
 
-from app.artifacts import artifacts_of
-from app.config import Settings
-from app.db import session_scope
+from app.core.config import Settings
+from app.core.db import session_scope
 from app.models import Job, JobStatus, Procedure, utcnow
+from app.services.artifacts import artifacts_of
 
 ENDED = (JobStatus.done, JobStatus.failed, JobStatus.cancelled)
 # A fanned-out job's progress: this share is its parts' (each part's own progress, an ended part

@@ -20,7 +20,7 @@ from typing import Any
 
 from sqlmodel import update
 
-from app.db import session_scope
+from app.core.db import session_scope
 from app.models import Job, JobStatus, utcnow
 
 log = logging.getLogger("lesionmap.worker")

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from huey import Huey, MemoryHuey, RedisHuey, SqliteHuey
 
-from app.config import Settings, get_settings
+from app.core.config import Settings, get_settings
 
 
 def build_huey(settings: Settings) -> Huey:

@@ -15,8 +15,8 @@ from typing import Any
 
 from sqlmodel import Session, select
 
-from app.config import get_settings
-from app.db import session_scope
+from app.core.config import get_settings
+from app.core.db import session_scope
 from app.models import Job, JobStatus, utcnow
 from app.workers.context import (
     ENDED,

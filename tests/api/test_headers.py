@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 from fastapi.testclient import TestClient
 
-from app.config import get_settings
+from app.core.config import get_settings
 from tests.utils.users import PASSWORD, login, new_user
 from tests.utils.videos import blob_box, write_blob_video
 

@@ -92,7 +92,7 @@ def test_record_export_validates_and_keeps_decisions(client, procedure, tmp_path
 
     from sqlmodel import select
 
-    from app.db import session_scope
+    from app.core.db import session_scope
     from app.models import AuditEvent
     with session_scope(write=False) as session:
         via = [e.detail.get("via") for e in session.exec(select(AuditEvent).where(

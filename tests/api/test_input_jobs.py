@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import pytest
 
-from app.fields import INT64_MAX
+from app.core.fields import INT64_MAX
 from app.workers.stages import STAGES
 
 

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import pytest
 
-from app.fields import INT64_MAX, LABEL_MAX, MAX_PROMPTS_PER_REQUEST
+from app.core.fields import INT64_MAX, LABEL_MAX, MAX_PROMPTS_PER_REQUEST
 from tests.utils.videos import blob_box
 
 VOC = """<annotation><filename>{name}</filename><size><width>160</width><height>120</height></size>

@@ -46,10 +46,10 @@ def test_reviewer_pages_have_no_editing_controls(app, tmp_path, client):
 def test_reports_serve_a_stored_evaluation(client, tmp_path):
     import json
 
-    from app.artifacts import artifacts_of
-    from app.config import get_settings
-    from app.db import session_scope
+    from app.core.config import get_settings
+    from app.core.db import session_scope
     from app.models import Procedure
+    from app.services.artifacts import artifacts_of
     from tests.utils.videos import write_video
 
     video = write_video(tmp_path / "e.mp4", frames=7)

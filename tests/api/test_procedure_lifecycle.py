@@ -6,10 +6,10 @@ from __future__ import annotations
 from fastapi.testclient import TestClient
 from sqlmodel import select
 
-from app.artifacts import artifacts_of
-from app.config import get_settings
-from app.db import session_scope
+from app.core.config import get_settings
+from app.core.db import session_scope
 from app.models import AuditEvent, Decision, Procedure
+from app.services.artifacts import artifacts_of
 from tests.utils.users import login, new_user
 from tests.utils.videos import write_video
 

@@ -6,7 +6,7 @@ import hashlib
 
 import pytest
 
-from app.config import get_settings
+from app.core.config import get_settings
 from tests.utils.videos import write_video
 
 

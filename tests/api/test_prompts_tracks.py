@@ -92,7 +92,7 @@ def test_track_a_prompt(client, procedure):
 def test_tracking_is_followed_by_local3d(client, procedure):
     from plyfile import PlyData
 
-    from app.pipeline.geometry import point_clouds, read_viser
+    from app.pipeline.local3d import point_clouds, read_viser
 
     pid = procedure["id"]
     client.post(f"/api/procedures/{pid}/prompts", json={"frame": 10, "box": blob_box(10)})

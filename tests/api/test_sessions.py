@@ -7,9 +7,9 @@ import pytest
 from fastapi.testclient import TestClient
 from sqlmodel import delete, select
 
-from app.db import session_scope
-from app.logins import MAX_FAILURES_PER_ACCOUNT, MAX_FAILURES_PER_CLIENT
+from app.core.db import session_scope
 from app.models import AuditEvent, LoginFailure
+from app.services.logins import MAX_FAILURES_PER_ACCOUNT, MAX_FAILURES_PER_CLIENT
 from tests.utils.users import PASSWORD, login, new_user
 
 
@@ -101,7 +101,7 @@ def test_a_huge_password_is_refused_before_hashing(anon):
 
 
 def test_a_password_reset_from_the_cli_ends_the_users_sessions(app):
-    from app.commands.createuser import create_user
+    from app.services.users import create_user
 
     email = new_user("physician")
     with TestClient(app) as client:

@@ -54,7 +54,7 @@ def test_frames_are_exact_jpegs(client, procedure):
     assert response.status_code == 200 and response.headers["content-type"] == "image/jpeg"
     assert response.headers["x-video-frame"] == "57"
     jpeg = cv2.imdecode(np.frombuffer(response.content, np.uint8), cv2.IMREAD_COLOR)[..., ::-1]
-    from app.config import get_settings
+    from app.core.config import get_settings
     from app.models import Procedure  # noqa: F401
 
     video = next((get_settings().data_dir / "videos").glob(f"{procedure['sha256']}.*"))

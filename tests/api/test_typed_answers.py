@@ -9,8 +9,8 @@ import json
 import pytest
 from sqlmodel import Session, select
 
-from app.config import get_settings
-from app.db import get_engine
+from app.core.config import get_settings
+from app.core.db import get_engine
 from app.models import TopologyRun
 
 

@@ -9,7 +9,7 @@ import time
 
 import pytest
 
-from app.config import get_settings
+from app.core.config import get_settings
 from tests.utils.users import login, new_user
 from tests.utils.videos import write_video
 
@@ -111,7 +111,7 @@ def _on_event_loop() -> bool:
 def test_validation_and_hashing_run_off_the_event_loop(client, video, monkeypatch):
     import hashlib
 
-    from app import uploads
+    from app.services import uploads
 
     seen: dict[str, list[bool]] = {"probe": [], "hash": []}
     probe, sha256 = uploads.check_decodable, hashlib.sha256

@@ -52,7 +52,7 @@ def test_every_tracker_is_scored_on_the_frames_after_the_prompt(tmp_path):
 def test_a_track_that_ends_scores_zero_on_the_rest():
     class EndsAtOnce:
         def propagate_iter(self, frames, box, direction):
-            from app.pipeline.tracking import MaskletFrame
+            from app.values import MaskletFrame
 
             yield MaskletFrame(box, None, 1.0)
             yield MaskletFrame(box, None, 0.0, True, "appearance")

@@ -54,8 +54,8 @@ def register_video(video: Path, frames: int, size: tuple[int, int], name: str) -
     """A procedure row for a video already written (no stages run), for frame-serving figures."""
     from sqlmodel import select
 
-    from app.config import get_settings
-    from app.db import session_scope
+    from app.core.config import get_settings
+    from app.core.db import session_scope
     from app.models import Procedure, User
 
     settings = get_settings()
@@ -76,10 +76,10 @@ def register_video(video: Path, frames: int, size: tuple[int, int], name: str) -
 def seed(video: Path) -> int:
     from sqlmodel import select
 
-    from app.artifacts import artifacts_of
-    from app.config import get_settings
-    from app.db import session_scope
+    from app.core.config import get_settings
+    from app.core.db import session_scope
     from app.models import Procedure, RevisitEvent, TopologyRun, TopoNode, Track, TrackFrameRow, User
+    from app.services.artifacts import artifacts_of
 
     settings = get_settings()
     rng = np.random.default_rng(0)

@@ -20,7 +20,7 @@ def test_demo_prepares_every_layer(tmp_path):
     assert "demo login: demo@lesionmap.local" in first.stdout
     check = subprocess.run([sys.executable, "-c", (
         "from sqlmodel import select\n"
-        "from app.db import session_scope\n"
+        "from app.core.db import session_scope\n"
         "from app.models import Job\n"
         "with session_scope(write=False) as s:\n"
         "    print(sorted((j.stage, j.status.value) for j in s.exec(select(Job)).all()))\n")],

@@ -6,7 +6,7 @@ import secrets
 
 from fastapi.testclient import TestClient
 
-from app.commands.createuser import create_user
+from app.services.users import create_user
 
 PASSWORD = "correct-horse-battery"
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 from sqlmodel import select
 
-from app.db import session_scope
+from app.core.db import session_scope
 from app.models import Procedure, User
 from app.workers.stages import STAGES, Stage
 from tests.utils.users import new_user

@@ -7,7 +7,7 @@ import traceback
 
 import pytest
 
-from app.db import session_scope
+from app.core.db import session_scope
 from app.models import Job
 from app.workers import runner
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from app.db import session_scope
+from app.core.db import session_scope
 from app.models import Job
 from app.workers import runner
 from app.workers.context import JobCancelled, StageNotImplemented

@@ -8,7 +8,7 @@ from datetime import timedelta
 import pytest
 from sqlmodel import select
 
-from app.db import session_scope
+from app.core.db import session_scope
 from app.models import Job, JobStatus, utcnow
 from app.workers import runner
 from app.workers.context import PARTS_SHARE

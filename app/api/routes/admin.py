@@ -9,9 +9,9 @@ from sqlmodel import col, select
 from app.api.deps import AdminUser, SessionDep, get_or_404
 from app.api.fields import DbId
 from app.api.schemas import ArchivedProcedure, ArchivedRecord, AuditEventPublic
-from app.fields import INT64_MAX
-from app.identity_store import decision_log
+from app.core.fields import INT64_MAX
 from app.models import AuditEvent, Procedure
+from app.services.identity_state import decision_log
 
 router = APIRouter(prefix="/api", tags=["admin"])
 

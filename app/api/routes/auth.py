@@ -5,11 +5,11 @@ from __future__ import annotations
 from fastapi import APIRouter, Depends, HTTPException, Request
 from pydantic import BaseModel, Field
 
-from app.api.deps import CurrentUser, SessionDep, check_csrf
+from app.api.deps import CurrentUser, SessionDep, check_csrf, login_or_raise
 from app.api.schemas import Me, Ok
-from app.fields import NAME_MAX, PASSWORD_MAX
-from app.logins import Throttled, authenticate, change_password, end_session, start_session
-from app.models import User, UserPublic
+from app.core.fields import NAME_MAX, PASSWORD_MAX
+from app.models import UserPublic
+from app.services.logins import change_password, end_session, start_session
 
 router = APIRouter(prefix="/api", tags=["auth"])
 
@@ -22,22 +22,6 @@ class LoginBody(BaseModel):
 class PasswordChange(BaseModel):
     current_password: str = Field(max_length=PASSWORD_MAX)
     new_password: str = Field(min_length=8, max_length=PASSWORD_MAX)
-
-
-def client_of(request: Request) -> str:
-    return request.client.host if request.client else "unknown"
-
-
-def login_or_raise(request: Request, session: SessionDep, email: str, password: str) -> User:
-    """The user, or 401 (wrong) / 429 (throttled, with Retry-After)."""
-    try:
-        user = authenticate(session, email, password, client_of(request))
-    except Throttled as exc:
-        raise HTTPException(status_code=429, detail="too many failed logins; try again later",
-                            headers={"Retry-After": str(exc.retry_after_s)}) from exc
-    if user is None:
-        raise HTTPException(status_code=401, detail="wrong e-mail or password")
-    return user
 
 
 @router.post("/login", response_model=Me)

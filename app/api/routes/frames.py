@@ -8,9 +8,9 @@ from fastapi.responses import FileResponse
 
 from app.api.deps import ProcedureDep, SettingsDep
 from app.api.schemas import binary
-from app.artifacts import artifacts_of
-from app.frames import frame_jpeg
+from app.media.frames import frame_jpeg
 from app.pipeline.video import VideoError
+from app.services.artifacts import artifacts_of
 
 router = APIRouter(prefix="/api", tags=["frames"])
 

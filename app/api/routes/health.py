@@ -12,7 +12,7 @@ from sqlalchemy import text
 from app import __version__
 from app.api.deps import SessionDep
 from app.api.schemas import Health
-from app.config import get_settings
+from app.core.config import get_settings
 from app.workers.monitor import queue_health
 
 router = APIRouter(tags=["health"])

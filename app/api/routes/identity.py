@@ -11,8 +11,8 @@ from sqlmodel import select
 
 from app.api.deps import ProcedureDep, SessionDep, SettingsDep, WriterUser
 from app.api.schemas import DecisionResult, IdentitySummary, LesionPublic, PairPublic, QueuePublic
-from app.fields import INT64_MAX, Note
-from app.identity_store import current, decision_log, track_keys
+from app.core.fields import INT64_MAX, Note
+from app.services.identity_state import current, decision_log, track_keys
 from app.models import AuditEvent, Decision, DecisionPublic, IdentityPair, IdentityRun
 from app.pipeline.identity import pair_key
 

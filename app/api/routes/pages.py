@@ -7,12 +7,11 @@ from typing import Annotated
 from fastapi import APIRouter, Depends, Form, HTTPException, Request
 from fastapi.responses import HTMLResponse, RedirectResponse
 
-from app.api.deps import CurrentUser, ProcedureDep, SessionDep, check_csrf
-from app.api.routes.auth import login_or_raise
-from app.fields import NAME_MAX, PASSWORD_MAX
-from app.logins import end_session, start_session
-from app.security import csrf_matches, new_csrf_token
-from app.templating import templates
+from app.api.deps import CurrentUser, ProcedureDep, SessionDep, check_csrf, login_or_raise
+from app.core.fields import NAME_MAX, PASSWORD_MAX
+from app.core.security import csrf_matches, new_csrf_token
+from app.core.templating import templates
+from app.services.logins import end_session, start_session
 
 router = APIRouter(include_in_schema=False)
 

@@ -7,18 +7,18 @@ from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import FileResponse
 from sqlmodel import func, select
 
-from app import procedures
 from app.api.deps import CurrentUser, ProcedureDep, SessionDep, SettingsDep, WriterUser
 from app.api.schemas import RegistryPublic, binary
-from app.audit import audit_read
-from app.fields import INT64_MAX
+from app.core.fields import INT64_MAX
 from app.models import (
     Procedure,
     ProcedurePublic,
     ProceduresPublic,
     RegistryFrame,
 )
-from app.procedures import live, may_delete
+from app.services import procedures
+from app.services.audit import audit_read
+from app.services.procedures import live, may_delete
 
 router = APIRouter(prefix="/api", tags=["procedures"])
 

@@ -12,9 +12,9 @@ from sqlmodel import col, select
 from app.api.deps import CurrentUser, ProcedureDep, SessionDep, WriterUser, get_live_or_404
 from app.api.fields import DbId
 from app.api.schemas import ImportResult
-from app.fields import INT64_MAX, MAX_PROMPTS_PER_REQUEST, Label
+from app.core.fields import INT64_MAX, MAX_PROMPTS_PER_REQUEST, Label
 from app.models import AuditEvent, LesionPrompt, Procedure, PromptPublic, Track
-from app.pipeline.prompts import (
+from app.pipeline.tracking.prompts import (
     MAX_XML_BYTES,
     Prompt,
     PromptImportError,

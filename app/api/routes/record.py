@@ -10,8 +10,8 @@ from fastapi.responses import JSONResponse
 
 from app.api.deps import CurrentUser, ProcedureDep, SessionDep, SettingsDep
 from app.api.schemas import record_schema
-from app.audit import audit_read
-from app.record_export import record_for
+from app.services.audit import audit_read
+from app.services.record import record_for
 
 router = APIRouter(prefix="/api", tags=["record"])
 

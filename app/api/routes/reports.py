@@ -12,8 +12,8 @@ from fastapi.responses import FileResponse
 
 from app.api.deps import ProcedureDep, SettingsDep
 from app.api.schemas import Reports, binary
-from app.artifacts import artifacts_of
 from app.models import Procedure
+from app.services.artifacts import artifacts_of
 
 router = APIRouter(prefix="/api", tags=["reports"])
 

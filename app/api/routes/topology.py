@@ -15,7 +15,7 @@ from sqlmodel import func, select
 
 from app.api.deps import ProcedureDep, SessionDep, SettingsDep, WriterUser
 from app.api.schemas import Assignments, NodeGrowth, RevisitPublic, RevisitsPublic, TopologySummary
-from app.fields import INT64_MAX
+from app.core.fields import INT64_MAX
 from app.models import AuditEvent, JobPublic, NodePublic, RevisitEvent, TopologyRun, TopoNode
 from app.workers.runner import enqueue
 

@@ -12,11 +12,11 @@ from sqlmodel import col, func, select
 from app.api.deps import CurrentUser, ProcedureDep, SessionDep, SettingsDep, WriterUser, get_live_or_404
 from app.api.fields import DbId, FrameIndex
 from app.api.schemas import TrackDetail, TrackFrames, binary
-from app.fields import INT64_MAX, MAX_PROMPTS_PER_REQUEST
-from app.frames import decode_frame
+from app.core.fields import INT64_MAX, MAX_PROMPTS_PER_REQUEST
+from app.media.frames import decode_frame
+from app.media.thumbnails import outline_jpeg
 from app.models import AuditEvent, Job, JobPublic, LesionPrompt, Procedure, Track, TrackFrameRow, TrackPublic
-from app.pipeline.masks import mask_to_png, rle_decode
-from app.thumbnails import outline_jpeg
+from app.pipeline.tracking.masks import mask_to_png, rle_decode
 from app.workers.runner import enqueue
 
 router = APIRouter(prefix="/api", tags=["tracks"])

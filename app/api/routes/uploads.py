@@ -10,10 +10,10 @@ from pydantic import BaseModel, Field
 
 from app.api.deps import CurrentUser, SessionDep, SettingsDep, WriterUser
 from app.api.schemas import UploadResult, UploadState
-from app.fields import NAME_MAX, Name
+from app.core.fields import NAME_MAX, Name
 from app.models import JobPublic, ProcedurePublic
-from app.procedures import register_video
-from app.uploads import ResumableUploads, StoredVideo, UploadError, store_stream
+from app.services.procedures import register_video
+from app.services.uploads import ResumableUploads, StoredVideo, UploadError, store_stream
 
 router = APIRouter(prefix="/api", tags=["procedures"])
 

@@ -21,8 +21,8 @@ import numpy as np
 from app.engines.base import DepthEngine
 from app.engines.depth.multiview import MultiViewParams, PairGeometry, detect, two_view
 from app.engines.depth.photometric import PhotometricParams, field_of_view, photometric_depth, ray_grid
-from app.pipeline.geometry.intrinsics import scale_intrinsics
-from app.pipeline.geometry.types import DepthResult
+from app.pipeline.local3d.intrinsics import scale_intrinsics
+from app.values import DepthResult
 
 
 @dataclass(frozen=True)

@@ -11,11 +11,11 @@ from typing import Any
 import cv2
 import numpy as np
 
-from app.pipeline.geometry.types import DepthResult
+from app.values import DepthResult
 
 
 def _to_work(K: np.ndarray, src_size: tuple[int, int], work_size: tuple[int, int]) -> tuple[np.ndarray, float]:
-    from app.pipeline.geometry.intrinsics import scale_intrinsics
+    from app.pipeline.local3d.intrinsics import scale_intrinsics
 
     scale = work_size[0] / src_size[0]
     return scale_intrinsics(np.asarray(K, float), scale), scale

@@ -26,7 +26,7 @@ import numpy as np
 
 from app.engines.base import DepthEngine
 from app.engines.depth.convert import pointmaps_to_result
-from app.pipeline.geometry.types import DepthResult
+from app.values import DepthResult
 
 
 class Endo3RDepth(DepthEngine):

@@ -23,7 +23,7 @@ import numpy as np
 
 from app.engines.base import DepthEngine
 from app.engines.depth.convert import depth_pose_to_result
-from app.pipeline.geometry.types import DepthResult
+from app.values import DepthResult
 
 INPUT_WIDTH = 518
 PATCH = 14

@@ -34,7 +34,7 @@ import numpy as np
 
 from app.engines.tracker.common import Box, StreamingTracker, box_iou, clip_box, mask_box
 from app.engines.tracker.proposer import BoxProposer, resolve
-from app.pipeline.tracking import MaskletFrame
+from app.values import MaskletFrame
 
 # Flow failures after which the lesion may still be in view; the others end the masklet at once.
 REACQUIRABLE = ("warp_collapsed", "flow_inconsistent", "appearance", "out_of_view")

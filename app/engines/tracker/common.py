@@ -12,8 +12,7 @@ from collections.abc import Iterable, Iterator
 import numpy as np
 
 from app.engines.base import Tracker
-from app.pipeline.boxes import Box, box_iou  # noqa: F401 (re-exported)
-from app.pipeline.tracking import MaskletFrame
+from app.values import Box, MaskletFrame, box_iou  # noqa: F401 (re-exported)
 
 
 class StreamingTracker(Tracker):

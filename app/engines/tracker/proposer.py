@@ -16,7 +16,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from app.pipeline.boxes import Box
+from app.values import Box
 
 STOCK = ("csrt", "mil")
 

@@ -20,7 +20,7 @@ import cv2
 import numpy as np
 
 from app.engines.tracker.common import Box, StreamingTracker, mask_box
-from app.pipeline.tracking import MaskletFrame
+from app.values import MaskletFrame
 
 DEFAULT_CONFIG = "configs/sam2.1/sam2.1_hiera_t.yaml"
 

@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from app.pipeline.boxes import Box, box_iou  # noqa: F401 (re-exported)
+from app.values import Box, box_iou  # noqa: F401 (re-exported)
 
 
 def _frames_of(track: Any) -> list[tuple[int, Box]]:

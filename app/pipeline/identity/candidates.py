@@ -12,8 +12,8 @@ from itertools import combinations
 
 import numpy as np
 
-from app.pipeline.boxes import box_iou
 from app.pipeline.identity.types import TrackInput
+from app.values import box_iou
 
 
 @dataclass(frozen=True)

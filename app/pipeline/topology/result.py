@@ -17,6 +17,8 @@ from app.pipeline.topology.params import TopologyParams
 from app.pipeline.topology.variants import ADOPTED, VariantResult
 
 SCHEMA_VERSION = "lesionmap.topology/1"
+# The files of a topology run, in whatever folder a store gives it.
+DOCUMENT, DESCRIPTORS = "topology.json", "descriptors.npz"
 
 
 @dataclass
@@ -81,7 +83,7 @@ class TopologyResult:
         """topology.json (the document), descriptors.npz and node_map.json (for relocalize)."""
         out_dir = Path(out_dir)
         out_dir.mkdir(parents=True, exist_ok=True)
-        paths = {"topology": out_dir / "topology.json", "descriptors": out_dir / "descriptors.npz",
+        paths = {"topology": out_dir / DOCUMENT, "descriptors": out_dir / DESCRIPTORS,
                  "fov": out_dir / "fov_mask.npz"}
         paths["topology"].write_text(json.dumps(self.to_json(), separators=(",", ":")))
         save_descriptors(paths["descriptors"], self.descriptors, self.registry)
@@ -99,6 +101,12 @@ def load_descriptors(path: Path) -> np.ndarray:
         d = z["descriptors"].astype(np.float32)
     d /= np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-9)
     return d
+
+
+def read_document(directory: Path) -> dict[str, Any] | None:
+    """The topology document saved in `directory`, or None where no run saved one."""
+    path = Path(directory) / DOCUMENT
+    return json.loads(path.read_text()) if path.is_file() else None
 
 
 def load_node_map(topology_doc: dict[str, Any]) -> NodeMap:

@@ -17,7 +17,7 @@ from typing import Annotated, Any
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from app.fields import INT64_MAX
+from app.core.fields import INT64_MAX
 from app.workers.context import StageContext
 
 # Row ids a stage may be given: every prompt or track of one procedure fits many times over.

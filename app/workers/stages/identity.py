@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 from sqlmodel import delete, select
 
-from app.db import session_scope
+from app.core.db import session_scope
 from app.engines.load import load_engine
 from app.models import IdentityPair, IdentityRun, Track, TrackFrameRow
 from app.pipeline.assemble import identity_input, registry_nodes

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from sqlmodel import delete
 
-from app.db import session_scope
+from app.core.db import session_scope
 from app.models import Procedure, ProcedureStatus, RegistryFrame
 from app.pipeline.video import scan
 from app.workers.context import StageContext

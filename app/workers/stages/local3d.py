@@ -9,11 +9,11 @@ from __future__ import annotations
 from pydantic import Field
 from sqlmodel import col, delete, select
 
-from app.db import session_scope
+from app.core.db import session_scope
 from app.engines.load import load_engine
 from app.models import LocalCloudRow, Track, TrackFrameRow
 from app.pipeline.assemble import FrameBox, local3d_inputs, quality_with_local3d, write_cloud_dir
-from app.pipeline.geometry import default_intrinsics, reconstruct_track
+from app.pipeline.local3d import default_intrinsics, reconstruct_track
 from app.workers.context import StageContext
 from app.workers.stages import MAX_IDS, Part, RowId, Stage, StageParams, register, register_part
 

@@ -11,7 +11,7 @@ from typing import Any
 
 from sqlmodel import Session, delete, select
 
-from app.db import session_scope
+from app.core.db import session_scope
 from app.engines.load import load_engine
 from app.models import RevisitEvent, TopologyRun, TopoNode, Track, TrackFrameRow
 from app.pipeline.linking import FrameNodes, node_context

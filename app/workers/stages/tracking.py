@@ -13,13 +13,13 @@ import zstandard
 from pydantic import Field
 from sqlmodel import col, delete, select
 
-from app.db import session_scope
+from app.core.db import session_scope
 from app.engines.load import load_engine
 from app.models import Job, LesionPrompt, Track, TrackFrameRow
 from app.pipeline.linking import FrameNodes, node_context
-from app.pipeline.prompts import Prompt
 from app.pipeline.tracking import Track as PipelineTrack
 from app.pipeline.tracking import track_prompt
+from app.pipeline.tracking.prompts import Prompt
 from app.workers.context import StageContext
 from app.workers.stages import MAX_IDS, Followups, Part, RowId, Stage, StageParams, register, register_part
 from app.workers.stages.topology import DOC, read_document, topology_dir

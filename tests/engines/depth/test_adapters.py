@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from app.config import Settings
+from app.core.config import Settings
 from app.engines.depth.convert import depth_pose_to_result, pointmaps_to_result
 from app.engines.depth.endo3r_adapter import Endo3RDepth
 from app.engines.depth.vggt_adapter import VGGTDepth, vggt_input_size

@@ -9,7 +9,7 @@ from app.engines.depth.classical import (
     fit_correction,
 )
 from app.engines.depth.multiview import MultiViewParams, detect, two_view
-from app.pipeline.geometry.types import DepthResult
+from app.values import DepthResult
 from tests.engines.depth.tube_scene import render_tube
 
 

@@ -8,7 +8,7 @@ from app.engines.base import DepthEngine
 from app.engines.depth.classical import ClassicalDepth, PhotometricOnlyDepth
 from app.engines.depth.endo3r_adapter import Endo3RDepth
 from app.engines.depth.vggt_adapter import VGGTDepth
-from app.pipeline.geometry.fov_depth import fov_at
+from app.pipeline.local3d.fov_depth import fov_at
 from tests.engines.depth.tube_scene import octagon_mask, render_tube, with_scope_border
 
 SIZE = (160, 128)

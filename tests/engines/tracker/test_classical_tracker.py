@@ -6,7 +6,7 @@ from tracker_scene import render_blob
 
 from app.engines.tracker.classical import ClassicalParams, ClassicalTracker
 from app.engines.tracker.common import box_iou
-from app.pipeline.tracking import MaskletFrame
+from app.values import MaskletFrame
 
 
 def _run(frames, box, **params):

@@ -1,0 +1,1 @@
+"""Media for the browser: decoded frames and thumbnails."""

@@ -1,0 +1,87 @@
+"""Layer 4 state from the database: stored pair scores + the decision log -> lesions and queue.
+
+Lesions are derived here on every read (the pure `apply_decisions`), never stored. Only decisions
+whose track keys still match the procedure's tracks take part; the rest are stale, kept in the log."""
+
+from __future__ import annotations
+
+from sqlmodel import Session, select
+
+from app.core.config import Settings
+from app.models import Decision, DecisionPublic, IdentityPair, IdentityRun, Track, User
+from app.pipeline.identity import (
+    DecisionEvent,
+    DecisionState,
+    IdentityParams,
+    PairScore,
+    apply_decisions,
+    resolve,
+)
+from app.pipeline.identity.lesions import Clustering
+from app.pipeline.identity.queue import QueueItem
+
+
+def pair_scores(session: Session, procedure_id: int) -> list[PairScore]:
+    rows = session.exec(select(IdentityPair).where(IdentityPair.procedure_id == procedure_id)
+                        .order_by(IdentityPair.a, IdentityPair.b)).all()
+    return [PairScore(a=r.a, b=r.b, score=r.score, components=r.components, proposal=r.proposal, reason=r.reason,
+                      cannot_link_frame=r.cannot_link_frame, gap_registry=r.gap_registry, gap_frames=r.gap_frames,
+                      gap_seconds=r.gap_seconds, shared_nodes=list(r.shared_nodes),
+                      views=tuple(r.views) if r.views else None) for r in rows]
+
+
+def track_key(track: Track) -> str:
+    """What a physician's decision names: the track's id, the prompt it grew from and its frame span.
+    A re-run that re-tracks or re-spans the track changes the key, and the decision goes stale."""
+    prompt = "-" if track.prompt_id is None else track.prompt_id
+    return f"{track.id}:{prompt}:{track.first_frame}-{track.last_frame}"
+
+
+def track_keys(session: Session, procedure_id: int) -> dict[int, str]:
+    """Keys of the procedure's tracks that followed something (the ones identity works on)."""
+    tracks = session.exec(select(Track).where(Track.procedure_id == procedure_id, Track.tracked_frames > 0)
+                          .order_by(Track.id)).all()
+    return {t.id: track_key(t) for t in tracks}
+
+
+def in_force(decision: Decision, keys: dict[int, str]) -> bool:
+    """Whether both tracks the physician decided on are still the tracks carrying those ids."""
+    return decision.a_key is not None and keys.get(decision.a) == decision.a_key and \
+        keys.get(decision.b) == decision.b_key
+
+
+def decision_rows(session: Session, procedure_id: int) -> list[tuple[Decision, str]]:
+    return list(session.exec(select(Decision, User.email).join(User, User.id == Decision.user_id)
+                             .where(Decision.procedure_id == procedure_id).order_by(Decision.id)).all())
+
+
+def decision_log(session: Session, procedure_id: int) -> list[DecisionPublic]:
+    """The whole log, oldest first; a decision whose tracks are gone or changed is marked stale."""
+    keys = track_keys(session, procedure_id)
+    return [DecisionPublic.model_validate(d, update={"user": email, "stale": not in_force(d, keys)})
+            for d, email in decision_rows(session, procedure_id)]
+
+
+def decision_events(session: Session, procedure_id: int, keys: dict[int, str]) -> list[DecisionEvent]:
+    """The decisions that shape lesions: stale ones are never re-applied to whatever holds their ids now."""
+    return [DecisionEvent(a=d.a, b=d.b, action=d.action, user=email, time=d.at.isoformat(), note=d.note)
+            for d, email in decision_rows(session, procedure_id) if in_force(d, keys)]
+
+
+def params_of(session: Session, procedure_id: int, settings: Settings) -> IdentityParams:
+    run = session.exec(select(IdentityRun).where(IdentityRun.procedure_id == procedure_id)).first()
+    if run is not None and run.params:
+        return IdentityParams(**run.params)
+    return IdentityParams.from_settings(settings)
+
+
+def current(session: Session, procedure_id: int, settings: Settings
+            ) -> tuple[list[PairScore], Clustering, list[QueueItem], IdentityParams, DecisionState]:
+    """Pairs, lesions (tracks without pairs are singletons), the review queue and the decisions in force."""
+    keys = track_keys(session, procedure_id)
+    track_ids = list(keys)
+    pairs = pair_scores(session, procedure_id)
+    params = params_of(session, procedure_id, settings)
+    events = decision_events(session, procedure_id, keys)
+    clustering, queue = apply_decisions(track_ids, pairs, params, events)
+    return pairs, clustering, queue, params, resolve(events)

@@ -1,0 +1,119 @@
+"""The lesion record of a procedure, from the database (API export and `lesionmap export`)."""
+
+from __future__ import annotations
+
+import base64
+from datetime import UTC, datetime
+from typing import Any, Literal
+
+from sqlmodel import Session, col, select
+
+from app import __version__
+from app.services.artifacts import artifacts_of
+from app.core.config import Settings
+from app.media.frames import decode_frame
+from app.services.identity_state import current, decision_log
+from app.models import (
+    Job,
+    JobStatus,
+    LesionPrompt,
+    LocalCloudRow,
+    Procedure,
+    RegistryFrame,
+    Track,
+    TrackFrameRow,
+)
+from app.pipeline.tracking.masks import rle_decode
+from app.pipeline.record import build_record, config_hash
+from app.media.thumbnails import outline_jpeg
+
+Images = Literal["none", "url", "datauri"]
+ROLES = {"descriptor": "topology", "tracker": "tracking", "depth": "local3d", "embedder": "identity"}
+
+
+def tracks_of(session: Session, procedure_id: int) -> tuple[list[dict[str, Any]], dict[int, TrackFrameRow]]:
+    tracks, rep_rows = [], {}
+    for track in session.exec(select(Track).where(Track.procedure_id == procedure_id).order_by(Track.id)).all():
+        rows = session.exec(select(TrackFrameRow).where(TrackFrameRow.track_id == track.id)
+                            .order_by(TrackFrameRow.frame)).all()
+        prompt = session.get(LesionPrompt, track.prompt_id) if track.prompt_id else None
+        tracks.append({
+            "id": track.id,
+            "prompt": None if prompt is None else {
+                "id": prompt.id, "frame": prompt.frame, "box": [prompt.x0, prompt.y0, prompt.x1, prompt.y1],
+                "label": prompt.label, "source": prompt.source},
+            "frames": [{"frame": r.frame, "box": [r.x0, r.y0, r.x1, r.y1], "score": r.score, "outside": r.outside}
+                       for r in rows],
+            "first": track.first_frame, "representative": track.representative_frame, "last": track.last_frame,
+            "quality": track.quality, "nodes": track.nodes,
+            "engine": {"name": track.engine_name, "version": track.engine_version},
+        })
+        rep = next((r for r in rows if r.frame == track.representative_frame), None)
+        if rep is not None:
+            rep_rows[track.id] = rep
+    return tracks, rep_rows
+
+
+def _image(settings: Settings, procedure: Procedure, track_id: int, row: TrackFrameRow, mode: Images) -> str | None:
+    if mode == "none":
+        return None
+    if mode == "url":
+        return f"/api/tracks/{track_id}/outline/{row.frame}.jpg"
+    rgb = decode_frame(settings.data_dir / procedure.video_file, row.frame)
+    mask = None if row.mask_rle is None else rle_decode(row.mask_rle)
+    data = outline_jpeg(rgb, (row.x0, row.y0, row.x1, row.y1), mask)
+    return "data:image/jpeg;base64," + base64.b64encode(data).decode()
+
+
+def _provenance(session: Session, procedure: Procedure, settings: Settings) -> dict[str, Any]:
+    jobs = session.exec(select(Job).where(Job.procedure_id == procedure.id, Job.status == JobStatus.done)
+                        .order_by(Job.id)).all()
+    latest = {job.stage: job for job in jobs}
+    engines = {role: ({"name": latest[stage].engine_name, "version": latest[stage].engine_version or ""}
+                      if stage in latest and latest[stage].engine_name else None)
+               for role, stage in ROLES.items()}
+    snapshot = settings.snapshot()
+    return {
+        "run_id": f"procedure-{procedure.id}-job-{jobs[-1].id if jobs else 0}",
+        "source": "server",
+        "config": snapshot,
+        "config_hash": config_hash(snapshot),
+        "engines": engines,
+        "code_version": __version__,
+        "created_at": datetime.now(UTC).isoformat(),
+        "started_at": procedure.created_at.isoformat(),
+        "stage_times": {j.stage: {"started": j.started_at.isoformat() if j.started_at else None,
+                                  "finished": j.finished_at.isoformat() if j.finished_at else None}
+                        for j in latest.values()},
+    }
+
+
+def procedure_facts(procedure: Procedure) -> dict[str, Any]:
+    return {"name": procedure.name, "video_sha256": procedure.sha256, "fps": procedure.fps,
+            "frames": procedure.frame_count, "stride": procedure.stride, "width": procedure.width,
+            "height": procedure.height, "duration_s": round(procedure.frame_count / procedure.fps, 3)}
+
+
+def record_for(session: Session, procedure: Procedure, settings: Settings, images: Images = "url") -> dict[str, Any]:
+    from app.workers.stages.topology import DOC, read_document
+
+    topology_path = artifacts_of(settings, procedure) / "topology"
+    topology = read_document(topology_path) if (topology_path / DOC).is_file() else None
+    tracks, rep_rows = tracks_of(session, procedure.id)
+    clouds = {c.track_id: {"ply": f"/api/tracks/{c.track_id}/local3d/cloud.ply",
+                           "viser": f"/api/tracks/{c.track_id}/local3d/cloud.viser", "point_count": c.point_count,
+                           "extent": c.extent, "score": c.score, "feasible": c.feasible}
+              for c in session.exec(select(LocalCloudRow).where(LocalCloudRow.procedure_id == procedure.id)).all()}
+    pairs, clustering, _, _, _ = current(session, procedure.id, settings)
+    decisions = [{"a": d.a, "b": d.b, "a_key": d.a_key, "b_key": d.b_key, "action": d.action, "user": d.user,
+                  "time": d.at.isoformat(), "note": d.note, "stale": d.stale}
+                 for d in decision_log(session, procedure.id)]
+    frames = sorted({f for t in tracks for f in (t["first"], t["last"]) if f is not None})
+    stamps = dict(session.exec(select(RegistryFrame.video_frame, RegistryFrame.timestamp_s).where(
+        RegistryFrame.procedure_id == procedure.id, col(RegistryFrame.video_frame).in_(frames))).all())
+    return build_record(
+        procedure=procedure_facts(procedure), provenance=_provenance(session, procedure, settings),
+        topology=topology, tracks=tracks, clouds=clouds, pairs=[p.to_dict() for p in pairs],
+        lesions=[lesion.to_dict() for lesion in clustering.lesions], decisions=decisions,
+        images={t: _image(settings, procedure, t, row, images) for t, row in rep_rows.items()},
+        time_of=lambda f: stamps.get(f, f / procedure.fps))
