@@ -62,17 +62,20 @@ class Settings(BaseSettings):
     # Layer 3.
     local3d_max_frames: int = Field(default=48, ge=2)
 
-    # Layer 4: pair score = weighted sum of components; thresholds as in the paper (adopted 0.5).
-    identity_merge_threshold: float = Field(default=0.5, ge=0, le=1)
-    identity_reject_threshold: float = Field(default=0.35, ge=0, le=1)
-    identity_weight_appearance: float = Field(default=0.6, ge=0)
-    identity_weight_node: float = Field(default=0.25, ge=0)
-    identity_weight_temporal: float = Field(default=0.15, ge=0)
+    # Layer 4: each `identity_<name>` is IdentityParams' field <name> (app/pipeline/identity/types.py,
+    # which documents it and holds its default; IdentityParams.from_settings reads them by that name).
+    # Pair score = weighted mean of the components; auto-merge at >= merge threshold (the paper's
+    # adopted 0.5), reject below the reject threshold.
+    identity_merge_threshold: float = Field(default=_IDENTITY.merge_threshold, ge=0, le=1)
+    identity_reject_threshold: float = Field(default=_IDENTITY.reject_threshold, ge=0, le=1)
+    identity_weight_appearance: float = Field(default=_IDENTITY.weight_appearance, ge=0)
+    identity_weight_node: float = Field(default=_IDENTITY.weight_node, ge=0)
+    identity_weight_temporal: float = Field(default=_IDENTITY.weight_temporal, ge=0)
     # Auto-merge gates (place agreement, app/pipeline/identity/score.py place_disagreement).
-    identity_node_merge_min: float = Field(default=0.5, ge=0, le=1)
-    identity_size_ratio_max: float = Field(default=3.0, ge=1)
-    identity_fragment_gap: int = Field(default=25, ge=0)
-    identity_ambiguity_margin: float = Field(default=0.05, ge=0)
+    identity_node_merge_min: float = Field(default=_IDENTITY.node_merge_min, ge=0, le=1)
+    identity_size_ratio_max: float = Field(default=_IDENTITY.size_ratio_max, ge=1)
+    identity_fragment_gap: int = Field(default=_IDENTITY.fragment_gap, ge=0)
+    identity_ambiguity_margin: float = Field(default=_IDENTITY.ambiguity_margin, ge=0)
 
     @model_validator(mode="after")
     def _check(self) -> Settings:
@@ -98,8 +101,10 @@ class Settings(BaseSettings):
             problems.append(f"LESIONMAP_SECRET_KEY is {len(self.secret_key)} characters; outside development it "
                             f"needs at least {SECRET_MIN_LENGTH} (python -c 'import secrets; "
                             "print(secrets.token_urlsafe(48))' makes one)")
-        if self.identity_reject_threshold > self.identity_merge_threshold:
-            problems.append("LESIONMAP_IDENTITY_REJECT_THRESHOLD must not exceed the merge threshold")
+        try:  # IdentityParams holds the rules the identity settings must keep together
+            IdentityParams.from_settings(self)
+        except ValueError as exc:
+            problems.append(f"LESIONMAP_IDENTITY_ settings: {exc}")
         if self.queue_backend == "redis" and not self.redis_url.startswith(("redis://", "rediss://", "unix://")):
             problems.append("LESIONMAP_REDIS_URL must be a redis:// URL when the queue backend is redis")
         if problems:

@@ -45,6 +45,21 @@ def test_snapshot_leaves_out_secrets():
     assert snapshot["identity_merge_threshold"] == 0.5
 
 
+def test_each_identity_setting_is_the_identity_param_of_its_name(monkeypatch):
+    """LESIONMAP_IDENTITY_<NAME> sets IdentityParams.<name>, and the settings default to its defaults."""
+    from dataclasses import fields
+
+    from app.pipeline.identity import IdentityParams
+
+    settable = [name.removeprefix("identity_") for name in Settings.model_fields if name.startswith("identity_")]
+    assert "merge_threshold" in settable and set(settable) <= {f.name for f in fields(IdentityParams)}
+    assert IdentityParams.from_settings(Settings()) == IdentityParams()
+    monkeypatch.setenv("LESIONMAP_IDENTITY_MERGE_THRESHOLD", "0.6")
+    monkeypatch.setenv("LESIONMAP_IDENTITY_FRAGMENT_GAP", "30")
+    params = IdentityParams.from_settings(Settings())
+    assert (params.merge_threshold, params.fragment_gap, params.reject_threshold) == (0.6, 30, 0.35)
+
+
 @pytest.mark.parametrize("secret", ["x", "a" * 31])
 def test_production_refuses_a_short_secret_key(secret):
     with pytest.raises(ValidationError, match="LESIONMAP_SECRET_KEY is .* needs at least 32"):

@@ -8,6 +8,8 @@ from typing import Any
 import numpy as np
 
 PROPOSALS = ("auto-merge", "review", "reject")
+# Settings fields named `identity_<field>` set the IdentityParams field of that name (from_settings).
+SETTING_PREFIX = "identity_"
 
 
 @dataclass(frozen=True)
@@ -110,7 +112,8 @@ class IdentityParams:
 
     def __post_init__(self) -> None:
         if self.reject_threshold > self.merge_threshold:
-            raise ValueError("reject_threshold must not exceed merge_threshold")
+            raise ValueError(f"reject_threshold ({self.reject_threshold}) must not exceed the merge threshold "
+                             f"(merge_threshold, {self.merge_threshold})")
         if min(self.weight_appearance, self.weight_node, self.weight_temporal) < 0:
             raise ValueError("identity weights must be non-negative")
         if self.hist_ceiling <= self.hist_floor:
@@ -136,19 +139,12 @@ class IdentityParams:
 
     @classmethod
     def from_settings(cls, settings: Any, **overrides: Any) -> IdentityParams:
-        values = dict(
-            weight_appearance=settings.identity_weight_appearance,
-            weight_node=settings.identity_weight_node,
-            weight_temporal=settings.identity_weight_temporal,
-            merge_threshold=settings.identity_merge_threshold,
-            reject_threshold=settings.identity_reject_threshold,
-            node_merge_min=settings.identity_node_merge_min,
-            size_ratio_max=settings.identity_size_ratio_max,
-            fragment_gap=settings.identity_fragment_gap,
-            ambiguity_margin=settings.identity_ambiguity_margin,
-        )
-        values.update(overrides)
-        return cls(**values)
+        """The params a deployment set: each `identity_<name>` setting (env LESIONMAP_IDENTITY_<NAME>,
+        app/core/config.py) is this class's field `<name>`, taking its default from here; the fields
+        no setting names keep their calibrated defaults. A setting this class lacks is a TypeError."""
+        values = {name.removeprefix(SETTING_PREFIX): value for name, value in vars(settings).items()
+                  if name.startswith(SETTING_PREFIX)}
+        return cls(**{**values, **overrides})
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
