@@ -13,10 +13,12 @@ from pydantic import Field, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 from app.engines.catalog import ENGINES, checkpoint_field
+from app.pipeline.identity.types import IdentityParams
 
 DEV_SECRET = "dev-insecure-change-me"
 # The session cookie's HMAC key: a short one can be brute-forced offline from any cookie it signed.
 SECRET_MIN_LENGTH = 32
+_IDENTITY = IdentityParams()  # the identity defaults, written once there
 
 
 class Settings(BaseSettings):
