@@ -17,13 +17,13 @@ import numpy as np
 FRAMES, SIZE, TRACKS, NODES = 45_000, (128, 96), 32, 450
 
 
-def write_long_video(path: Path, frames: int = FRAMES, size: tuple[int, int] = SIZE) -> Path:
+def write_long_video(path: Path, frames: int = FRAMES, size: tuple[int, int] = SIZE, gop: int = 50) -> Path:
     width, height = size
     texture = np.random.default_rng(1).integers(0, 40, (height, width), dtype=np.uint8)
     with av.open(str(path), "w") as container:
         stream = container.add_stream("libx264", rate=25)
         stream.width, stream.height, stream.pix_fmt = width, height, "yuv420p"
-        stream.options = {"preset": "ultrafast", "g": "50"}  # a keyframe every 2 s, like clinical encodes
+        stream.options = {"preset": "ultrafast", "g": str(gop)}  # 50: a keyframe every 2 s, like clinical encodes
         rgb = np.zeros((height, width, 3), np.uint8)
         for i in range(frames):
             rgb[..., 0] = 120 + (i // 50) % 100 + texture  # some texture, so frames cost what real ones do

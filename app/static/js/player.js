@@ -39,7 +39,8 @@ export class Player {
     img.addEventListener("load", () => this._loaded());
     img.addEventListener("error", () => this._failed());
     if (video && "requestVideoFrameCallback" in HTMLVideoElement.prototype) this._openVideo();
-    else this.videoProblem = "this browser has no requestVideoFrameCallback";
+    else if (video) { video.hidden = true; this.videoProblem = "this browser has no requestVideoFrameCallback"; }
+    if (!this.videoProblem && !video) wrap.dataset.video = "off";
   }
 
   url(index) { return `/api/procedures/${this.info.id}/frames/${index}.jpg`; }

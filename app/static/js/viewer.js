@@ -12,7 +12,10 @@ const status = $("viewer-status");
 const timelineStatus = $("timeline-status");
 const say = (text, kind = "") => showStatus(status, text, kind);
 
-const player = new Player(info, { img: $("frame"), video: $("video"), wrap: $("frame-wrap"), scrub: $("scrub"), label: $("frame-label"), gotoInput: $("goto"), playButton: $("play") });
+// ?decoder=server keeps the server-decoded frames (a browser whose decoder misbehaves; speed comparisons).
+const useVideo = new URLSearchParams(location.search).get("decoder") !== "server";
+$("video").hidden = !useVideo;
+const player = new Player(info, { img: $("frame"), video: useVideo ? $("video") : null, wrap: $("frame-wrap"), scrub: $("scrub"), label: $("frame-label"), gotoInput: $("goto"), playButton: $("play") });
 const boxes = new BoxEditor(info, $("boxes"), { onStatus: say, onChange: renderPrompts });
 const tracks = new Tracks(info, { lanes: $("lanes"), list: $("track-list"), detail: $("track-detail"), masks: $("masks"),
   onSeek: (frame) => player.showVideoFrame(frame), onBoxes: (b) => boxes.setTrackBoxes(b) });

@@ -1,0 +1,62 @@
+"""Server-decoded frames are the exact frames of the sequential decode, whatever order they are asked
+in: forward steps (decoding on), jumps inside a GOP and across GOPs (keyframe seeks), going back."""
+
+from __future__ import annotations
+
+import av
+import cv2
+import numpy as np
+import pytest
+
+from app.media import frames as media
+from app.pipeline.video import iter_frames
+
+
+def _video(path, frames=120, size=(96, 64), gop=10):
+    with av.open(str(path), "w") as out:
+        stream = out.add_stream("libx264", rate=25)
+        stream.width, stream.height, stream.pix_fmt = size[0], size[1], "yuv420p"
+        stream.options = {"g": str(gop), "bf": "2"}  # B-frames: decode order is not presentation order
+        rng = np.random.default_rng(0)
+        for i in range(frames):
+            rgb = rng.integers(0, 255, (size[1], size[0], 3), dtype=np.uint8) // 4
+            rgb[:, (i * 3) % size[0]] = 255
+            for packet in stream.encode(av.VideoFrame.from_ndarray(rgb, format="rgb24")):
+                out.mux(packet)
+        for packet in stream.encode():
+            out.mux(packet)
+    return path
+
+
+@pytest.fixture
+def video(tmp_path):
+    path = _video(tmp_path / "v.mp4")
+    yield path
+    with media._readers_lock:  # each test opens its own file; do not keep decoders of deleted ones
+        for reader in media._readers.values():
+            reader.close()
+        media._readers.clear()
+
+
+def test_any_order_of_requests_gives_the_sequential_frames(video):
+    truth = dict(iter_frames(video))
+    order = [0, 1, 2, 3, 17, 18, 5, 119, 40, 41, 49, 50, 51, 48, 100, 3, 99, 118, 0]
+    for i in order:
+        assert np.array_equal(media.decode_frame(video, i), truth[i]), f"frame {i}"
+
+
+def test_scaled_frames_and_jpegs_are_the_same_frames(video, tmp_path):
+    small = dict(iter_frames(video, width=48))
+    for i in [7, 8, 60, 2]:
+        assert np.array_equal(media.decode_frame(video, i, width=48), small[i])
+    truth = dict(iter_frames(video))
+    path = media.frame_jpeg(video, tmp_path / "cache", 33)
+    decoded = cv2.cvtColor(cv2.imread(str(path)), cv2.COLOR_BGR2RGB).astype(int)
+    assert np.abs(decoded - truth[33]).mean() < 6  # JPEG loss only: another frame differs by far more
+    assert np.abs(decoded - truth[34]).mean() > np.abs(decoded - truth[33]).mean() + 1
+    assert media.frame_jpeg(video, tmp_path / "cache", 33) == path  # served from the cache
+
+
+def test_a_frame_past_the_end_is_an_index_error(video):
+    with pytest.raises(IndexError):
+        media.decode_frame(video, 120)
