@@ -5,6 +5,8 @@ whose track keys still match the procedure's tracks take part; the rest are stal
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 from sqlmodel import Session, select
 
 from app.core.config import Settings
@@ -69,19 +71,33 @@ def decision_events(session: Session, procedure_id: int, keys: dict[int, str]) -
 
 
 def params_of(session: Session, procedure_id: int, settings: Settings) -> IdentityParams:
+    """The params the procedure's scores were made with; today's settings before it was scored."""
     run = session.exec(select(IdentityRun).where(IdentityRun.procedure_id == procedure_id)).first()
     if run is not None and run.params:
         return IdentityParams(**run.params)
     return IdentityParams.from_settings(settings)
 
 
-def current(session: Session, procedure_id: int, settings: Settings
-            ) -> tuple[list[PairScore], Clustering, list[QueueItem], IdentityParams, DecisionState]:
-    """Pairs, lesions (tracks without pairs are singletons), the review queue and the decisions in force."""
+@dataclass(frozen=True)
+class IdentityState:
+    """Layer 4 of a procedure as it stands now."""
+
+    pairs: list[PairScore]  # the stored pair scores and their proposals
+    clustering: Clustering  # lesions (a track without pairs is a singleton) and the refused joins
+    queue: list[QueueItem]  # pairs awaiting the physician, most uncertain first
+    params: IdentityParams  # what the scores were made with
+    decisions: DecisionState  # the physician's decisions in force
+
+    def __getitem__(self, i: int) -> object:
+        # Transitional: current() returned the 5-tuple (pairs, clustering, queue, params, decisions), and
+        # code written against it indexes or unpacks it. Goes once every caller names the fields.
+        return (self.pairs, self.clustering, self.queue, self.params, self.decisions)[i]
+
+
+def current(session: Session, procedure_id: int, settings: Settings) -> IdentityState:
     keys = track_keys(session, procedure_id)
-    track_ids = list(keys)
     pairs = pair_scores(session, procedure_id)
     params = params_of(session, procedure_id, settings)
     events = decision_events(session, procedure_id, keys)
-    clustering, queue = apply_decisions(track_ids, pairs, params, events)
-    return pairs, clustering, queue, params, resolve(events)
+    clustering, queue = apply_decisions(list(keys), pairs, params, events)
+    return IdentityState(pairs, clustering, queue, params, resolve(events))

@@ -162,3 +162,23 @@ def test_decisions_from_four_clients_at_once_are_all_stored(app, procedure):
     assert codes == [201] * 100
     assert len(log) == 100 and len({d["id"] for d in log}) == 100
     print(f"decisions sent 100, stored {len(log)}")
+
+
+def test_queue_serves_a_review_pair_with_its_track_keys(client, procedure):
+    """GET .../identity/queue with a pair in it (it answered 500: the item's tracks were read from the
+    queue item instead of its pair)."""
+    from sqlmodel import select
+
+    from app.core.db import session_scope
+    from app.models import IdentityPair
+
+    with session_scope() as session:  # whatever the stored score proposed, the physician is asked now
+        pair = session.exec(select(IdentityPair).where(IdentityPair.procedure_id == procedure)).one()
+        pair.proposal, pair.reason = "review", "between the thresholds"
+        session.add(pair)
+    a, b = pair.a, pair.b
+    answer = client.get(f"/api/procedures/{procedure}/identity/queue")
+    assert answer.status_code == 200
+    body = answer.json()
+    assert body["count"] == 1 and (body["data"][0]["a"], body["data"][0]["b"]) == (a, b)
+    assert body["data"][0]["a_key"].startswith(f"{a}:") and body["data"][0]["b_key"].startswith(f"{b}:")

@@ -12,9 +12,9 @@ from sqlmodel import select
 from app.api.deps import ProcedureDep, SessionDep, SettingsDep, WriterUser
 from app.api.schemas import DecisionResult, IdentitySummary, LesionPublic, PairPublic, QueuePublic
 from app.core.fields import INT64_MAX, Note
-from app.services.identity_state import current, decision_log, track_keys
 from app.models import AuditEvent, Decision, DecisionPublic, IdentityPair, IdentityRun
 from app.pipeline.identity import pair_key
+from app.services.identity_state import current, decision_log, track_keys
 
 router = APIRouter(prefix="/api/procedures/{procedure_id}", tags=["identity"])
 
@@ -37,17 +37,18 @@ def _keys(keys: dict[int, str], a: int, b: int) -> dict[str, str | None]:
 
 def _summary(session: SessionDep, procedure_id: int, settings: SettingsDep) -> dict[str, Any]:
     """What IdentitySummary describes, as the dict the decision answer extends."""
-    pairs, clustering, queue, params, state = current(session, procedure_id, settings)
+    now = current(session, procedure_id, settings)
     run = session.exec(select(IdentityRun).where(IdentityRun.procedure_id == procedure_id)).first()
-    counts = {k: sum(p.proposal == k for p in pairs) for k in ("auto-merge", "review", "reject")}
-    counts.update(pairs=len(pairs), queued=len(queue), decided=len(state.in_force), lesions=len(clustering.lesions))
+    counts = {k: sum(p.proposal == k for p in now.pairs) for k in ("auto-merge", "review", "reject")}
+    counts.update(pairs=len(now.pairs), queued=len(now.queue), decided=len(now.decisions.in_force),
+                  lesions=len(now.clustering.lesions))
     return {
         "scored": run is not None,
-        "params": params.to_dict(),
+        "params": now.params.to_dict(),
         "engine": run.engine if run else None,
         "counts": counts,
-        "lesions": [lesion.to_dict() for lesion in clustering.lesions],
-        "blocked": clustering.blocked,
+        "lesions": [lesion.to_dict() for lesion in now.clustering.lesions],
+        "blocked": now.clustering.blocked,
     }
 
 
@@ -65,19 +66,19 @@ def read_lesions(procedure: ProcedureDep, session: SessionDep, settings: Setting
 @router.get("/identity/pairs", response_model=list[PairPublic])
 def read_pairs(procedure: ProcedureDep, session: SessionDep, settings: SettingsDep,
                proposal: Literal["auto-merge", "review", "reject"] | None = None) -> list[PairPublic]:
-    pairs, clustering, _, _, _ = current(session, procedure.id, settings)
-    lesion_of, keys = clustering.track_lesion, track_keys(session, procedure.id)
+    now = current(session, procedure.id, settings)
+    lesion_of, keys = now.clustering.track_lesion, track_keys(session, procedure.id)
     return [PairPublic.model_validate({**p.to_dict(), **_keys(keys, p.a, p.b), "lesion_a": lesion_of.get(p.a),
                                        "lesion_b": lesion_of.get(p.b), "evidence": _evidence(procedure.id, p.to_dict())})
-            for p in pairs if proposal is None or p.proposal == proposal]
+            for p in now.pairs if proposal is None or p.proposal == proposal]
 
 
 @router.get("/identity/queue", response_model=QueuePublic)
 def read_queue(procedure: ProcedureDep, session: SessionDep, settings: SettingsDep,
                limit: int = Query(50, ge=1, le=1000)) -> QueuePublic:
     """Undecided review pairs, most uncertain first, each with its evidence."""
-    queue, keys = current(session, procedure.id, settings)[2], track_keys(session, procedure.id)
-    items = [{**it.to_dict(), **_keys(keys, it.a, it.b), "evidence": _evidence(procedure.id, it.to_dict())}
+    queue, keys = current(session, procedure.id, settings).queue, track_keys(session, procedure.id)
+    items = [{**it.to_dict(), **_keys(keys, it.pair.a, it.pair.b), "evidence": _evidence(procedure.id, it.to_dict())}
              for it in queue[:limit]]
     return QueuePublic.model_validate({"count": len(queue), "data": items})
 
