@@ -109,6 +109,8 @@ class QueueState(Open):
 class JobCounts(Open):
     queued: int
     running: int
+    waiting: int = Field(description="fanned-out stages waiting for their part jobs, which hold no worker "
+                         "(the parts count as queued or running)")
     stale: int = Field(description="running jobs whose heartbeat is too old")
     newest_heartbeat_age_s: float | None
 

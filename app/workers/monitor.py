@@ -67,12 +67,13 @@ def queue_health(session: Session, backend: str) -> dict[str, Any]:
     from app.workers.queue import huey
 
     counts = dict(session.exec(select(Job.status, func.count()).where(
-        Job.status.in_([JobStatus.queued, JobStatus.running])).group_by(Job.status)).all())
+        Job.status.in_([JobStatus.queued, JobStatus.running, JobStatus.waiting])).group_by(Job.status)).all())
     cutoff = utcnow() - runner.STALE_AFTER
     stale = session.exec(select(func.count()).select_from(Job).where(
         Job.status == JobStatus.running, (Job.heartbeat_at < cutoff) | (Job.heartbeat_at.is_(None)))).one()
     newest_beat = session.exec(select(func.max(Job.heartbeat_at)).where(Job.status == JobStatus.running)).one()
     queued, running = int(counts.get(JobStatus.queued, 0)), int(counts.get(JobStatus.running, 0))
+    waiting = int(counts.get(JobStatus.waiting, 0))
     problems = []
     try:
         pending: int | None = int(huey.pending_count())
@@ -90,11 +91,12 @@ def queue_health(session: Session, backend: str) -> dict[str, Any]:
     alive = True if in_process else worker_age is not None and worker_age < runner.STALE_AFTER.total_seconds()
     if stale:
         problems.append(f"{stale} running job(s) without a heartbeat for {runner.STALE_AFTER.total_seconds():.0f} s")
-    if not alive and (queued or running or pending):
+    # A waiting job needs a worker too: to run its parts, and to join them once they are done.
+    if not alive and (queued or running or waiting or pending):
         problems.append("jobs are waiting but no worker is alive")
     return {
         "queue": {"backend": backend, "pending": pending},
-        "jobs": {"queued": queued, "running": running, "stale": int(stale),
+        "jobs": {"queued": queued, "running": running, "waiting": waiting, "stale": int(stale),
                  "newest_heartbeat_age_s": None if newest_beat is None else
                  round((utcnow() - runner.as_utc(newest_beat)).total_seconds(), 1)},
         "worker": {"in_process": in_process, "alive": alive,

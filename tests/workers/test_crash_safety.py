@@ -219,7 +219,7 @@ def test_health_reports_queue_and_stale_jobs_without_ids(anon, procedure_id, no_
     assert any("without a heartbeat" in p for p in body["problems"])
     # Public: counts and ages only, no field that could name a procedure or a job.
     assert set(body) == {"status", "version", "queue", "jobs", "worker", "problems"}
-    assert set(body["jobs"]) == {"queued", "running", "stale", "newest_heartbeat_age_s"}
+    assert set(body["jobs"]) == {"queued", "running", "waiting", "stale", "newest_heartbeat_age_s"}
     assert set(body["worker"]) == {"in_process", "alive", "heartbeat_age_s"}
 
 
