@@ -21,8 +21,8 @@ from typing import Any
 
 import numpy as np
 
-from app.pipeline.identity.lesions import cluster_tracks
 from app.pipeline.identity.score import reclassify
+from app.pipeline.identity.stage import apply_decisions
 from app.pipeline.identity.types import IdentityParams, PairScore
 
 PAPER_THRESHOLDS = (0.75, 0.5, 0.45, 0.4)
@@ -86,7 +86,8 @@ def grid_row(pairs: list[PairScore], gt: Mapping[int, Any], threshold: float, re
     merged_same = sum(_same(p, gt) for p in merged)
     same_pairs = sum(_same(p, gt) for p in classified)
     ids = set(track_ids) if track_ids is not None else {t for p in pairs for t in (p.a, p.b)}
-    clustering = cluster_tracks(ids, classified)
+    # The lesions the pipeline itself would make of these proposals (no physician decisions).
+    clustering, _ = apply_decisions(ids, classified, params)
     mixed = 0
     per_lesion: Counter[str] = Counter()
     for les in clustering.lesions:
@@ -132,11 +133,14 @@ def score_distributions(pairs: list[PairScore], gt: Mapping[int, Any]) -> dict[s
     return out
 
 
-def evaluate_identity(pairs: list[PairScore], gt: Mapping[int, Any], reject: float = 0.35,
+def evaluate_identity(pairs: list[PairScore], gt: Mapping[int, Any], reject: float | None = None,
                       thresholds: Iterable[float] = PAPER_THRESHOLDS, sweep_step: float = 0.01,
                       track_ids: Iterable[int] | None = None,
                       params: IdentityParams | None = None) -> IdentityEvaluation:
+    """`reject` None = the reject threshold of `params` (the default IdentityParams when None)."""
     pairs = list(pairs)
+    if reject is None:
+        reject = (params or IdentityParams()).reject_threshold
     ids = list(track_ids) if track_ids is not None else None
     table = [grid_row(pairs, gt, t, reject, ids, params) for t in thresholds]
     grid = np.round(np.arange(reject, 1.0 + 1e-9, sweep_step), 4)
@@ -163,8 +167,11 @@ def format_table(rows: list[GridRow]) -> str:
     return "\n".join(lines)
 
 
-def plot_identity(evaluation: IdentityEvaluation, path: Path, merge_threshold: float = 0.5) -> Path:
-    """One PNG: score and appearance distributions (same vs different lesion) and the threshold sweep."""
+def plot_identity(evaluation: IdentityEvaluation, path: Path, merge_threshold: float | None = None) -> Path:
+    """One PNG: score and appearance distributions (same vs different lesion) and the threshold sweep,
+    with the reject and auto-merge thresholds marked (`merge_threshold` None = IdentityParams' default)."""
+    if merge_threshold is None:
+        merge_threshold = IdentityParams().merge_threshold
     import matplotlib
 
     matplotlib.use("Agg")

@@ -51,7 +51,10 @@ def score_tracks(tracks: list[TrackInput], embedder: Any, params: IdentityParams
 
 def apply_decisions(track_ids: Iterable[int], pairs: list[PairScore], params: IdentityParams,
                     decisions: Iterable[DecisionEvent] = ()) -> tuple[Clustering, list[QueueItem]]:
-    """Lesions and queue from stored scores plus the decision log (cheap: run on every decision)."""
+    """The merge decision: which tracks are one lesion, from the pairs' proposals plus the decision log,
+    and what the physician is asked next. The one place a proposal becomes a merge, for the identity
+    stage, `lesionmap analyze`, every read of a procedure's state (API, record; from stored scores)
+    and the threshold grid of the evaluation. Cheap: run on every decision."""
     state = resolve(decisions)
     clustering = cluster_tracks(track_ids, pairs, state)
     return clustering, review_queue(pairs, params, state, clustering)
