@@ -17,6 +17,7 @@ from typing import Any
 import cv2
 import numpy as np
 
+from app.engines.base import StreamingDescriptor
 from app.pipeline import video
 from app.pipeline.fov import FovMask, detect_fov
 from app.pipeline.registry import FrameRegistry, RegistryBuilder, choose_stride
@@ -39,7 +40,7 @@ class FeatureStore:
 
     def __init__(self, descriptor: Any, params: TopologyParams):
         self.descriptor = descriptor
-        self.streaming = hasattr(descriptor, "extract") and hasattr(descriptor, "encode")
+        self.streaming = isinstance(descriptor, StreamingDescriptor)
         self.orb = OrbExtractor(params.geometry)
         self.local: list[Any] = []
         self.keys: list[KeyFeatures] = []

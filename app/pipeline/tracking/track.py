@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from app.engines.base import StreamingPropagation, describe_engine
 from app.pipeline.tracking.masks import rle_encode
 from app.pipeline.tracking.prompts import Prompt
 from app.pipeline.tracking.quality import (
@@ -64,7 +65,7 @@ class Track:
         return [f for f in self.frames if not f.outside]
 
     def to_json(self, track_id: Any = None) -> dict:
-        """The run-directory record of issue 5 (masks are separate: see masks_json)."""
+        """The track as a run directory's tracks.json holds it (masks are separate: see masks_json)."""
         out = {"id": track_id, "prompt": self.prompt.to_json(),
                "frames": [f.to_json() for f in self.frames], "first": self.first,
                "representative": self.representative, "last": self.last, "quality": self.quality,
@@ -87,7 +88,7 @@ class Track:
 
 
 def _propagate(tracker: Any, frames: Iterator[np.ndarray], box: Box, direction: str) -> Iterator[MaskletFrame]:
-    if hasattr(tracker, "propagate_iter"):
+    if isinstance(tracker, StreamingPropagation):
         yield from tracker.propagate_iter(frames, box, direction)
     else:  # a plain Tracker wants a list
         yield from tracker.propagate(list(frames), box, direction)
@@ -162,7 +163,7 @@ def track_prompt(video_path: Path, prompt: Prompt, tracker: Any, stride: int = 1
     return Track(prompt=prompt, frames=frames, first=min(tracked) if tracked else None,
                  representative=representative_frame(stats, quality_params),
                  last=max(tracked) if tracked else None, quality=quality,
-                 engine=tracker.info() if hasattr(tracker, "info") else {"name": type(tracker).__name__},
+                 engine=describe_engine(tracker),
                  stride=stride, source_size=(src_w, src_h), work_size=work_size, ended=ended)
 
 
