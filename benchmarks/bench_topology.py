@@ -7,7 +7,7 @@
 
 --synth runs the layer as `lesionmap analyze` does (default settings, stride auto) on each procedure that
 `lesionmap synth` wrote and scores the adopted variant (entry_tp050) on the withdrawal and re-pass
-frames against the ground-truth place, at --synth-tolerance mm of arc length (the issue 18 table).
+frames against the ground-truth place, at --synth-tolerance mm of arc length (the realistic-speed table of benchmarks/RESULTS.md).
 
 The test video is the Layer 1 test fixture (a textured strip scanned forward then back through an
 octagonal field of view), drawn at 310x270 and upscaled to 1240x1080 so that a 45,000-frame

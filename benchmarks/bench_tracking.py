@@ -193,7 +193,8 @@ def bench_accuracy(args: argparse.Namespace) -> dict:
     long_runs = [s["covered"] for s in seeded if s["frames"] >= MIN_APPEARANCE]
     # The strict first-appearance figure takes a lesion's first appearance however short and counts all
     # its frames; the 8 px figure counts only its frames whose GT box is >= 8 working pixels on the
-    # shorter side (issue 14's answer to issue 5). Both are printed, the strict one first.
+    # shorter side (a prompted tracker cannot follow the few-pixel dots a first appearance starts as).
+    # Both are printed, the strict one first.
     firsts = [s["covered"] for s in seeded if s["first"]]
     firsts_8 = [s["covered_8px"] for s in seeded if s["first"] and s["covered_8px"] is not None]
     all_8 = [s["covered_8px"] for s in seeded if s["covered_8px"] is not None]

@@ -1,4 +1,4 @@
-"""Synthetic colonoscopy procedures with full ground truth (issue 3).
+"""Synthetic colonoscopy procedures with full ground truth (`lesionmap synth`).
 
     from app.synth import SynthConfig, generate, load_truth, render
     truth = generate(SynthConfig(frames=200, width=256, height=256, lesions=3, seed=7), out_dir)

@@ -13,8 +13,9 @@ SEGMENTS = ("rectum", "sigmoid", "descending", "transverse", "ascending", "cecum
 #     a withdrawal of at least 6 minutes at 25-30 fps (9,000-10,800 frames) over a 1.4 m colon, with
 #     its back-and-forth (about 1.4 times the length), is 0.18-0.22 mm per frame; the colon is as long
 #     as the frames cover at that speed (a 1,200-frame clip: about 130 mm).
-#   "fast": the sizing before issue 14, several times the motion of real video (about 1 mm per
-#     withdrawal frame; the same seed renders the same procedure as before), for quick tests.
+#   "fast": the original sizing, from before the realistic speed, several times the motion of real
+#     video (about 1 mm per withdrawal frame; the same seed renders the same procedure as before),
+#     for quick tests.
 SPEEDS = ("realistic", "fast")
 REALISTIC_MM_PER_FRAME = 0.2
 FAST_MM_PER_FRAME = 0.6              # "fast": sizes the colon as frames * 0.6 / 2.6 * 2 mm, 160 mm to 1.5 m
@@ -105,8 +106,8 @@ class SynthConfig:
     @staticmethod
     def from_dict(d: dict[str, Any]) -> SynthConfig:
         """A config from to_dict's output, a manifest's "config", or a subset of fields. A dict with
-        the old colon sizing in it (mm_per_frame) and no speed: a manifest written before issue 14,
-        which rendered at what is now speed="fast"."""
+        the old colon sizing in it (mm_per_frame) and no speed: a manifest written before app.synth had
+        a speed setting, which rendered at what is now speed="fast"."""
         keys = SynthConfig.__dataclass_fields__.keys()
         values = {k: v for k, v in d.items() if k in keys}
         if "speed" not in d and "mm_per_frame" in d:

@@ -6,7 +6,7 @@ colonoscope does; so a revisited place is seen from about the same side.
 
 The moves have relative durations and are stretched over the frames given, so the speed per frame is
 set by the colon's length: realistic_length_mm sizes the colon for a withdrawal speed (SynthConfig.speed
-"realistic"); the "fast" preset keeps the sizing of before issue 14."""
+"realistic"); the "fast" preset keeps the original sizing, from before the realistic speed."""
 
 from __future__ import annotations
 
