@@ -1,7 +1,7 @@
 // The fetch part: one wrapper for the JSON API that sends the CSRF token on state-changing calls,
 // sends a 401 to the login page, and turns errors into readable text (ApiError). The answers' shapes
 // are in /openapi.json (app/api/schemas.py). DOM helpers are in dom.js, job polling in jobs.js.
-const csrf = () => document.querySelector('meta[name="csrf-token"]')?.content || "";
+export const csrf = () => document.querySelector('meta[name="csrf-token"]')?.content || "";
 
 export class ApiError extends Error {
   constructor(status, detail) {
@@ -22,7 +22,8 @@ export async function api(path, options = {}) {
   }
   let response;
   try {
-    response = await fetch(path, { ...options, method, headers, body, credentials: "same-origin" });
+    const { raw, ...init } = options;
+    response = await fetch(path, { ...init, method, headers, body, credentials: "same-origin" });
   } catch (err) {
     throw new ApiError(0, `network error (${err.message}); is the server running?`);
   }
@@ -33,6 +34,7 @@ export async function api(path, options = {}) {
     throw new ApiError(response.status, detail);
   }
   if (response.status === 204) return null;
+  if (options.raw) return response;  // the caller reads the body (a download that shows its progress)
   const type = response.headers.get("content-type") || "";
   return type.includes("json") ? response.json() : response;
 }

@@ -2,6 +2,7 @@
 // thumbnails, 3D view and decisions; "Export JSON" downloads GET /api/procedures/{id}/record.
 import { api } from "./api.js";
 import { $, el, fmtNum, procedureInfo, showStatus } from "./dom.js";
+import { fmtBytes, progressView, readWithProgress } from "./progress.js";
 import { flagBadges, local3dText, thumbnails, viewer3d } from "./tracks.js";
 
 const info = procedureInfo();
@@ -41,20 +42,31 @@ async function load() {
   }));
 }
 
-$("export").addEventListener("click", async () => {
+// The record is built on the server before its first byte comes (seconds on a long procedure), then
+// read with a progress bar: the wait is shown as elapsed time, the transfer as bytes of Content-Length.
+$("export").addEventListener("click", async (event) => {
   const out = $("export-status");
+  const view = progressView($("export-progress"), "Export of the lesion record");
+  event.target.disabled = true;
   showStatus(out, "Building the record…");
+  view.wait("building the record on the server…");
   try {
-    const response = await api(`/api/procedures/${info.id}/record`);
-    const blob = new Blob([JSON.stringify(response, null, 2)], { type: "application/json" });
+    const response = await api(`/api/procedures/${info.id}/record`, { raw: true });
+    showStatus(out, "Downloading the record…");
+    const blob = await readWithProgress(response, (got, total) => (total ? view.show(got, total) : view.wait(`${fmtBytes(got)} received`)));
+    const record = JSON.parse(await blob.text());
     const a = el("a", { href: URL.createObjectURL(blob), download: `lesion-record-${info.id}.json` });
     document.body.append(a);
     a.click();
     a.remove();
     setTimeout(() => URL.revokeObjectURL(a.href), 10000);
-    showStatus(out, `Downloaded lesion-record-${info.id}.json (${response.lesions?.length ?? "?"} lesion(s)).`, "ok");
+    view.hide();
+    showStatus(out, `Downloaded lesion-record-${info.id}.json (${record.lesions?.length ?? "?"} lesion(s), ${fmtBytes(blob.size)}).`, "ok");
   } catch (err) {
+    view.hide();
     showStatus(out, `Export failed: ${err.message}`, "error");
+  } finally {
+    event.target.disabled = false;
   }
 });
 

@@ -1,13 +1,10 @@
 import { api } from "./api.js";
 import { $, el, showStatus } from "./dom.js";
-import { isActive, jobBadge, latestByStage, poll } from "./jobs.js";
+import { isActive, poll, stageBadges } from "./jobs.js";
+import { fmtBytes, progressView } from "./progress.js";
 import { uploadFile } from "./upload.js";
 
 const rows = $("procedure-rows");
-
-function size(bytes) {
-  return bytes >= 1e9 ? `${(bytes / 1e9).toFixed(2)} GB` : bytes >= 1e6 ? `${(bytes / 1e6).toFixed(1)} MB` : `${Math.max(1, Math.round(bytes / 1e3))} kB`;
-}
 
 // The list with each procedure's latest jobs; true while any of them is queued or running.
 async function load() {
@@ -16,9 +13,9 @@ async function load() {
     const jobs = await Promise.all(list.data.map((p) => api(`/api/procedures/${p.id}/jobs`)));
     rows.replaceChildren(...list.data.map((p, i) => el("tr", { "data-procedure": String(p.id) },
       el("td", {}, el("a", { href: `/procedures/${p.id}` }, p.name)),
-      el("td", {}, p.frame_count), el("td", {}, p.fps.toFixed(2)), el("td", {}, size(p.size_bytes)),
+      el("td", {}, p.frame_count), el("td", {}, p.fps.toFixed(2)), el("td", {}, fmtBytes(p.size_bytes)),
       el("td", { class: p.status === "failed" ? "error" : p.status === "ready" ? "status-done" : "" }, p.status),
-      el("td", {}, ...latestByStage(jobs[i].data).map((j) => jobBadge(j))))));
+      el("td", {}, ...stageBadges(jobs[i].data)))));
     if (!list.data.length) rows.replaceChildren(el("tr", {}, el("td", { colspan: "6" }, "No procedures yet: upload a video.")));
     return jobs.some((j) => j.data.some(isActive));
   } catch (err) {
@@ -33,20 +30,20 @@ const form = $("upload-form");
 form?.addEventListener("submit", async (event) => {
   event.preventDefault();
   const file = $("upload-file").files[0];
-  const bar = $("upload-progress");
   const status = $("upload-status");
   const button = form.querySelector("button[type=submit]");
   if (!file) return;
-  bar.hidden = false;
-  bar.value = 0;
+  const view = progressView($("upload-progress"), `Upload of ${file.name}`);
   button.disabled = true;
-  showStatus(status, `uploading ${file.name}…`);
+  showStatus(status, `uploading ${file.name} (${fmtBytes(file.size)})…`);
   try {
-    await uploadFile(file, $("upload-name").value, (f, msg) => { bar.value = f; showStatus(status, msg); });
+    await uploadFile(file, $("upload-name").value, view);
+    view.hide();
     showStatus(status, "uploaded", "ok");
     form.reset();
     poller.refresh();
   } catch (err) {
+    // The bar stays where it stopped: choosing the same file again goes on from there.
     showStatus(status, `Upload failed: ${err.message}`, "error");
   } finally {
     button.disabled = false;

@@ -1,30 +1,92 @@
 // Resumable chunked upload: create, PUT chunks at the server's offset, complete. A dropped
-// connection is retried from the offset the server reports, so multi-GB files survive it.
-import { api } from "./api.js";
+// connection is retried from the offset the server reports, so multi-GB files survive it, and the
+// upload's id is kept in localStorage under the file's name, size and date: choosing the same file
+// again after a reload (or a closed tab) goes on from what the server already holds.
+import { ApiError, api, csrf } from "./api.js";
 
 const CHUNK = 8 * 1024 * 1024;
 const sleep = (ms) => new Promise((r) => setTimeout(r, ms));
+const fileKey = (file) => `lesionmap.upload:${file.name}:${file.size}:${file.lastModified}`;
 
-export async function uploadFile(file, name, onProgress) {
-  const upload = await api("/api/uploads", { method: "POST", body: { filename: file.name, size: file.size, name } });
-  let offset = 0, failures = 0;
-  while (offset < file.size) {
-    const end = Math.min(offset + CHUNK, file.size);
+// localStorage may be refused (a private window, a full quota): then only this page resumes.
+const remembered = {
+  get(key) { try { return localStorage.getItem(key); } catch (_) { return null; } },
+  set(key, value) { try { localStorage.setItem(key, value); } catch (_) { /* see above */ } },
+  drop(key) { try { localStorage.removeItem(key); } catch (_) { /* see above */ } },
+};
+
+// One chunk by XMLHttpRequest rather than fetch: fetch reports nothing while a body is sent, and an
+// 8 MB chunk on a slow link is many seconds of a bar that does not move.
+function putChunk(path, blob, range, onSent) {
+  return new Promise((resolve, reject) => {
+    const xhr = new XMLHttpRequest();
+    xhr.open("PUT", path);
+    xhr.setRequestHeader("Content-Range", range);
+    xhr.setRequestHeader("Content-Type", "application/octet-stream");
+    xhr.setRequestHeader("X-CSRF-Token", csrf());
+    xhr.responseType = "json";
+    xhr.upload.onprogress = (e) => onSent(e.loaded);
+    xhr.onload = () => {
+      if (xhr.status >= 200 && xhr.status < 300) resolve(xhr.response);
+      else reject(new ApiError(xhr.status, xhr.response?.detail ?? (xhr.statusText || "request failed")));
+    };
+    xhr.onerror = () => reject(new ApiError(0, "network error; is the server running?"));
+    xhr.onabort = () => reject(new ApiError(0, "the chunk was aborted"));
+    xhr.send(blob);
+  });
+}
+
+// A refusal that sending again cannot change (a bad range, a file too large, not allowed); a lost
+// connection, a server error, a conflict over the offset (409) or a timeout are retried.
+const final = (err) => err.status >= 400 && err.status < 500 && ![408, 409, 425, 429].includes(err.status);
+
+async function startOrResume(file, name) {
+  const saved = remembered.get(fileKey(file));
+  if (saved) {
     try {
-      const state = await api(`/api/uploads/${upload.id}`, {
-        method: "PUT", body: file.slice(offset, end),
-        headers: { "Content-Range": `bytes ${offset}-${end - 1}/${file.size}`, "Content-Type": "application/octet-stream" },
-      });
-      offset = state.offset; failures = 0;
-      onProgress(offset / file.size, `${(offset / 1e6).toFixed(1)} of ${(file.size / 1e6).toFixed(1)} MB`);
-    } catch (err) {
-      if (/^4(0[0-8]|1[0-3]|22)/.test(err.message) && !err.message.startsWith("409")) throw err;
-      if (++failures > 8) throw new Error(`upload stopped after repeated failures: ${err.message}`);
-      onProgress(offset / file.size, `connection lost, resuming (${failures})…`);
-      await sleep(Math.min(1000 * 2 ** failures, 15000));
-      offset = (await api(`/api/uploads/${upload.id}`)).offset;
-    }
+      const state = await api(`/api/uploads/${encodeURIComponent(saved)}`);
+      if (state.size === file.size) return state;
+    } catch (_) { /* expired or someone else's: start again */ }
   }
-  onProgress(1, "validating the video…");
-  return api(`/api/uploads/${upload.id}/complete`, { method: "POST" });
+  const upload = await api("/api/uploads", { method: "POST", body: { filename: file.name, size: file.size, name } });
+  remembered.set(fileKey(file), upload.id);
+  return upload;
+}
+
+// `report` is a progress view (progress.js): show(sent, total, note), wait(note), interrupted().
+export async function uploadFile(file, name, report) {
+  const upload = await startOrResume(file, name);
+  const path = `/api/uploads/${encodeURIComponent(upload.id)}`;
+  let offset = upload.offset, failures = 0;
+  const resumedAt = offset;
+  const note = () => (resumedAt > 0 ? "resumed from an earlier upload" : "");
+  report.show(offset, file.size, note());
+  try {
+    while (offset < file.size) {
+      const end = Math.min(offset + CHUNK, file.size);
+      try {
+        const start = offset;
+        const state = await putChunk(path, file.slice(start, end), `bytes ${start}-${end - 1}/${file.size}`,
+          (sent) => report.show(start + sent, file.size, note()));
+        offset = state.offset; failures = 0;
+        report.show(offset, file.size, note());
+      } catch (err) {
+        if (final(err)) throw err;
+        if (++failures > 8) throw new Error(`upload stopped after repeated failures: ${err.message}`);
+        report.interrupted();
+        const wait = Math.min(1000 * 2 ** failures, 15000);
+        report.show(offset, file.size, `connection lost, trying again in ${Math.round(wait / 1000)} s (${failures} of 8)`);
+        await sleep(wait);
+        try { offset = (await api(path)).offset; } catch (_) { /* still away: the next chunk's answer says */ }
+      }
+    }
+    report.wait("checking the video (checksum, frames)…");
+    const result = await api(`${path}/complete`, { method: "POST" });
+    remembered.drop(fileKey(file));
+    return result;
+  } catch (err) {
+    // Refused for good (not a video, too large, gone): the next try starts a new upload.
+    if (err instanceof ApiError && final(err)) remembered.drop(fileKey(file));
+    throw err;
+  }
 }
