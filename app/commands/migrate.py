@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 
 from app.core.config import get_settings
+from app.core.urls import redact_url
 
 NAME = "migrate"
 HELP = "Create or upgrade the database schema (Alembic); --check verifies models and migrations agree"
@@ -23,5 +24,5 @@ def run(args: argparse.Namespace) -> int:
     upgrade(revision=args.revision)
     if args.check:
         check()
-    print(f"database at {settings.db_url} is at {args.revision}")
+    print(f"database at {redact_url(settings.db_url)} is at {args.revision}")
     return 0

@@ -22,7 +22,10 @@ _IDENTITY = IdentityParams()  # the identity defaults, written once there
 
 
 class Settings(BaseSettings):
-    model_config = SettingsConfigDict(env_prefix="LESIONMAP_", extra="forbid", validate_default=True)
+    # hide_input_in_errors: a refused setting's message would otherwise quote every input, the secret
+    # key and the database and Redis passwords among them.
+    model_config = SettingsConfigDict(env_prefix="LESIONMAP_", extra="forbid", validate_default=True,
+                                      hide_input_in_errors=True)
 
     env: Literal["development", "production"] = "development"
     data_dir: Path = Path("data")
