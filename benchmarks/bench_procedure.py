@@ -2,6 +2,7 @@
 
     python benchmarks/bench_procedure.py                      # 45,000 frames at 1240x1080 (built once, cached)
     python benchmarks/bench_procedure.py --frames 3000        # a quick run
+    python benchmarks/bench_procedure.py --frames 45000 --repeat 5  # a 9,000-frame render played 5 times
     python benchmarks/bench_procedure.py --frames 3000 --scaleout --json out.json
 
 The procedure: `lesionmap synth` at 310x270 (a quarter of 1240x1080 each way; app.synth at the default,
@@ -50,7 +51,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
-from bench_topology import machine  # noqa: E402
+from bench_topology import machine, repeat_video  # noqa: E402
 
 from app.pipeline.registry import choose_stride  # noqa: E402
 
@@ -192,15 +193,20 @@ def _upscale(src: Path, dst: Path, size: tuple[int, int]) -> None:
 
 
 def ensure_procedure(cache: Path, frames: int, lesions: int, seed: int, min_seen_twice: int,
-                     size: tuple[int, int] = SOURCE_SIZE) -> Path:
-    """video.mp4 at `size` and voc/ with the boxes scaled to it; built once, then read from the cache."""
+                     size: tuple[int, int] = SOURCE_SIZE, repeat: int = 1) -> Path:
+    """video.mp4 at `size` and voc/ with the boxes scaled to it; built once, then read from the cache.
+    With repeat > 1 the procedure is a render of frames / repeat frames played `repeat` times back to
+    back (the encoded stream remuxed, the VOC files numbered on): the frames cost what they would in a
+    long procedure, at a fraction of the render time."""
     from app.synth import SynthConfig, load_truth
     from app.synth.writer import VOC_PATTERN, voc_xml
 
-    out = cache / f"proc-n{frames}-{size[0]}x{size[1]}-l{lesions}-s{seed}"
+    if repeat < 1 or frames % repeat:
+        raise SystemExit(f"--frames {frames} is not a whole number of --repeat {repeat} renders")
+    out = cache / (f"proc-n{frames}-{size[0]}x{size[1]}-l{lesions}-s{seed}" + (f"-r{repeat}" if repeat > 1 else ""))
     if (out / "procedure.json").exists():
         return out
-    src = _synth_dir(cache, frames, lesions, seed)
+    src = _synth_dir(cache, frames // repeat, lesions, seed)
     truth = load_truth(src)
     twice = seen_twice(truth.manifest)
     if len(twice) < min_seen_twice:
@@ -210,15 +216,19 @@ def ensure_procedure(cache: Path, frames: int, lesions: int, seed: int, min_seen
     shutil.rmtree(part, ignore_errors=True)
     (part / "voc").mkdir(parents=True)
     t = time.perf_counter()
-    _upscale(truth.video_path, part / "video.mp4", size)
+    _upscale(truth.video_path, part / "once.mp4", size)
+    (repeat_video(part / "once.mp4", repeat) if repeat > 1 else part / "once.mp4").rename(part / "video.mp4")
+    (part / "once.mp4").unlink(missing_ok=True)
     cfg = replace(SynthConfig.from_dict(truth.manifest["config"]), width=size[0], height=size[1])
     sx, sy = size[0] / truth.size[0], size[1] / truth.size[1]
-    for i in range(truth.frame_count):
+    n = truth.frame_count
+    for i in range(n):
         boxes = [(uid, scale_box(b, sx, sy, *size)) for uid, b in truth.boxes(i)]
-        (part / "voc" / VOC_PATTERN.format(i)).write_text(voc_xml(cfg, i, boxes))
+        for k in range(repeat):
+            (part / "voc" / VOC_PATTERN.format(k * n + i)).write_text(voc_xml(cfg, k * n + i, boxes))
     (part / "procedure.json").write_text(json.dumps({
-        "synth": str(src), "frames": truth.frame_count, "size": list(size), "render_size": list(truth.size),
-        "lesions": len(truth.manifest["lesions"]), "seen_twice": twice,
+        "synth": str(src), "frames": n * repeat, "repeat": repeat, "size": list(size),
+        "render_size": list(truth.size), "lesions": len(truth.manifest["lesions"]), "seen_twice": twice,
         "withdrawal_mm_per_frame": truth.manifest["path"]["withdrawal_mm_per_frame"],
         "colon_length_mm": truth.manifest["colon"]["length_mm"]}, indent=1))
     part.rename(out)
@@ -314,9 +324,10 @@ class System:
     def __enter__(self) -> System:
         import httpx
 
-        subprocess.run([sys.executable, "-m", "app.cli", "createuser", EMAIL, "--password-stdin", "--name",
-                        "Bench"], input=PASSWORD + "\n", text=True, env=self.env, cwd=ROOT, check=True,
-                       capture_output=True)
+        made = subprocess.run([sys.executable, "-m", "app.cli", "createuser", EMAIL, "--password-stdin", "--name",
+                               "Bench"], input=PASSWORD + "\n", text=True, env=self.env, cwd=ROOT, capture_output=True)
+        if made.returncode:
+            raise RuntimeError(f"lesionmap createuser failed: {made.stderr.strip()[-2000:]}")
         self._start("serve", "serve", "--no-worker", "--port", str(self.port))
         deadline = time.monotonic() + 120
         while True:
@@ -584,7 +595,8 @@ def report(fig: dict) -> str:
     whole = run["whole_s"]
     rows = [{"what": k, "value": v} for k, v in (
         ("source", f"{fig['size']}, {run['frames']} frames, stride {run['stride']}, {fig['video_mb']} MB"),
-        ("lesions (seen twice)", f"{fig['lesions']} ({fig['seen_twice']})"),
+        ("lesions (seen twice per render)", f"{fig['lesions']} ({fig['seen_twice']})"),
+        ("render played back to back (times)", fig["repeat"]),
         ("decode-only, every frame at 320 px (s)", fig["decode_only_s"]),
         ("decode-only, registry frames only (s)", fig["decode_only_registry_s"]),
         ("upload, resumable 8 MiB chunks (s)", run["upload_s"]),
@@ -631,6 +643,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--lesions", type=int, default=6)
     ap.add_argument("--min-seen-twice", type=int, default=5, help="refuse a procedure with fewer lesions seen twice")
     ap.add_argument("--seed", type=int, default=7)
+    ap.add_argument("--repeat", type=int, default=1,
+                    help="render --frames / REPEAT frames and play them REPEAT times back to back")
     ap.add_argument("--cache", type=Path, default=Path.home() / ".cache" / "lesionmap" / "bench_procedure")
     ap.add_argument("--work", type=Path, help="keep the run's data dirs and logs here (default: a temp dir)")
     ap.add_argument("--sample-interval", type=float, default=1.0,
@@ -647,14 +661,14 @@ def main(argv: list[str] | None = None) -> int:
         own = argv if argv is not None else sys.argv[1:]
         return subprocess.run(["bash", str(ROOT / "scripts" / "pg-redis.sh"), sys.executable, __file__, *own]).returncode
 
-    proc = ensure_procedure(args.cache, args.frames, args.lesions, args.seed, args.min_seen_twice)
+    proc = ensure_procedure(args.cache, args.frames, args.lesions, args.seed, args.min_seen_twice, repeat=args.repeat)
     meta = json.loads((proc / "procedure.json").read_text())
     video = proc / "video.mp4"
     work = args.work or Path(tempfile.mkdtemp(prefix="lesionmap-bench-procedure-"))
     work.mkdir(parents=True, exist_ok=True)
     fig = {"machine": machine(), "load_before": _load(), "procedure": str(proc), "size": "x".join(map(str, meta["size"])),
            "video_mb": round(video.stat().st_size / 2**20, 1), "lesions": meta["lesions"],
-           "seen_twice": len(meta["seen_twice"]), "commit": _commit()}
+           "seen_twice": len(meta["seen_twice"]), "repeat": meta.get("repeat", 1), "commit": _commit()}
     print(f"decode-only of {video} ...", flush=True)
     fig["decode_only_s"] = round(decode_only_s(video), 1)
     fig["decode_only_registry_s"] = round(decode_only_s(video, stride=choose_stride(meta["frames"])), 1)
@@ -665,7 +679,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.scaleout:
         frames = args.scaleout_frames or args.frames
         sproc = proc if frames == args.frames else ensure_procedure(args.cache, frames, args.lesions, args.seed,
-                                                                     args.min_seen_twice)
+                                                                     args.min_seen_twice)  # one render, no repeat
         fig["scaleout_frames"] = frames
         fig["scaleout"] = []
         for n in (1, 2):
