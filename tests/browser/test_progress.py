@@ -212,6 +212,14 @@ def test_a_stage_under_way_shows_each_part(page, server, tracked):
     assert page.locator("#jobs .job").count() == 2
     screenshot(page, "progress-02-viewer-parts")
     badge.screenshot(path=str(SCREENSHOTS / "progress-02-parts-badge.png"))
+    # The badges are redrawn at each poll and are no live region; a stage's change of state is said
+    # once, in a status line for screen readers.
+    assert page.locator("#jobs").get_attribute("aria-live") is None
+    for job in answer[1:]:
+        job.update(status="done", progress=1.0, error=None)
+    answer[1]["message"] = "4 track(s)"
+    page.wait_for_function("() => document.querySelector('#jobs + .sr-only[role=status]').textContent === 'tracking: done'")
+    assert badge.locator(".parts-summary").inner_text() == "tracking 4 of 4 tracks done"
 
 
 def test_export_shows_the_wait_and_the_download(page, server, tracked):

@@ -94,6 +94,10 @@ export function poll(tick, { fast, slow }) {
 export function watchJobs(procedureId, container, onFinished = () => {}, writable = false) {
   const seen = new Map();
   let baseline = null;
+  // The badges are redrawn at every poll, so they are no live region; a screen reader hears a
+  // stage's change of state from this line instead ("tracking: waiting", "tracking: done").
+  const announcer = el("p", { class: "sr-only", role: "status" });
+  container.after(announcer);
   const poller = poll(async () => {
     try {
       const jobs = (await api(`/api/procedures/${procedureId}/jobs`)).data;
@@ -105,6 +109,9 @@ export function watchJobs(procedureId, container, onFinished = () => {}, writabl
         const fresh = !before && baseline !== null && j.id > baseline;
         // A part's end is shown in its stage's badge; what it produced is in place when the stage ends.
         if ((before && isActive(before) || fresh) && !isActive(j) && !isPart(j)) onFinished(j);
+        if ((before ? before.status !== j.status : fresh) && !isPart(j)) {
+          announcer.textContent = `${j.stage}: ${j.status}${j.error ? `, ${j.error.split("\n")[0]}` : ""}`;
+        }
         seen.set(j.id, j);
       }
       if (baseline === null) baseline = jobs.reduce((m, j) => Math.max(m, j.id), 0);

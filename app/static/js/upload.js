@@ -27,6 +27,7 @@ function putChunk(path, blob, range, onSent) {
     xhr.responseType = "json";
     xhr.upload.onprogress = (e) => onSent(e.loaded);
     xhr.onload = () => {
+      if (xhr.status === 401) window.location = `/login?next=${encodeURIComponent(location.pathname)}`;
       if (xhr.status >= 200 && xhr.status < 300) resolve(xhr.response);
       else reject(new ApiError(xhr.status, xhr.response?.detail ?? (xhr.statusText || "request failed")));
     };
@@ -85,8 +86,9 @@ export async function uploadFile(file, name, report) {
     remembered.drop(fileKey(file));
     return result;
   } catch (err) {
-    // Refused for good (not a video, too large, gone): the next try starts a new upload.
-    if (err instanceof ApiError && final(err)) remembered.drop(fileKey(file));
+    // The upload itself refused (not a video, too large, expired): the next try starts a new one. A
+    // lapsed login (401) or a lost connection keeps it, to resume after logging in again.
+    if (err instanceof ApiError && [400, 404, 410, 413, 415, 422].includes(err.status)) remembered.drop(fileKey(file));
     throw err;
   }
 }
