@@ -70,7 +70,7 @@ class Settings(BaseSettings):
     # Layer 4: each `identity_<name>` is IdentityParams' field <name> (app/pipeline/identity/types.py,
     # which documents it and holds its default; IdentityParams.from_settings reads them by that name).
     # Pair score = weighted mean of the components; auto-merge at >= merge threshold (the paper's
-    # adopted 0.5), reject below the reject threshold.
+    # adopted value), reject below the reject threshold.
     identity_merge_threshold: float = Field(default=_IDENTITY.merge_threshold, ge=0, le=1)
     identity_reject_threshold: float = Field(default=_IDENTITY.reject_threshold, ge=0, le=1)
     identity_weight_appearance: float = Field(default=_IDENTITY.weight_appearance, ge=0)

@@ -12,7 +12,7 @@ from itertools import combinations
 
 import numpy as np
 
-from app.pipeline.identity.types import TrackInput
+from app.pipeline.identity.types import IdentityParams, TrackInput
 from app.values import box_iou
 
 
@@ -26,7 +26,8 @@ class Candidate:
     shared_nodes: tuple[int, ...]
 
 
-def co_visible_frame(a: TrackInput, b: TrackInput, same_object_iou: float = 0.5) -> int | None:
+def co_visible_frame(a: TrackInput, b: TrackInput,
+                     same_object_iou: float = IdentityParams.same_object_iou) -> int | None:
     """First frame in which both are visible at different places (None: never)."""
     both = np.intersect1d(a.visible_frames, b.visible_frames, assume_unique=False)
     if not both.size or a.boxes is None or b.boxes is None:
@@ -49,7 +50,8 @@ def temporal_gap(a: TrackInput, b: TrackInput) -> int:
     return 0
 
 
-def candidate_pairs(tracks: list[TrackInput], stride: int = 1, same_object_iou: float = 0.5) -> list[Candidate]:
+def candidate_pairs(tracks: list[TrackInput], stride: int = 1,
+                    same_object_iou: float = IdentityParams.same_object_iou) -> list[Candidate]:
     """All pairs (a < b by track id), in id order."""
     if stride < 1:
         raise ValueError("stride must be >= 1")
