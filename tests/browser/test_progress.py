@@ -124,6 +124,29 @@ def test_upload_shows_bytes_rate_and_time_left_and_resumes_from_the_server_offse
     page.locator("tr[data-procedure]", has_text="Noise, resumed").wait_for()
 
 
+def test_a_dropped_chunk_is_sent_again_after_a_pause(page, server, tmp_path):
+    log_in(page, server)
+    video = write_blob_video(tmp_path / "dropped.mp4", frames=20)
+    page.set_input_files("#upload-file", str(video))
+    page.fill("#upload-name", "Dropped once")
+    tries = []
+
+    def drop_the_first(route):
+        if route.request.method != "PUT":
+            return route.continue_()
+        tries.append(route.request.headers.get("content-range"))
+        return route.abort("connectionreset") if len(tries) == 1 else route.continue_()
+
+    page.route("**/api/uploads/*", drop_the_first)
+    page.evaluate(WATCH, "upload-progress")
+    page.get_by_role("button", name="Upload").click()
+    page.wait_for_function("() => document.getElementById('upload-status').textContent === 'uploaded'", timeout=60_000)
+    size = video.stat().st_size
+    assert tries == [f"bytes 0-{size - 1}/{size}"] * 2
+    assert any("connection lost, trying again in 2 s (1 of 8)" in s["text"] for s in _seen(page, "upload-progress"))
+    page.locator("tr[data-procedure]", has_text="Dropped once").wait_for()
+
+
 @pytest.fixture(scope="module")
 def tracked(browser, server, tmp_path_factory):
     """A procedure with three boxes, tracked: its tracking and local3d stages each ran three part jobs."""

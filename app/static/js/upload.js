@@ -3,6 +3,7 @@
 // upload's id is kept in localStorage under the file's name, size and date: choosing the same file
 // again after a reload (or a closed tab) goes on from what the server already holds.
 import { ApiError, api, csrf } from "./api.js";
+import { fmtBytes } from "./progress.js";
 
 const CHUNK = 8 * 1024 * 1024;
 const sleep = (ms) => new Promise((r) => setTimeout(r, ms));
@@ -60,7 +61,7 @@ export async function uploadFile(file, name, report) {
   const path = `/api/uploads/${encodeURIComponent(upload.id)}`;
   let offset = upload.offset, failures = 0;
   const resumedAt = offset;
-  const note = () => (resumedAt > 0 ? "resumed from an earlier upload" : "");
+  const note = () => (resumedAt > 0 ? `resumed from an earlier upload at ${fmtBytes(resumedAt)}` : "");
   report.show(offset, file.size, note());
   try {
     while (offset < file.size) {
@@ -75,9 +76,14 @@ export async function uploadFile(file, name, report) {
         if (final(err)) throw err;
         if (++failures > 8) throw new Error(`upload stopped after repeated failures: ${err.message}`);
         report.interrupted();
-        const wait = Math.min(1000 * 2 ** failures, 15000);
-        report.show(offset, file.size, `connection lost, trying again in ${Math.round(wait / 1000)} s (${failures} of 8)`);
-        await sleep(wait);
+        // 409: the server holds another offset (a chunk whose answer was lost arrived after all):
+        // nothing to wait for, ask it where to go on.
+        if (err.status !== 409) {
+          const wait = Math.min(1000 * 2 ** failures, 15000);
+          const why = err.status ? `the server answered ${err.status}` : "connection lost";
+          report.show(offset, file.size, `${why}, trying again in ${Math.round(wait / 1000)} s (${failures} of 8)`);
+          await sleep(wait);
+        }
         try { offset = (await api(path)).offset; } catch (_) { /* still away: the next chunk's answer says */ }
       }
     }
