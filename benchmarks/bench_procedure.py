@@ -34,6 +34,7 @@ import json
 import math
 import os
 import random
+import re
 import shutil
 import socket
 import subprocess
@@ -438,6 +439,9 @@ PAGE_ENDPOINTS = ("", "/topology", "/topology/nodes", "/topology/growth", "/topo
                   "/identity/queue", "/identity/pairs", "/identity/decisions")
 
 
+_LINE = re.compile(r":\d+\)$")
+
+
 def profile_summary(raw: str, top: int = 20) -> list[dict]:
     """py-spy's raw (collapsed) stacks, one `frame;frame;... count` a line, as the functions with the
     most samples: inclusive (on the stack) and self (innermost), as shares of all samples."""
@@ -450,7 +454,8 @@ def profile_summary(raw: str, top: int = 20) -> list[dict]:
             continue
         n = int(count)
         total += n
-        frames = [f for f in stack.split(";") if not f.startswith(("process ", "thread "))]
+        # One entry per function: py-spy names the line each frame is on, which moves within a function.
+        frames = [_LINE.sub(")", f) for f in stack.split(";") if not f.startswith(("process ", "thread "))]
         for f in set(frames):
             inclusive[f] = inclusive.get(f, 0) + n
         if frames:
@@ -550,7 +555,10 @@ def run_procedure(proc: Path, work: Path, workers: int = 1, env: dict[str, str] 
         peaks = rss.result()
         rss.stop.set()
     for spy in spies:
-        spy.wait(timeout=120)
+        try:
+            spy.wait(timeout=120)
+        except subprocess.TimeoutExpired:
+            spy.kill()
     doc = record.json()
     return {
         "workers": workers, "procedure_id": pid, "frames": info["frame_count"], "stride": info["stride"],

@@ -80,12 +80,12 @@ def test_all_done_needs_every_stage_and_refuses_a_failure():
 
 def test_profile_summary_ranks_functions_by_samples():
     raw = ("process 1:\"worker\";thread (0x1);main (a.py:1);track (t.py:5);flow (f.py:9) 30\n"
-           "process 1:\"worker\";thread (0x1);main (a.py:1);track (t.py:5) 10\n"
-           "process 1:\"worker\";thread (0x1);main (a.py:1);fuse (g.py:2) 60\n")
+           "process 1:\"worker\";thread (0x1);main (a.py:1);track (t.py:7) 10\n"
+           "main (a.py:2);fuse (g.py:2) 60\n")
     rows = bp.profile_summary(raw, top=3)
-    assert rows == [{"function": "main (a.py:1)", "inclusive": 1.0, "self": 0.0},
-                    {"function": "fuse (g.py:2)", "inclusive": 0.6, "self": 0.6},
-                    {"function": "track (t.py:5)", "inclusive": 0.4, "self": 0.1}]
+    assert rows == [{"function": "main (a.py)", "inclusive": 1.0, "self": 0.0},
+                    {"function": "fuse (g.py)", "inclusive": 0.6, "self": 0.6},
+                    {"function": "track (t.py)", "inclusive": 0.4, "self": 0.1}]
     assert bp.profile_summary("") == []
 
 
