@@ -191,6 +191,7 @@ def test_part_jobs_are_grouped_under_their_stage(page, server, tracked):
     row = page.locator(f"tr[data-procedure='{pid}']")
     row.locator(".job[data-stage='tracking'] .parts-summary").wait_for()
     assert row.locator(".job").count() == len({j["stage"] for j in jobs if j["parent_id"] is None})
+    screenshot(page, "progress-04-procedures")
 
 
 def test_a_stage_under_way_shows_each_part(page, server, tracked):
