@@ -76,6 +76,7 @@ export class Player {
     index = Math.max(0, Math.min(this.count - 1, Math.round(index)));
     const frame = index * this.info.stride;
     if (frame === this.frame && (this.mode === "video" || this.img.src)) return;
+    this.forward = index === this.index + 1;
     this.index = index;
     this.frame = frame;
     this._label();
@@ -106,7 +107,9 @@ export class Player {
     this.loading = null;
     this.error = null;
     if (this.pending) { this._request(); return; }
-    for (let k = 1; k <= PREFETCH; k++) this._prefetch(this.index + k);
+    // Prefetch only going forward frame by frame: after a jump, the server's decoder is better kept free
+    // for the next jump than busy with frames ahead of this one.
+    if (this.forward || this.playing) for (let k = 1; k <= PREFETCH; k++) this._prefetch(this.index + k);
     if (this.playing && this.mode === "jpeg") this._scheduleNext();
   }
 
