@@ -19,12 +19,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from app.commands.progress import TerminalProgress
     from app.core.config import Settings, load_config_file
-    from app.headless import analyze
+    from app.stages.in_process import analyze
 
     if not args.video.is_file():
         raise FileNotFoundError(f"no video at {args.video}")
     settings = Settings(**(load_config_file(args.config) if args.config else {}))
-    record = analyze(args.video, args.out, settings, prompts=args.prompts, voc=args.voc)
+    with TerminalProgress() as progress:
+        record = analyze(args.video, args.out, settings, progress.report, progress.done, prompts=args.prompts,
+                         voc=args.voc)
     print(f"wrote {args.out}: {len(record['lesions'])} lesion(s), record.json valid")
     return 0

@@ -103,23 +103,22 @@ def prepare(args: argparse.Namespace) -> int:
         session.refresh(job)
         print(f"demo: tracking {job.status}: {job.message or job.error}", flush=True)
         print("demo: evaluating against the synthetic ground truth (the Reports page)…", flush=True)
-        evaluate_procedure(session, procedure, synth_dir(args))
+        evaluate_procedure(procedure, synth_dir(args))
     return 0
 
 
-def evaluate_procedure(session, procedure, gt_dir: Path) -> None:
+def evaluate_procedure(procedure, gt_dir: Path) -> None:
     """The paper's tables and figures for a procedure whose ground truth is known."""
     from app.commands.evaluate import evaluate_run
     from app.core.config import get_settings
-    from app.run_export import write_run_dir
     from app.services.artifacts import artifacts_of
+    from app.stores.database import DatabaseStore
 
     settings = get_settings()
-    base = artifacts_of(settings, procedure)
-    run_dir = write_run_dir(session, procedure, settings, base / "run")
-    evaluate_run(argparse.Namespace(run_dir=run_dir, gt=gt_dir, out=base / "evaluation", arc_tolerance_mm=None,
-                                    depth=None, depth_frames=None, depth_tracks=None, engine=None),
-                 log=lambda message: None)
+    evaluate_run(argparse.Namespace(run_dir=None, gt=gt_dir, out=artifacts_of(settings, procedure) / "evaluation",
+                                    arc_tolerance_mm=None, depth=None, depth_frames=None, depth_tracks=None,
+                                    engine=None),
+                 log=lambda message: None, store=DatabaseStore(settings, procedure.id))
 
 
 def run(args: argparse.Namespace) -> int:

@@ -13,7 +13,10 @@ import json
 import sys
 import time
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from app.stores.base import RunStore
 
 NAME = "evaluate"
 HELP = "Evaluate a run directory against synthetic ground truth (paper tables and figures)"
@@ -34,10 +37,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="at most this many tracks (the longest) as depth videos (default 6)")
     parser.add_argument("--engine", default=None,
                         help="depth engine (default: the run's config snapshot, else settings)")
-
-
-def _load(path: Path) -> dict[str, Any] | None:
-    return json.loads(path.read_text()) if path.is_file() else None
 
 
 def _params(args: argparse.Namespace) -> Any:
@@ -77,12 +76,11 @@ def _depth_engine_name(args: argparse.Namespace, config: dict[str, Any] | None) 
     return ((config or {}).get("settings") or {}).get("depth_engine")
 
 
-def _check_same_video(run_dir: Path, truth: Any) -> None:
-    """The run must have analysed GTDIR's video: compare the sha256 analyze recorded in ingest.json."""
+def _check_same_video(run: str, ingest: dict[str, Any] | None, truth: Any) -> None:
+    """The run must have analysed GTDIR's video: compare the sha256 its ingest recorded."""
     import hashlib
 
-    ingest = _load(run_dir / "ingest.json") or {}
-    want = ingest.get("video_sha256")
+    want = (ingest or {}).get("video_sha256")
     if want is None or not truth.video_path.is_file():
         return
     digest = hashlib.sha256()
@@ -90,23 +88,27 @@ def _check_same_video(run_dir: Path, truth: Any) -> None:
         for block in iter(lambda: f.read(1 << 20), b""):
             digest.update(block)
     if digest.hexdigest() != want:
-        raise ValueError(f"{run_dir} was made from another video than {truth.video_path} (sha256 differs): wrong --gt?")
+        raise ValueError(f"{run} was made from another video than {truth.video_path} (sha256 differs): wrong --gt?")
 
 
-def evaluate_run(args: argparse.Namespace, log=print) -> dict[str, Any]:
+def evaluate_run(args: argparse.Namespace, log=print, store: RunStore | None = None) -> dict[str, Any]:
+    """Evaluate a run directory (`args.run_dir`), or the run a store holds (the demo's procedure)."""
     from app.pipeline.evaluate import report as rp
     from app.pipeline.evaluate.figures import write_figures
+    from app.stores.run_dir import RunDirStore
     from app.synth import load_truth
 
-    run_dir: Path = args.run_dir
-    if not run_dir.is_dir():
-        raise FileNotFoundError(f"{run_dir} is not a run directory")
+    run_dir: Path | None = args.run_dir
+    if store is None:
+        if not run_dir.is_dir():
+            raise FileNotFoundError(f"{run_dir} is not a run directory")
+        store = RunDirStore(run_dir)
     out: Path = args.out or run_dir / "evaluation"
     params = _params(args)
     truth = load_truth(args.gt)
     gt = rp.GroundTruth.from_truth(truth)
-    _check_same_video(run_dir, truth)
-    docs = {name: _load(run_dir / f"{name}.json") for name in ("config", "topology", "tracks", "local3d", "identity")}
+    docs = store.documents()
+    _check_same_video(str(run_dir or "the procedure"), docs["ingest"], truth)
     if docs["topology"] is None and docs["tracks"] is None:
         raise FileNotFoundError(f"{run_dir} holds neither topology.json nor tracks.json")
     topo = docs["topology"]
@@ -120,7 +122,7 @@ def evaluate_run(args: argparse.Namespace, log=print) -> dict[str, Any]:
         timings[name] = round(time.perf_counter() - t, 2)
 
     if topo is not None:
-        desc_path = run_dir / "descriptors.npz"
+        desc_path = store.descriptors_path()
         descriptors = None
         if desc_path.is_file():
             from app.pipeline.topology import load_descriptors
@@ -152,7 +154,7 @@ def evaluate_run(args: argparse.Namespace, log=print) -> dict[str, Any]:
     else:
         sections["depth"] = {"skipped": "--depth none"}
 
-    report = {"schema": "lesionmap.evaluation/1", "run_dir": str(run_dir), "gt_dir": str(args.gt),
+    report = {"schema": "lesionmap.evaluation/1", "run_dir": str(run_dir or "the procedure"), "gt_dir": str(args.gt),
               "params": params.to_dict(), "config_hash": (docs["config"] or {}).get("hash"),
               "gt": {"frames": gt.frame_count, "lesions": gt.lesion_ids, "insertion_end": gt.insertion_end},
               "sections": sections}

@@ -37,7 +37,7 @@ def run(args: argparse.Namespace) -> int:
 
     from app.core.migrate import upgrade
     from app.workers.monitor import WorkerMonitor
-    from app.workers.tasks import huey
+    from app.workers.runner import huey
 
     settings = get_settings()
     if settings.queue_backend == "immediate":

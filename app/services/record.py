@@ -9,49 +9,24 @@ from typing import Any, Literal
 from sqlmodel import Session, col, select
 
 from app import __version__
-from app.services.artifacts import artifacts_of
 from app.core.config import Settings
 from app.media.frames import decode_frame
-from app.services.identity_state import current, decision_log
+from app.media.thumbnails import outline_jpeg
 from app.models import (
     Job,
     JobStatus,
-    LesionPrompt,
     LocalCloudRow,
     Procedure,
     RegistryFrame,
-    Track,
     TrackFrameRow,
 )
-from app.pipeline.tracking.masks import rle_decode
 from app.pipeline.record import build_record, config_hash
-from app.media.thumbnails import outline_jpeg
+from app.pipeline.tracking.masks import rle_decode
+from app.services.identity_state import current, decision_log
+from app.stores.database import DatabaseStore, procedure_facts, tracks_of
 
 Images = Literal["none", "url", "datauri"]
 ROLES = {"descriptor": "topology", "tracker": "tracking", "depth": "local3d", "embedder": "identity"}
-
-
-def tracks_of(session: Session, procedure_id: int) -> tuple[list[dict[str, Any]], dict[int, TrackFrameRow]]:
-    tracks, rep_rows = [], {}
-    for track in session.exec(select(Track).where(Track.procedure_id == procedure_id).order_by(Track.id)).all():
-        rows = session.exec(select(TrackFrameRow).where(TrackFrameRow.track_id == track.id)
-                            .order_by(TrackFrameRow.frame)).all()
-        prompt = session.get(LesionPrompt, track.prompt_id) if track.prompt_id else None
-        tracks.append({
-            "id": track.id,
-            "prompt": None if prompt is None else {
-                "id": prompt.id, "frame": prompt.frame, "box": [prompt.x0, prompt.y0, prompt.x1, prompt.y1],
-                "label": prompt.label, "source": prompt.source},
-            "frames": [{"frame": r.frame, "box": [r.x0, r.y0, r.x1, r.y1], "score": r.score, "outside": r.outside}
-                       for r in rows],
-            "first": track.first_frame, "representative": track.representative_frame, "last": track.last_frame,
-            "quality": track.quality, "nodes": track.nodes,
-            "engine": {"name": track.engine_name, "version": track.engine_version},
-        })
-        rep = next((r for r in rows if r.frame == track.representative_frame), None)
-        if rep is not None:
-            rep_rows[track.id] = rep
-    return tracks, rep_rows
 
 
 def _image(settings: Settings, procedure: Procedure, track_id: int, row: TrackFrameRow, mode: Images) -> str | None:
@@ -88,23 +63,14 @@ def _provenance(session: Session, procedure: Procedure, settings: Settings) -> d
     }
 
 
-def procedure_facts(procedure: Procedure) -> dict[str, Any]:
-    return {"name": procedure.name, "video_sha256": procedure.sha256, "fps": procedure.fps,
-            "frames": procedure.frame_count, "stride": procedure.stride, "width": procedure.width,
-            "height": procedure.height, "duration_s": round(procedure.frame_count / procedure.fps, 3)}
-
-
 def record_for(session: Session, procedure: Procedure, settings: Settings, images: Images = "url") -> dict[str, Any]:
-    from app.workers.stages.topology import DOC, read_document
-
-    topology_path = artifacts_of(settings, procedure) / "topology"
-    topology = read_document(topology_path) if (topology_path / DOC).is_file() else None
+    topology = DatabaseStore(settings, procedure.id).topology()
     tracks, rep_rows = tracks_of(session, procedure.id)
     clouds = {c.track_id: {"ply": f"/api/tracks/{c.track_id}/local3d/cloud.ply",
                            "viser": f"/api/tracks/{c.track_id}/local3d/cloud.viser", "point_count": c.point_count,
                            "extent": c.extent, "score": c.score, "feasible": c.feasible}
               for c in session.exec(select(LocalCloudRow).where(LocalCloudRow.procedure_id == procedure.id)).all()}
-    pairs, clustering, _, _, _ = current(session, procedure.id, settings)
+    identity = current(session, procedure.id, settings)
     decisions = [{"a": d.a, "b": d.b, "a_key": d.a_key, "b_key": d.b_key, "action": d.action, "user": d.user,
                   "time": d.at.isoformat(), "note": d.note, "stale": d.stale}
                  for d in decision_log(session, procedure.id)]
@@ -113,7 +79,7 @@ def record_for(session: Session, procedure: Procedure, settings: Settings, image
         RegistryFrame.procedure_id == procedure.id, col(RegistryFrame.video_frame).in_(frames))).all())
     return build_record(
         procedure=procedure_facts(procedure), provenance=_provenance(session, procedure, settings),
-        topology=topology, tracks=tracks, clouds=clouds, pairs=[p.to_dict() for p in pairs],
-        lesions=[lesion.to_dict() for lesion in clustering.lesions], decisions=decisions,
+        topology=topology, tracks=tracks, clouds=clouds, pairs=[p.to_dict() for p in identity.pairs],
+        lesions=[lesion.to_dict() for lesion in identity.clustering.lesions], decisions=decisions,
         images={t: _image(settings, procedure, t, row, images) for t, row in rep_rows.items()},
         time_of=lambda f: stamps.get(f, f / procedure.fps))

@@ -1,18 +1,19 @@
-"""What a stage gets: ids, parameters, settings, and progress / cancel / engine reporting."""
+"""A job's stage context: the job row is where progress, cancel and the engine are reported, and the
+procedure's store is the database plus its artifact folder."""
 
 from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
-from pathlib import Path
+from functools import cached_property
 from typing import Any
 
 from sqlmodel import Session, select
 
 from app.core.config import Settings
 from app.core.db import session_scope
-from app.models import Job, JobStatus, Procedure, utcnow
-from app.services.artifacts import artifacts_of
+from app.models import Job, JobStatus, utcnow
+from app.stores.database import DatabaseStore
 
 ENDED = (JobStatus.done, JobStatus.failed, JobStatus.cancelled)
 # A fanned-out job's progress: this share is its parts' (each part's own progress, an ended part
@@ -24,17 +25,13 @@ class JobCancelled(Exception):
     pass
 
 
-class StageNotImplemented(Exception):
-    """A stage whose issue has not landed; fails the job at once, without retry."""
-
-
 class JobLost(Exception):
     """This attempt no longer owns its job: a sweeper took it for dead (its heartbeat was stale) and
     re-queued or failed it. The stage must stop and write nothing more to the job row."""
 
 
 @dataclass
-class StageContext:
+class JobContext:
     job_id: int
     procedure_id: int
     stage: str
@@ -96,18 +93,13 @@ class StageContext:
             job = session.get(Job, self.job_id)
             job.engine_name, job.engine_version = name, version
 
-    def procedure(self) -> Procedure:
+    @cached_property
+    def store(self) -> DatabaseStore:
+        return DatabaseStore(self.settings, self.procedure_id)
+
+    def part_keys(self) -> list[int]:
         with session_scope(write=False) as session:
-            return session.get(Procedure, self.procedure_id)
-
-    def video_path(self) -> Path:
-        return self.settings.data_dir / self.procedure().video_file
-
-    def artifacts(self) -> Path:
-        """This procedure's artifact directory (created)."""
-        path = artifacts_of(self.settings, self.procedure())
-        path.mkdir(parents=True, exist_ok=True)
-        return path
+            return list(session.exec(select(Job.id).where(Job.parent_id == self.job_id).order_by(Job.id)).all())
 
 
 def update_parts_progress(session: Session, parent_id: int) -> list[tuple[JobStatus, float, str | None]]:

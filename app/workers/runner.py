@@ -18,17 +18,10 @@ from sqlmodel import Session, select
 from app.core.config import get_settings
 from app.core.db import session_scope
 from app.models import Job, JobStatus, utcnow
-from app.workers.context import (
-    ENDED,
-    PARTS_SHARE,
-    JobCancelled,
-    JobLost,
-    StageContext,
-    StageNotImplemented,
-    update_parts_progress,
-)
+from app.stages import STAGES, Part, Stage, stage_of
+from app.workers.context import ENDED, PARTS_SHARE, JobCancelled, JobContext, JobLost, update_parts_progress
 from app.workers.heartbeat import HEARTBEAT_INTERVAL_S, JobHeartbeat, owner_is_dead, read_owner
-from app.workers.stages import STAGES, Part, Stage, stage_of
+from app.workers.queue import huey
 
 log = logging.getLogger("lesionmap.worker")
 
@@ -72,9 +65,13 @@ def enqueue(session: Session, procedure_id: int, stage: str, params: dict[str, A
     return job
 
 
-def dispatch(job_id: int) -> None:
-    from app.workers.tasks import run_job
+@huey.task()
+def run_job(job_id: int) -> None:
+    """The queue's only task: it takes an id; the Job row carries everything else."""
+    execute_job(job_id)
 
+
+def dispatch(job_id: int) -> None:
     run_job(job_id)
 
 
@@ -82,7 +79,7 @@ def _has_parts(session: Session, job_id: int) -> bool:
     return session.exec(select(Job.id).where(Job.parent_id == job_id).limit(1)).first() is not None
 
 
-def _start(job_id: int) -> StageContext | None:
+def _start(job_id: int) -> JobContext | None:
     ctx, settle = None, None
     with session_scope() as session:
         job = session.get(Job, job_id)
@@ -100,14 +97,14 @@ def _start(job_id: int) -> StageContext | None:
             job.error = None
             log.info("job %s (%s) of procedure %s: attempt %s starts", job.id, job.stage, job.procedure_id,
                      job.attempts)
-            ctx = StageContext(job.id, job.procedure_id, job.stage, dict(job.params), get_settings(),
+            ctx = JobContext(job.id, job.procedure_id, job.stage, dict(job.params), get_settings(),
                                attempt=job.attempts, parent_id=job.parent_id)
     if settle is not None:
         settle_parts(settle)
     return ctx
 
 
-def _owned(job: Job | None, ctx: StageContext) -> bool:
+def _owned(job: Job | None, ctx: JobContext) -> bool:
     """Whether the row is still this attempt's: a sweeper may have re-queued it (this process looked
     dead), and then a late result must not overwrite the new attempt's state."""
     if job is not None and job.status == JobStatus.running and job.attempts == ctx.attempt:
@@ -116,7 +113,7 @@ def _owned(job: Job | None, ctx: StageContext) -> bool:
     return False
 
 
-def _finish(ctx: StageContext, status: JobStatus, message: str | None = None) -> bool:
+def _finish(ctx: JobContext, status: JobStatus, message: str | None = None) -> bool:
     with session_scope() as session:
         job = session.get(Job, ctx.job_id)
         if not _owned(job, ctx):
@@ -154,14 +151,11 @@ def execute_job(job_id: int) -> None:
         settle_parts(ctx.parent_id)
 
 
-def _settle_attempt(ctx: StageContext, stage: Stage, error: BaseException | None) -> None:
+def _settle_attempt(ctx: JobContext, stage: Stage, error: BaseException | None) -> None:
     if isinstance(error, JobLost):
         return
     if isinstance(error, JobCancelled):
         _finish(ctx, JobStatus.cancelled, message="cancelled")
-        return
-    if isinstance(error, StageNotImplemented):
-        _fail(ctx, stage, _one_line(str(error))[:ERROR_MAX_CHARS], retry=False)
         return
     if error is not None:
         if _cancel_requested(ctx.job_id):
@@ -179,7 +173,7 @@ def _settle_attempt(ctx: StageContext, stage: Stage, error: BaseException | None
                 enqueue(session, ctx.procedure_id, name, params)
 
 
-def _parts_or_join(ctx: StageContext, stage: Stage) -> list[dict[str, Any]]:
+def _parts_or_join(ctx: JobContext, stage: Stage) -> list[dict[str, Any]]:
     """A fanned-out stage's run: the first time, the params of its parts (none: nothing to do, the
     stage said why); once its parts are done, the join. Returns the parts still to create."""
     with session_scope(write=False) as session:
@@ -194,7 +188,7 @@ def _parts_or_join(ctx: StageContext, stage: Stage) -> list[dict[str, Any]]:
     return []
 
 
-def _wait_for_parts(ctx: StageContext, stage: Stage, parts: list[dict[str, Any]]) -> None:
+def _wait_for_parts(ctx: JobContext, stage: Stage, parts: list[dict[str, Any]]) -> None:
     """Create the part jobs and hand them to the queue; the job waits for them, holding no worker."""
     with session_scope() as session:
         job = session.get(Job, ctx.job_id)
@@ -232,7 +226,7 @@ def settle_parts(parent_id: int) -> None:
             parent.status, parent.finished_at, parent.message = JobStatus.failed, utcnow(), "failed"
             parent.error = (f"{len(failed)} of {len(parts)} part jobs failed; the first: {failed[0]}"
                             )[:ERROR_MAX_CHARS]
-            failure = (StageContext(parent.id, parent.procedure_id, parent.stage, dict(parent.params),
+            failure = (JobContext(parent.id, parent.procedure_id, parent.stage, dict(parent.params),
                                     get_settings(), attempt=parent.attempts), parent.error)
         else:
             parent.status, parent.finished_at, parent.message = JobStatus.cancelled, utcnow(), "cancelled"
@@ -250,7 +244,7 @@ def _cancel_requested(job_id: int) -> bool:
         return bool(session.get(Job, job_id).cancel_requested)
 
 
-def _fail(ctx: StageContext, stage: Any, error: str, retry: bool) -> None:
+def _fail(ctx: JobContext, stage: Any, error: str, retry: bool) -> None:
     with session_scope() as session:
         job = session.get(Job, ctx.job_id)
         if not _owned(job, ctx):
@@ -333,7 +327,7 @@ def sweep_stale(stale_after: timedelta = STALE_AFTER) -> dict[str, list[int]]:
     failed with a message. Returns the job ids by outcome."""
     cutoff = utcnow() - stale_after
     outcome: dict[str, list[int]] = {"requeued": [], "failed": [], "cancelled": []}
-    failed: list[tuple[StageContext, str]] = []
+    failed: list[tuple[JobContext, str]] = []
     # A read first: nearly every sweep finds nothing, and need not take the write lock to learn that.
     with session_scope(write=False) as session:
         suspects = {job.id: job.attempts for job in session.exec(select(Job).where(Job.status == JobStatus.running))
@@ -364,7 +358,7 @@ def sweep_stale(stale_after: timedelta = STALE_AFTER) -> dict[str, list[int]]:
                          "(killed or crashed); retry to run it again")
                 job.status, job.finished_at, job.error, job.message = JobStatus.failed, utcnow(), error, "failed"
                 outcome["failed"].append(job.id)
-                failed.append((StageContext(job.id, job.procedure_id, job.stage, dict(job.params), get_settings(),
+                failed.append((JobContext(job.id, job.procedure_id, job.stage, dict(job.params), get_settings(),
                                             attempt=job.attempts), error))
             if job.status != JobStatus.queued and job.parent_id is not None:
                 parents_to_settle.add(job.parent_id)

@@ -6,7 +6,7 @@ from __future__ import annotations
 import pytest
 
 from app.core.fields import INT64_MAX
-from app.workers.stages import STAGES
+from app.stages import STAGES
 
 
 def _jobs(client, pid):

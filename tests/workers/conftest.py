@@ -7,7 +7,7 @@ from sqlmodel import select
 
 from app.core.db import session_scope
 from app.models import Procedure, User
-from app.workers.stages import STAGES, Stage
+from app.stages import STAGES, Stage
 from tests.utils.users import new_user
 
 

@@ -7,7 +7,7 @@ import pytest
 from app.core.db import session_scope
 from app.models import Job
 from app.workers import runner
-from app.workers.context import JobCancelled, StageNotImplemented
+from app.workers.context import JobCancelled
 
 calls: list[str] = []
 
@@ -70,15 +70,6 @@ def test_transient_failure_succeeds_on_retry(procedure_id, fake_stage):
     fake_stage("fake_flaky", run)
     job = _enqueue(procedure_id, "fake_flaky")
     assert job.status == "done" and job.attempts == 2 and calls == ["try", "try"]
-
-
-def test_not_implemented_stage_fails_without_retry(procedure_id, fake_stage):
-    def run(ctx):
-        raise StageNotImplemented("layer 9 is not implemented yet")
-
-    fake_stage("fake_todo", run)
-    job = _enqueue(procedure_id, "fake_todo")
-    assert job.status == "failed" and job.attempts == 1 and "not implemented yet" in job.error
 
 
 def test_cancel_while_running_stops_at_next_progress(procedure_id, fake_stage):

@@ -10,9 +10,9 @@ from sqlmodel import select
 
 from app.core.db import session_scope
 from app.models import Job, JobStatus, utcnow
+from app.stages import PART_STAGES, STAGES, Stage
 from app.workers import runner
 from app.workers.context import PARTS_SHARE
-from app.workers.stages import PART_STAGES, STAGES, Stage
 
 log: list[tuple] = []
 

@@ -11,8 +11,8 @@ from sqlmodel import func, select
 from app.api.deps import CurrentUser, ProcedureDep, SessionDep, WriterUser, get_live_or_404
 from app.api.fields import DbId
 from app.models import AuditEvent, Job, JobPublic, JobsPublic
+from app.stages import STAGES
 from app.workers import runner
-from app.workers.stages import STAGES
 
 router = APIRouter(prefix="/api", tags=["jobs"])
 
@@ -20,7 +20,7 @@ router = APIRouter(prefix="/api", tags=["jobs"])
 class JobCreate(BaseModel):
     stage: str = Field(min_length=1, max_length=32)
     params: dict[str, Any] = Field(default_factory=dict, description="the stage's params (see each stage's "
-                                   "model in app/workers/stages); a key the stage does not read is refused")
+                                   "model in app/stages); a key the stage does not read is refused")
 
 
 def _checked_params(stage: str, params: dict[str, Any], frame_count: int | None) -> dict[str, Any]:
