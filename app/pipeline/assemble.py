@@ -1,6 +1,6 @@
-"""Linking one layer's outputs to the next layer's inputs, shared by the worker stages (rows from the
-database) and the headless `analyze` (dataclasses in memory): the frames Layer 3 reconstructs and
-the views Layer 4 compares, both cut from a track's per-frame boxes and masks."""
+"""Linking one layer's outputs to the next layer's inputs, whichever store the stages read them from:
+the frames Layer 3 reconstructs and the views Layer 4 compares, both cut from a track's per-frame
+boxes and masks."""
 
 from __future__ import annotations
 

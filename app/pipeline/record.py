@@ -1,5 +1,5 @@
 """The lesion record: what the physician takes away. Built from plain layer documents, so that the
-API export (from the database) and the headless `analyze` (from memory) produce the same JSON.
+API export (from the database) and `lesionmap analyze` (from its run directory) produce the same JSON.
 
 Versioned by RECORD_SCHEMA; described by app/schemas/record.schema.json."""
 
