@@ -38,9 +38,8 @@ def _mask(fb: FrameBox, size: tuple[int, int]) -> np.ndarray | None:
 
 
 def _decode(video: VideoFrames, wanted: Sequence[int]) -> dict[int, np.ndarray]:
-    """The wanted frames, decoded in one pass over their span (tracks are contiguous intervals)."""
-    keep = set(wanted)
-    return {i: rgb for i, rgb in video.frames(min(keep), max(keep) + 1) if i in keep}
+    """The wanted frames (a track's are spread over one interval), each decoded once."""
+    return dict(video.pick(wanted))
 
 
 def local3d_inputs(video_path: Path, frames: Sequence[FrameBox], representative: int | None, cap: int

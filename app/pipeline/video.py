@@ -283,6 +283,39 @@ class VideoFrames:
         except (av.error.InvalidDataError, av.error.FFmpegError) as exc:
             raise VideoError(f"decoding failed near frame {start}: {exc}") from exc
 
+    def pick(self, indices: Iterable[int]) -> Iterator[tuple[int, np.ndarray]]:
+        """(index, rgb) for exactly the asked frames, in order. Between two asked frames the decoder
+        goes on from where it is, or seeks when a keyframe lies nearer; only asked frames are
+        converted out of YUV (a track's 48 frames spread over 600 cost 600 decodes, not 600 images)."""
+        wanted = sorted({int(i) for i in indices if 0 <= int(i) < self.frame_count})
+        if not wanted:
+            return
+        if not self.seekable:
+            keep = set(wanted)
+            yield from ((i, rgb) for i, rgb in self.frames(wanted[0], wanted[-1] + 1) if i in keep)
+            return
+        stream = self._container.streams.video[0]
+        decoder, position = None, -1  # position: the index of the frame the decoder yields next
+        for index in wanted:
+            key = max((k for k in self._keys if k <= self._pts[index]), default=self._keys[0])
+            if decoder is None or position > index or self._index[key] > position:
+                self._container.seek(key, stream=stream, backward=True, any_frame=False)
+                decoder, position = self._container.decode(stream), self._index[key]
+            try:
+                for frame in decoder:
+                    at = self._index.get(frame.pts)
+                    if at is None:
+                        raise VideoError(f"decoded a frame with unknown pts {frame.pts} after seeking")
+                    position = at + 1
+                    if at >= index:  # past it: the stream lacks that frame
+                        if at == index:
+                            yield index, _resized(frame, self.width)
+                        break
+                else:
+                    return
+            except (av.error.InvalidDataError, av.error.FFmpegError) as exc:
+                raise VideoError(f"decoding failed near frame {index}: {exc}") from exc
+
     def backward(self, start: int, stop: int, stride: int = 1, window: int = 32) -> Iterator[tuple[int, np.ndarray]]:
         """start, start-stride, ... > stop (stop exclusive, may be -1), decoded window by window."""
         hi = start

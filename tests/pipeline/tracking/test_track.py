@@ -84,6 +84,15 @@ def test_seeking_windows_match_sequential_decode(video):
     assert back == list(range(40, 3, -3))
 
 
+def test_picked_frames_match_sequential_decode_across_keyframes(video):
+    asked = [41, 3, 4, 17, 17, 30, 59, 58, 9]  # unsorted, repeated, within and across GOPs of 8
+    want = read_frames(video, asked, width=160)
+    with VideoFrames(video, 160) as frames:
+        got = list(frames.pick([*asked, 60, -1]))  # the two outside the video are left out
+    assert [i for i, _ in got] == sorted(set(asked))
+    assert all(np.array_equal(rgb, want[i]) for i, rgb in got)
+
+
 def test_track_goes_both_ways_until_lost_on_the_stride_grid(video):
     tracker = Scripted(lost_at={14, 38})
     prompt = Prompt(frame=26, box=(100.0, 60.0, 160.0, 120.0), source="json")
