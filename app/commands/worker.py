@@ -9,6 +9,7 @@ import os
 import signal
 
 from app.core.config import get_settings
+from app.core.urls import redact_url
 
 NAME = "worker"
 HELP = "Run a background worker that takes jobs from the queue (SQLite file or Redis)"
@@ -48,8 +49,8 @@ def run(args: argparse.Namespace) -> int:
     upgrade()
     # The first sweep runs before the consumer takes work: jobs a dead worker left are queued again.
     monitor = WorkerMonitor(parent_pid=args.parent_pid).start()
-    print(f"lesionmap worker: queue {settings.queue_backend} "
-          f"({settings.queue_path if settings.queue_backend == 'sqlite' else settings.redis_url})", flush=True)
+    where = settings.queue_path if settings.queue_backend == "sqlite" else redact_url(settings.redis_url)
+    print(f"lesionmap worker: queue {settings.queue_backend} ({where})", flush=True)
     try:
         Consumer(huey, workers=max(1, args.workers), worker_type="thread", periodic=False).run()
     finally:
