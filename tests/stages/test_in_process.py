@@ -41,3 +41,16 @@ def test_a_stage_with_no_parts_does_not_join(monkeypatch):
     stage = Stage("fan", parts=lambda ctx: [], part="fan.part", join=lambda ctx, done: joined.append(done))
     monkeypatch.setitem(PART_STAGES, "fan.part", Stage("fan.part", lambda ctx: None))
     assert run_stage(stage, None, Settings(), lambda *a: None, itertools.count(1)) is None and joined == []
+
+
+def test_both_contexts_offer_everything_a_stage_may_use():
+    from app.stages.base import StageContext
+    from app.stages.in_process import LocalContext
+    from app.workers.context import JobContext
+
+    wanted = {name for name in vars(StageContext) if not name.startswith("_")} | set(StageContext.__annotations__)
+    assert {"store", "progress", "part_keys", "params", "settings"} <= wanted
+    for context in (LocalContext, JobContext):
+        fields = set(getattr(context, "__dataclass_fields__", {}))
+        missing = {name for name in wanted if not hasattr(context, name) and name not in fields}
+        assert not missing, (context.__name__, missing)
