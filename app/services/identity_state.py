@@ -88,11 +88,6 @@ class IdentityState:
     params: IdentityParams  # what the scores were made with
     decisions: DecisionState  # the physician's decisions in force
 
-    def __getitem__(self, i: int) -> object:
-        # Transitional: current() returned the 5-tuple (pairs, clustering, queue, params, decisions), and
-        # code written against it indexes or unpacks it. Goes once every caller names the fields.
-        return (self.pairs, self.clustering, self.queue, self.params, self.decisions)[i]
-
 
 def current(session: Session, procedure_id: int, settings: Settings) -> IdentityState:
     keys = track_keys(session, procedure_id)
