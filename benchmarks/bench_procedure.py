@@ -1,4 +1,4 @@
-"""A whole procedure through the server path, measured (issue 17).
+"""A whole procedure through the server path, measured: a real one has about 45,000 frames at 1240x1080.
 
     python benchmarks/bench_procedure.py                      # 45,000 frames at 1240x1080 (built once, cached)
     python benchmarks/bench_procedure.py --frames 3000        # a quick run
