@@ -5,6 +5,7 @@ A file the browser cannot play (MPEG-4 Part 2 in AVI) falls back to server-decod
 
 from __future__ import annotations
 
+import sqlite3
 import subprocess
 import sys
 
@@ -94,6 +95,11 @@ def test_viewer_plays_and_steps_the_video_element(page, server, tmp_path):
     assert page.input_value("#goto") == str(_frame(page))
     requests = page.evaluate("performance.getEntriesByType('resource').map((e) => e.name)")
     assert any(r.endswith(f"/api/procedures/{pid}/video") for r in requests)
+    # Opening the viewer is an opening of the video in the audit trail; its seeks are not more of them.
+    with sqlite3.connect(server.data_dir / "lesionmap.db") as db:
+        openings = db.execute("SELECT count(*) FROM audit_event WHERE action = 'read_video' AND target_id = ?",
+                              (pid,)).fetchone()[0]
+    assert openings == 1, openings
     assert not page.errors, page.errors
 
 
