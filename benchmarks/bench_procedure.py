@@ -312,7 +312,7 @@ class System:
     def __init__(self, work: Path, workers: int = 1, env: dict[str, str] | None = None):
         self.work, self.workers = work, workers
         self.env = {k: v for k, v in os.environ.items() if not k.startswith("LESIONMAP_")}
-        self.env.update(LESIONMAP_DATA_DIR=str(work / "data"), LESIONMAP_QUEUE_BACKEND="sqlite", **(env or {}))
+        self.env.update({"LESIONMAP_DATA_DIR": str(work / "data"), "LESIONMAP_QUEUE_BACKEND": "sqlite", **(env or {})})
         self.port = _free_port()
         self.base = f"http://127.0.0.1:{self.port}"
         self.procs: dict[str, list[subprocess.Popen]] = {"serve": [], "worker": []}
