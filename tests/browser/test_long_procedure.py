@@ -40,15 +40,18 @@ MEASURE_FETCH = """async (indices) => {
 }"""
 
 # The viewer's own path: from asking for a registry index to that frame on screen (a <video> frame
-# handed to the compositor, or a JPEG loaded), whichever decoder the player uses.
+# handed to the compositor, or a JPEG loaded, whichever comes first). Each jump starts from an idle
+# player, as a person's click does: the video's seek has finished, and 100 ms have passed.
 MEASURE_SHOW = """async (indices) => {
-  const p = window.lesionmapViewer.player, times = [];
+  const p = window.lesionmapViewer.player, times = [], sleep = (ms) => new Promise((r) => setTimeout(r, ms));
   p.pause();
   for (const r of indices) {
     const t = performance.now();
     p.show(r);
     await p.whenShown(r);
     times.push(performance.now() - t);
+    for (let k = 0; k < 100 && p.mode === 'video' && (p.seeking || p.shownFrame !== p.frame); k++) await sleep(20);
+    await sleep(100);
   }
   return times;
 }"""
@@ -89,7 +92,8 @@ def _viewer_figures(page, cold: list[int], step_from: int) -> dict:
     log = page.evaluate("window.lesionmapViewer.player.playLog")
     frames_seen = [f for _, f in log]
     steady = (len(log) - 1) / ((log[-1][0] - log[0][0]) / 1000) if len(log) > 1 else 0.0
-    return {"mode": page.get_attribute("#frame-wrap", "data-mode"),
+    jpeg_first = page.evaluate("window.lesionmapViewer.player.jpegFirst")
+    return {"mode": page.get_attribute("#frame-wrap", "data-mode"), "server_jpeg_came_first": jpeg_first,
             "video_problem": page.evaluate("window.lesionmapViewer.player.videoProblem || null"),
             "show_cold_ms_p50": round(_pct(show, 0.5), 1), "show_cold_ms_p95": round(_pct(show, 0.95), 1),
             "step_f_ms_p50": round(_pct(steps, 0.5), 1), "step_f_ms_p95": round(_pct(steps, 0.95), 1),
@@ -141,12 +145,17 @@ def test_45k_frames_and_32_tracks_stay_responsive(page, server, tmp_path):
     big_id = int(registered.stdout.strip().splitlines()[-1])
     page.goto(f"{server.url}/procedures/{big_id}")
     page.wait_for_function("() => ['shown', 'dropped'].includes(document.getElementById('frame-wrap').dataset.video)")
-    order = rng.sample(range(BIG_FRAMES), 70)  # frames no JPEG was asked for before each measure
+    # Every measure asks for frames no earlier one did (the video's seeks race server JPEGs, which the
+    # server keeps): steps and playback start at 10 with JPEGs and at N/2 with the video (30 steps, then
+    # up to 3 s of frames), cold jumps go to random frames outside both.
+    jpeg_run, video_run = range(0, 10 + 31 + 80), range(BIG_FRAMES // 2, BIG_FRAMES // 2 + 31 + 80)
+    free = [f for f in range(BIG_FRAMES) if f not in jpeg_run and f not in video_run]
+    order = rng.sample(free, 110)
     fetch_big = page.evaluate(MEASURE_FETCH, order[:30])
-    big_video = _viewer_figures(page, order[30:], BIG_FRAMES // 2)
+    big_video = _viewer_figures(page, order[30:70], video_run[0])
     page.goto(f"{server.url}/procedures/{big_id}?decoder=server")
     page.wait_for_function(f"() => document.getElementById('frame').naturalWidth === {BIG_SIZE[0]}")
-    big_jpeg = _viewer_figures(page, order[30:], BIG_FRAMES // 3)
+    big_jpeg = _viewer_figures(page, order[70:], jpeg_run[0] + 10)
 
     figures = {
         "frames": FRAMES, "tracks": TRACKS, "page_ready_ms": round(ready_ms, 1),

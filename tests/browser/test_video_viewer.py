@@ -18,10 +18,12 @@ from tests.browser.conftest import REPO, log_in
 pytestmark = pytest.mark.browser
 W, H, FRAMES = 300, 160, 400
 
-# The column of the white bar in the frame the <video> element shows now.
-READ_BAR = """() => {
-  const v = document.getElementById('video'), c = document.createElement('canvas');
-  c.width = v.videoWidth; c.height = v.videoHeight;
+# The column of the white bar in the frame on screen: the <video> element's, or the server's JPEG shown
+# over it while the video's seek has not finished (or the video element's, with which = 'video').
+READ_BAR = """(which) => {
+  const img = document.getElementById('frame'), video = document.getElementById('video');
+  const v = which === 'video' || img.hidden ? video : img, c = document.createElement('canvas');
+  c.width = v.videoWidth || v.naturalWidth; c.height = v.videoHeight || v.naturalHeight;
   const g = c.getContext('2d'); g.drawImage(v, 0, 0);
   const row = g.getImageData(0, Math.floor(c.height / 2), c.width, 1).data;
   let best = -1, value = -1;
@@ -60,7 +62,11 @@ def _frame(page) -> int:
 
 def _bar_matches(page) -> None:
     frame = _frame(page)
-    assert abs(page.evaluate(READ_BAR) - (3 * frame) % W) <= 1, f"frame {frame} reported, another one on screen"
+    assert abs(page.evaluate(READ_BAR, "shown") - (3 * frame) % W) <= 1, f"frame {frame} reported, another one on screen"
+    # The video catches up with a JPEG that came first, and then shows the same frame.
+    page.wait_for_function(f"() => window.lesionmapViewer.player.shownFrame === {frame}"
+                           " && document.getElementById('frame').hidden")
+    assert abs(page.evaluate(READ_BAR, "video") - (3 * frame) % W) <= 1, f"the video is not on frame {frame}"
 
 
 def test_viewer_plays_and_steps_the_video_element(page, server, tmp_path):

@@ -4,6 +4,8 @@
 // HTTP range requests). requestVideoFrameCallback reports the media time of the frame actually put on
 // screen; on a constant-rate video that is frame round((mediaTime - t0) * fps), t0 being frame 0's time,
 // so the label, the boxes and the masks follow the frame shown, never merely the frame asked for.
+// Paused, a jump also asks the server for the frame's JPEG and shows whichever comes first (both are
+// exact); a step shows the server's JPEG and seeks the video once the steps pause.
 //
 // JPEG: exact server-decoded frames (GET /api/procedures/{id}/frames/{i}.jpg). The page starts with it
 // (the first frame appears without waiting for the video) and keeps it when the browser cannot play the
@@ -15,6 +17,7 @@ const PREFETCH = 3;
 const VIDEO_READY_MS = 20000;  // a video that has shown no frame by then is given up for JPEGs
 const OFF_GRID = 0.3;          // |mediaTime * fps - nearest frame| beyond this: not a constant-rate video
 const LOG_MAX = 3000;
+const STEP_SEEK_DELAY_MS = 250;
 
 export class Player {
   constructor(info, { img, video, wrap, scrub, label, gotoInput, playButton }) {
@@ -24,6 +27,8 @@ export class Player {
     this.index = 0;
     this.frame = 0;          // the video frame asked for, or on screen while the video plays
     this.shownFrame = null;  // the video frame the <video> element has on screen
+    this.imgFrame = null;    // in video mode, the frame of the server's JPEG shown over it (it came first)
+    this.jpegFirst = 0;      // how often it did (for the browser tests' figures)
     this.mode = wrap.dataset.mode = "jpeg";
     this.playing = false;
     this.listeners = [];
@@ -45,7 +50,10 @@ export class Player {
 
   url(index) { return `/api/procedures/${this.info.id}/frames/${index}.jpg`; }
   // The frame the overlays belong to: on screen in video mode, asked for (and loading) with JPEGs.
-  get videoFrame() { return this.mode === "video" && this.shownFrame !== null ? this.shownFrame : this.frame; }
+  get videoFrame() {
+    if (this.mode !== "video") return this.frame;
+    return this.imgFrame ?? this.shownFrame ?? this.frame;
+  }
   onChange(fn) { this.listeners.push(fn); }
   _notify() { for (const fn of this.listeners) fn(this); }
 
@@ -77,10 +85,20 @@ export class Player {
     const frame = index * this.info.stride;
     if (frame === this.frame && (this.mode === "video" || this.img.src)) return;
     this.forward = index === this.index + 1;
+    const step = Math.abs(index - this.index) === 1;
     this.index = index;
     this.frame = frame;
     this._label();
-    if (this.mode === "video") { this._seek(frame); return; }  // listeners hear of it once it is on screen
+    if (this.mode === "video") {  // listeners hear of it once it is on screen
+      clearTimeout(this.seekTimer);
+      if (this.playing) { this._seek(frame); return; }
+      this._requestJpeg();
+      // A step is the server's next frame (its decoder goes on by one), a browser seek would decode from
+      // the keyframe again: the video follows once the steps pause. A jump races both decoders.
+      if (step) this.seekTimer = setTimeout(() => this._seek(this.frame), STEP_SEEK_DELAY_MS);
+      else this._seek(frame);
+      return;
+    }
     if (this.loading === null || this.loading === undefined) this._request();
     else this.pending = true;
     this._notify();
@@ -90,6 +108,14 @@ export class Player {
   step(delta) { this.pause(); this.show(this.index + delta); }
 
   // --- JPEG frames
+  // Paused in video mode, the server's JPEG of the frame asked for races the browser's seek, and
+  // whichever is first is shown (both are the exact frame): a seek decodes from the keyframe, the server
+  // may be nearer (the next frame of its decoder, its cache) or simply on another machine's cores.
+  _requestJpeg() {
+    if (this.loading === null || this.loading === undefined) this._request();
+    else this.pending = true;
+  }
+
   _request() {
     this.loading = this.index;
     this.pending = false;
@@ -103,6 +129,7 @@ export class Player {
     this.fetchTimes.push(performance.now() - this.started);
     if (this.fetchTimes.length > 500) this.fetchTimes.shift();
     this.img.dataset.index = String(this.loading);
+    if (this.mode === "video") { this._loadedOverVideo(); return; }
     this._shown(this.loading * this.info.stride);
     this.loading = null;
     this.error = null;
@@ -113,7 +140,24 @@ export class Player {
     if (this.playing && this.mode === "jpeg") this._scheduleNext();
   }
 
+  _loadedOverVideo() {
+    const frame = this.loading * this.info.stride;
+    this.loading = null;
+    if (this.playing) return;
+    if (frame === this.frame && this.shownFrame !== frame) {  // first: the video has not shown it yet
+      this.imgFrame = frame;
+      this.jpegFirst += 1;
+      this.img.hidden = false;
+      this._shown(frame);
+      this._notify();
+    }
+    if (this.pending && this.shownFrame !== this.frame && this.imgFrame !== this.frame) { this._request(); return; }
+    this.pending = false;
+    if (this.forward) for (let k = 1; k <= PREFETCH; k++) this._prefetch(this.index + k);
+  }
+
   _failed() {
+    if (this.mode === "video") { this.loading = null; this.pending = false; return; }  // the video will show it
     if (this.loading === null || this.loading === undefined) return;
     this.loading = null;
     this.error = `frame ${this.frame} could not be loaded`;
@@ -169,6 +213,7 @@ export class Player {
     this.videoState = this.wrap.dataset.video = "dropped";
     this.videoProblem = why;
     clearTimeout(this.readyTimer);
+    clearTimeout(this.seekTimer);
     this.video.pause();
     this.video.removeAttribute("src");
     this.video.load();
@@ -220,6 +265,12 @@ export class Player {
       if (this.fetchTimes.length > 500) this.fetchTimes.shift();
       this.seekStarted = null;
     }
+    if (this.imgFrame !== null) {
+      // The JPEG of the frame asked for stays up until the video shows that frame too.
+      if (!this.playing && this.imgFrame === this.frame && frame !== this.frame) { this.shownFrame = frame; return; }
+      this.img.hidden = true;
+      this.imgFrame = null;
+    }
     // While playing, or once no seek is in flight, the frame on screen is where the player is.
     if ((this.playing || !this.seeking) && frame !== this.frame) {
       this.frame = frame;
@@ -251,7 +302,9 @@ export class Player {
 
   play() {
     if (this.index >= this.count - 1) this.show(0);
+    if (this.mode === "video" && this.shownFrame !== this.frame) { clearTimeout(this.seekTimer); this._seek(this.frame); }
     this.playing = true;
+    this.pending = false;
     this.playLog = [];
     this.playButton.textContent = "❚❚ Pause";
     this.playButton.setAttribute("aria-label", "Pause");
@@ -261,12 +314,13 @@ export class Player {
   }
 
   pause() {
+    const wasPlaying = this.playing;
     this.playing = false;
     clearTimeout(this.timer);
     if (this.mode === "video") {
       this.video.pause();
       // Stay on the frame on screen: the element's clock may be part-way into the next one.
-      if (this.shownFrame !== null && !this.seeking) {
+      if (wasPlaying && this.shownFrame !== null && !this.seeking) {
         this.frame = this.shownFrame;
         this.index = Math.round(this.frame / this.info.stride);
         this._label();
