@@ -302,7 +302,8 @@ export class Player {
 
   play() {
     if (this.index >= this.count - 1) this.show(0);
-    if (this.mode === "video" && this.shownFrame !== this.frame) { clearTimeout(this.seekTimer); this._seek(this.frame); }
+    clearTimeout(this.seekTimer);  // a step's deferred seek would jump back once playing
+    if (this.mode === "video" && this.shownFrame !== this.frame) this._seek(this.frame);
     this.playing = true;
     this.pending = false;
     this.playLog = [];
