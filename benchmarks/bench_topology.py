@@ -99,7 +99,7 @@ def repeat_video(path: Path, times: int) -> Path:
 
 
 def synth_accuracy(dirs: list[Path], tolerance: float, json_path: Path | None) -> int:
-    from app.pipeline.evaluate.topology import evaluate_variant
+    from app.evaluation.topology import evaluate_variant
     from app.pipeline.topology import ADOPTED, mapping_revisits
     from app.synth.truth import load_truth
 
@@ -195,7 +195,7 @@ def main() -> int:
     for r in doc["variant_table"]:
         print("variant", json.dumps(r))
     if args.arc is not None and Path(args.arc).exists():
-        from app.pipeline.evaluate.topology import evaluate_topology, format_table
+        from app.evaluation.topology import evaluate_topology, format_table
 
         rep = evaluate_topology(doc, np.load(args.arc), args.tolerance)
         rows["evaluation"] = rep

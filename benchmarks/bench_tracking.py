@@ -35,7 +35,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from app.engines.tracker.classical import ClassicalParams, ClassicalTracker  # noqa: E402
 from app.engines.tracker.proposer import BoxProposer, stock_available  # noqa: E402
-from app.pipeline.evaluate.tracking import (  # noqa: E402
+from app.evaluation.tracking import (  # noqa: E402
     appearances,
     evaluate_tracks,
     first_appearance,

@@ -7,10 +7,10 @@ import ast
 from pathlib import Path
 
 APP = Path(__file__).resolve().parent.parent / "app"
-GT_MODULES = ("app.synth", "app.pipeline.evaluate")
+GT_MODULES = ("app.synth", "app.evaluation")
 # Modules whose job is to make or score against ground truth.
 ALLOWED = {
-    "synth", "pipeline/evaluate", "commands/synth.py", "commands/evaluate.py", "commands/evaluate_depth.py",
+    "synth", "evaluation", "commands/synth.py", "commands/evaluate.py", "commands/evaluate_depth.py",
     "commands/demo.py",
 }
 

@@ -109,8 +109,8 @@ def prepare(args: argparse.Namespace) -> int:
 
 def evaluate_procedure(procedure, gt_dir: Path) -> None:
     """The paper's tables and figures for a procedure whose ground truth is known."""
-    from app.commands.evaluate import evaluate_run
     from app.core.config import get_settings
+    from app.evaluation.run import evaluate_run
     from app.services.artifacts import artifacts_of
     from app.stores.database import DatabaseStore
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from app.cli import main
-from app.pipeline.evaluate.report import (
+from app.evaluation.report import (
     EvaluationParams,
     GroundTruth,
     identity_section,

@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from app.cli import main
-from app.pipeline.evaluate.depth import frame_metrics
-from app.pipeline.evaluate.depth_c3vd import read_c3vd_folder, write_c3vd_folder
+from app.evaluation.depth import frame_metrics
+from app.evaluation.depth_c3vd import read_c3vd_folder, write_c3vd_folder
 from tests.engines.depth.tube_scene import render_tube
 
 

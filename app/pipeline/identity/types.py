@@ -33,7 +33,7 @@ class IdentityParams:
     # are kept out by the shape agreement, the node veto and the conflict rule rather than by the ramp;
     # 0.96 is the floor with proposal purity 1.0 at every merge threshold down to 0.40 on those four
     # (8 views per track; 0.95 only down to 0.47, 0.94 mixed one at 0.5). Recalibrate with
-    # app/pipeline/evaluate/identity.py on real footage or for another embedder.
+    # app/evaluation/identity.py on real footage or for another embedder.
     hist_floor: float = 0.96
     hist_ceiling: float = 1.0
     # Views whose mask has fewer pixels than `min_view_pixels` are not compared (a lesion glimpsed at the

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import app.pipeline.identity as identity
 
-FORBIDDEN = ("app.synth", "app.pipeline.evaluate", "torch", "sqlmodel", "sqlalchemy", "fastapi", "app.core.db")
+FORBIDDEN = ("app.synth", "app.evaluation", "torch", "sqlmodel", "sqlalchemy", "fastapi", "app.core.db")
 
 
 def test_identity_modules_import_no_ground_truth_or_frameworks():

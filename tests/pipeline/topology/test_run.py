@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import app
-from app.pipeline.evaluate.topology import evaluate_topology, evaluate_variant
+from app.evaluation.topology import evaluate_topology, evaluate_variant
 from app.pipeline.topology import (
     ADOPTED,
     TopologyCancelled,

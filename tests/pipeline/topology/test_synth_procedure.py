@@ -2,7 +2,7 @@
 
 Localization is scored as ColonMapper scores a withdrawal against its entry map: over the withdrawal
 and re-pass frames whose true place some entry-map node covers within TOLERANCE_MM of arc length
-(GT 'N' frames skipped). Ground truth enters only here and in app.pipeline.evaluate."""
+(GT 'N' frames skipped). Ground truth enters only here and in app.evaluation."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from app.pipeline.evaluate.topology import evaluate_variant
+from app.evaluation.topology import evaluate_variant
 from app.pipeline.topology import ADOPTED, TopologyParams, mapping_revisits, run_topology
 
 TOLERANCE_MM = 10.0

@@ -16,9 +16,9 @@ from typing import Any
 
 import numpy as np
 
-from app.pipeline.evaluate.identity import PAPER_THRESHOLDS, evaluate_identity
-from app.pipeline.evaluate.topology import evaluate_variant
-from app.pipeline.evaluate.tracking import appearances, box_iou, evaluate_tracks, seeded_coverage
+from app.evaluation.identity import PAPER_THRESHOLDS, evaluate_identity
+from app.evaluation.topology import evaluate_variant
+from app.evaluation.tracking import appearances, box_iou, evaluate_tracks, seeded_coverage
 from app.pipeline.identity.types import IdentityParams
 
 Box = tuple[float, float, float, float]

@@ -113,7 +113,7 @@ def export_synth(synth_dir: str | Path, out: str | Path, frames: int = 32,
     """A C3VD-style folder of `frames` linearly spaced frames (video frame index = N) of a synthetic
     procedure, so synthetic ground truth is scored by exactly the C3VD path (including its 0-100 mm
     range: farther truth reads back as invalid)."""
-    from app.pipeline.evaluate.depth import eval_indices
+    from app.evaluation.depth import eval_indices
     from app.pipeline.video import read_frames
     from app.synth import load_truth
 

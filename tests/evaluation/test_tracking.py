@@ -2,7 +2,7 @@ from __future__ import annotations
 
 import pytest
 
-from app.pipeline.evaluate.tracking import appearances, evaluate_tracks, first_appearance, seeded_coverage
+from app.evaluation.tracking import appearances, evaluate_tracks, first_appearance, seeded_coverage
 
 
 def _track(tid, frames, outside_last=False):

@@ -9,7 +9,7 @@ pipeline sees it) with the lesion's rendered pixel mask. Nodes: Layer 1 (`run_to
 video, adopted variant, combined with entry-map mapping membership; `--no-topology` drops the node
 component. The GT lesion ids enter only `evaluate_identity`.
 
-    python -m app.pipeline.evaluate.identity_synth --frames 1500 --lesions 5 --seed 7 --out /tmp/l4eval
+    python -m app.evaluation.identity_synth --frames 1500 --lesions 5 --seed 7 --out /tmp/l4eval
 
 `--speed fast` renders at the generator's first camera speed (about 1 mm per withdrawal frame, several
 times real video), at which the figures recorded before the realistic speed were measured.
@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from app.pipeline.evaluate.identity import evaluate_identity, format_table, plot_identity
+from app.evaluation.identity import evaluate_identity, format_table, plot_identity
 from app.pipeline.identity import (
     IdentityParams,
     TrackInput,

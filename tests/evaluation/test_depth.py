@@ -4,8 +4,8 @@ import cv2
 import numpy as np
 import pytest
 
-from app.pipeline.evaluate.depth import DepthProtocol, eval_indices, frame_metrics, overall, summarize_video
-from app.pipeline.evaluate.depth_c3vd import encode_depth, read_c3vd_folder
+from app.evaluation.depth import DepthProtocol, eval_indices, frame_metrics, overall, summarize_video
+from app.evaluation.depth_c3vd import encode_depth, read_c3vd_folder
 
 
 def test_protocol_metrics_by_hand():
@@ -58,7 +58,7 @@ def test_too_few_valid_pixels_give_nan_and_are_left_out_of_the_median():
 
 
 def test_only_field_of_view_pixels_are_scored_when_a_mask_is_given():
-    from app.pipeline.evaluate.depth import fov_summary
+    from app.evaluation.depth import fov_summary
 
     rng = np.random.default_rng(0)
     gt = rng.uniform(20, 60, (40, 50))

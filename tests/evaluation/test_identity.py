@@ -1,6 +1,6 @@
 import pytest
 
-from app.pipeline.evaluate.identity import evaluate_identity, format_table, grid_row, plot_identity
+from app.evaluation.identity import evaluate_identity, format_table, grid_row, plot_identity
 from app.pipeline.identity import PairScore
 
 

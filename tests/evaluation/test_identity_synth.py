@@ -2,7 +2,7 @@
 
 import pytest
 
-from app.pipeline.evaluate.identity_synth import evaluate_synth
+from app.evaluation.identity_synth import evaluate_synth
 
 
 @pytest.mark.slow
