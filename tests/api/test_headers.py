@@ -1,4 +1,4 @@
-"""Security headers and the request body cap (issue 15): CSP, nosniff, framing, referrer and
+"""Security headers and the request body cap: CSP, nosniff, framing, referrer and
 `Cache-Control: no-store` on patient data, HSTS in production only; bodies over the cap are 413 while
 the video upload routes keep their own cap. The browser test loads every page, Swagger UI and the
 framed viser client under the policy and fails on any CSP violation."""

@@ -1,4 +1,4 @@
-"""The generic jobs route checks a stage's params against that stage's model (issue 15): a negative
+"""The generic jobs route checks a stage's params against that stage's model: a negative
 entry cut or a key the stage does not read is a 422 that names it, and no job is stored."""
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Bad prompt input answers a 4xx that says what is wrong and stores nothing (issue 15): labels over
+"""Bad prompt input answers a 4xx that says what is wrong and stores nothing: labels over
 LABEL_MAX at every entry point, VOC files Python cannot read or whose part names are not file names,
 numbers no column holds, and batches past the per-request cap."""
 

@@ -1,4 +1,4 @@
-"""Resumable uploads (issue 15): abandoned ones expire, a user's open ones are capped, Content-Range's
+"""Resumable uploads: abandoned ones expire, a user's open ones are capped, Content-Range's
 END and TOTAL are checked as well as START, and validating a video never runs on the event loop."""
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """`lesionmap analyze` in a fresh process and in one that already ran stages give the same run directory.
 
-The worker and `analyze` each run the stages in a process with its own history; issue 15 saw Layer 1
+The worker and `analyze` each run the stages in a process with its own history; an earlier version saw Layer 1
 give 4 nodes on the first call in a fresh process and 12 on later ones. This runs analyze once in a new
 interpreter and twice here, with cv2's global RNG and the heap disturbed in between, on an app.synth
 procedure small enough that many frame pairs have too few ORB corners for RANSAC to find a model.

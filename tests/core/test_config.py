@@ -73,7 +73,7 @@ def test_production_takes_a_long_secret_and_development_any():
 
 @pytest.mark.slow  # two CLI processes, ~15 s
 def test_what_the_program_writes_is_private_to_its_user(tmp_path):
-    """Every file the CLI writes is 0600 and every directory 0700 (issue 15: they were world-readable)."""
+    """Every file the CLI writes is 0600 and every directory 0700 (they were world-readable once)."""
     import os
     import stat
     import subprocess
@@ -97,7 +97,7 @@ REPO = Path(__file__).resolve().parents[2]
 
 
 def test_the_image_runs_as_an_unprivileged_user_through_the_cli():
-    """Dockerfile: the last USER is not root and comes after every RUN (issue 15: the image ran as
+    """Dockerfile: the last USER is not root and comes after every RUN (the image once ran as
     root); the command is the `lesionmap` CLI, whose entry point sets the 077 umask."""
     lines = [ln.strip() for ln in (REPO / "Dockerfile").read_text().splitlines() if ln.strip()
              and not ln.lstrip().startswith("#")]

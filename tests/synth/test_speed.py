@@ -1,4 +1,4 @@
-"""The camera's speed (issue 14): by default it withdraws at the speed of real video (under 1 mm per
+"""The camera's speed: by default it withdraws at the speed of real video (under 1 mm per
 frame, about 0.2), and speed="fast" keeps the path of before, several times faster, for quick tests."""
 
 import json
@@ -50,7 +50,7 @@ def test_the_speed_is_a_per_frame_knob():
 
 
 def test_the_fast_preset_renders_the_path_of_before():
-    """Figures taken from the generator before issue 14 (SynthConfig(frames=200, seed=7) then)."""
+    """Figures taken from the generator before the realistic camera speed (SynthConfig(frames=200, seed=7) then)."""
     cfg = SynthConfig(frames=200, seed=7, speed="fast")
     assert cfg.withdrawal_mm_per_frame is None and cfg.length_mm == 160.0
     colon, path = _path(cfg)
@@ -95,7 +95,7 @@ def test_manifests_record_the_speed_and_read_back(tmp_path):
 
 
 def test_a_manifest_from_before_the_speed_setting_reads_as_the_fast_preset():
-    # The "config" a manifest written before issue 14 holds: the old sizing knob, no speed.
+    # The "config" a manifest written before the realistic camera speed holds: the old sizing knob, no speed.
     old = {"frames": 200, "width": 256, "height": 256, "lesions": 3, "seed": 7, "fps": 25.0, "video_id": None,
            "colon_length_mm": None, "mm_per_frame": 0.6, "fov_deg": 110.0, "far_mm": 160.0, "ring_spacing_mm": 1.0,
            "ring_sectors": None, "texel_mm": 0.25, "insertion_share": 0.4, "lateral_wander": 0.25,

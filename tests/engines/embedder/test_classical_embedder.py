@@ -64,7 +64,7 @@ def test_feature_matching_verifies_a_warped_view_and_not_another_lesion():
 
 
 def test_many_keypoints_on_a_few_of_the_other_view_are_not_verification():
-    """Issue 14: one-way ratio matches let clusters of one view's keypoints land on a few of the other's,
+    """One-way ratio matches let clusters of one view's keypoints land on a few of the other's,
     and RANSAC fits a homography to the pile (different synthetic polyps scored up to 43 inliers with 33
     keypoints on one side). Only one-to-one matches count."""
     emb = ClassicalEmbedder()

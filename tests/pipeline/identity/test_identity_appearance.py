@@ -25,7 +25,7 @@ def _view(frame, pixels):
 
 
 def test_the_view_pair_with_the_most_evidence_counts_not_the_most_similar_small_pair():
-    """Issue 14 (app.synth seed 11, realistic speed): the most similar view pair held a small view, and
+    """Seen on app.synth seed 11, realistic speed: the most similar view pair held a small view, and
     its reliability scaled the colour term down to 0.43 although a pair of large views was nearly as
     similar. The pair with the most evidence (ramped similarity x reliability) is the one that counts."""
     p = IdentityParams()

@@ -89,7 +89,7 @@ def test_same_look_same_place_but_different_size_from_there_goes_to_review():
 
 
 def test_a_track_is_placed_where_the_lesion_looked_large_not_where_it_was_seen_from_afar():
-    """Issue 14: at realistic speed a lesion is seen for hundreds of frames while the camera travels
+    """At realistic speed a lesion is seen for hundreds of frames while the camera travels
     60-75 mm towards it, and Layer 1 places the camera: the insertion track's frames spread over most of
     the map, and the min-direction node share with the lesion's close-up withdrawal track was 0.25
     (app.synth seed 71, vetoed). Its place is read where it looked at least near_share of its largest."""
@@ -116,7 +116,7 @@ def test_a_track_is_placed_where_the_lesion_looked_large_not_where_it_was_seen_f
 
 
 def test_place_and_time_alone_do_not_auto_merge_two_lesions_that_do_not_look_alike():
-    """Issue 14 (app.synth seed 41, fast speed, GT tracks): two lesions of colour similarity 0.41 at
+    """Seen on app.synth seed 41, fast speed, GT tracks: two lesions of colour similarity 0.41 at
     one Layer 1 node, 57 frames apart, scored 0.353 on node and temporal terms alone and auto-merged at
     merge threshold 0.35. Appearance 0 sends the pair to review at any threshold."""
     p = IdentityParams(merge_threshold=0.35)

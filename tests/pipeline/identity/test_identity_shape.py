@@ -156,7 +156,7 @@ def bitten(degrees, size=64, r=20):
 
 
 def test_a_solidity_difference_within_the_tracks_own_mask_scatter_is_no_shape_evidence():
-    """Issue 14: one sessile polyp's track whose masks regrew ragged (app.synth seed 79 at realistic
+    """One sessile polyp's track whose masks regrew ragged (app.synth seed 79 at realistic
     speed: whole-outline views 0.61-0.98) lost its colour credit against the polyp's clean tracks. The
     difference is judged against the scatter of each track's own views; a track whose views agree on a
     concave outline still gets none."""
@@ -190,7 +190,7 @@ def test_a_solidity_difference_within_the_tracks_own_mask_scatter_is_no_shape_ev
 
 
 def test_a_track_without_three_whole_outlines_has_no_shape_evidence():
-    """Issue 14 (app.synth seed 73 at realistic speed): a stalked polyp's withdrawal track had every
+    """Seen on app.synth seed 73 at realistic speed: a stalked polyp's withdrawal track had every
     view cut by the frame edge (solidity 0.94-0.99, a convex remainder), its insertion track showed the
     stalk (0.85): the cut-view fallback zeroed the pair's colour credit. A median of fewer than
     shape_min_views whole outlines is no shape evidence: the cue abstains instead."""

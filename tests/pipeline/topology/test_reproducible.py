@@ -62,7 +62,7 @@ def test_run_topology_twice_in_one_process_is_identical(small_procedure):
 
 def test_a_fresh_process_agrees_with_a_warm_one(small_procedure, tmp_path):
     """The worker and `analyze` each run Layer 1 in a process with its own history: the first call in a
-    fresh process is the case that differed (issue 15: 4 nodes there against 12 on later calls)."""
+    fresh process is the case that differed (4 nodes there against 12 on later calls, once)."""
     out = tmp_path / "fresh.json"
     code = ("import json, sys; from pathlib import Path; from app.pipeline.topology import TopologyParams, "
             "run_topology; doc = run_topology(Path(sys.argv[1]), TopologyParams(stride=1)).to_json(); "

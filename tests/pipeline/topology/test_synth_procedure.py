@@ -22,7 +22,7 @@ pytestmark = pytest.mark.slow      # rendering the procedure takes about a minut
 def rendered_and_run(tmp_path_factory: pytest.TempPathFactory, **config):
     from app.synth import SynthConfig, generate
 
-    # speed="fast": the camera of before issue 14, on which these assertions were calibrated; at the
+    # speed="fast": the old fast camera, on which these assertions were calibrated; at the
     # realistic speed these frame counts cover a colon a third to a quarter as long.
     truth = generate(SynthConfig(speed="fast", **config), Path(tmp_path_factory.mktemp("synth")))
     return truth, run_topology(truth.video_path, TopologyParams(stride=1))
