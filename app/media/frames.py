@@ -25,81 +25,13 @@ _OPEN_MAX = 4
 
 
 class _Reader:
-    """A decoder positioned in the video. Frame numbers are ranks of presentation timestamps, the
-    numbering of app.pipeline.video; a stream without usable timestamps goes through VideoFrames,
-    which decodes it from the start."""
+    """An open decoder of one video at one width, and the lock its users take turns with."""
 
-    def __init__(self, video: Path, width: int | None):
-        self.path = video
-        self.width = width
-        self.lock = threading.Lock()
-        self._container = av.open(str(video))
-        self._stream = self._container.streams.video[0]
-        pts, keys = [], []
-        for packet in self._container.demux(self._stream):
-            if packet.size == 0:
-                continue
-            if packet.pts is None:
-                pts = None
-                break
-            pts.append(packet.pts)
-            if packet.is_keyframe:
-                keys.append(packet.pts)
-        self._fallback: VideoFrames | None = None
-        if not pts or len(set(pts)) != len(pts):
-            self._container.close()
-            self._fallback = VideoFrames(video, width=width)
-            self.frame_count = self._fallback.frame_count
-            return
-        self._pts = sorted(pts)
-        self._index = {p: i for i, p in enumerate(self._pts)}
-        key_set = set(keys) or {self._pts[0]}
-        # For each frame, the index of the keyframe at or before it: what a seek to it must decode from.
-        self._key_of = np.maximum.accumulate([i if p in key_set else 0 for i, p in enumerate(self._pts)])
-        self.frame_count = len(self._pts)
-        self._frames = None  # the decode generator, positioned just before frame self._next
-        self._next = -1
-
-    def read(self, index: int, fmt: str) -> np.ndarray | None:
-        """Frame `index` as an (H, W, 3) array in `fmt` ("rgb24" or "bgr24"), or None past the end."""
-        if self._fallback is not None:
-            rgb = next((f for _, f in self._fallback.frames(index, index + 1)), None)
-            return None if rgb is None or fmt == "rgb24" else np.ascontiguousarray(rgb[..., ::-1])
-        if not 0 <= index < self.frame_count:
-            return None
-        # Decoding on from where the decoder is costs index - next frames; a seek costs index - key.
-        if self._frames is None or not self._key_of[index] <= self._next <= index:
-            self._container.seek(self._pts[int(self._key_of[index])], stream=self._stream, backward=True,
-                                 any_frame=False)
-            self._frames = self._container.decode(self._stream)
-            self._next = -1
-        try:
-            for frame in self._frames:
-                at = self._index.get(frame.pts)
-                if at is None:
-                    raise VideoError(f"decoded a frame with unknown pts {frame.pts} after seeking")
-                self._next = at + 1
-                if at == index:
-                    return self._convert(frame, fmt)
-                if at > index:
-                    break
-        except (av.error.InvalidDataError, av.error.FFmpegError) as exc:
-            self._frames = None
-            raise VideoError(f"decoding failed near frame {index}: {exc}") from exc
-        self._frames = None
-        return None
-
-    def _convert(self, frame: av.VideoFrame, fmt: str) -> np.ndarray:
-        if self.width is None or self.width >= frame.width:
-            return frame.to_ndarray(format=fmt)
-        height = max(2, round(frame.height * self.width / frame.width))
-        return frame.to_ndarray(format=fmt, width=self.width, height=height)
+    def __init__(self, video: Path, width: int | None) -> None:
+        self.frames, self.lock = VideoFrames(video, width), threading.Lock()
 
     def close(self) -> None:
-        if self._fallback is not None:
-            self._fallback.close()
-        else:
-            self._container.close()
+        self.frames.close()
 
 
 _readers: OrderedDict[tuple[str, int | None], _Reader] = OrderedDict()
@@ -126,7 +58,7 @@ def _reader(video: Path, width: int | None) -> _Reader:
 def _decode(video: Path, video_frame: int, width: int | None, fmt: str) -> np.ndarray:
     reader = _reader(video, width)
     with reader.lock:
-        image = reader.read(video_frame, fmt)
+        image = reader.frames.read(video_frame, fmt)
     if image is None:
         raise IndexError(f"frame {video_frame} is beyond the end of the video")
     return image

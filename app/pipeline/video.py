@@ -102,11 +102,12 @@ def probe(path: Path) -> VideoInfo:
     return scan(path)[0]
 
 
-def _resized(frame: av.VideoFrame, width: int | None) -> np.ndarray:
+def _resized(frame: av.VideoFrame, width: int | None, fmt: str = "rgb24") -> np.ndarray:
+    """The frame out of YUV, in `fmt` (rgb24, or bgr24 for OpenCV), scaled down to `width`."""
     if width is None or width >= frame.width:
-        return frame.to_ndarray(format="rgb24")
+        return frame.to_ndarray(format=fmt)
     height = max(2, round(frame.height * width / frame.width))
-    return frame.to_ndarray(format="rgb24", width=width, height=height)
+    return frame.to_ndarray(format=fmt, width=width, height=height)
 
 
 def iter_frames(path: Path, stride: int = 1, width: int | None = None,
@@ -246,9 +247,14 @@ class VideoFrames:
             self._pts = sorted(pts)
             self._index = {p: i for i, p in enumerate(self._pts)}
             self._keys = sorted(keys) or [self._pts[0]]
+            key_set = set(self._keys)
+            # For each frame, the index of the keyframe at or before it: what a seek to it decodes from.
+            self._key_of = np.maximum.accumulate([i if p in key_set else 0 for i, p in enumerate(self._pts)])
             self.frame_count = len(self._pts)
         else:
             self.frame_count = sum(1 for _ in iter_frames(self.path))
+        self._decoder: Iterator[av.VideoFrame] | None = None  # read()'s, positioned before frame _next
+        self._next = -1
 
     def close(self) -> None:
         self._container.close()
@@ -271,6 +277,7 @@ class VideoFrames:
         key = max((k for k in self._keys if k <= target), default=self._keys[0])
         stream = self._container.streams.video[0]
         self._container.seek(key, stream=stream, backward=True, any_frame=False)
+        self._decoder = None  # read()'s place is lost with this seek
         try:
             for frame in self._container.decode(stream):
                 index = self._index.get(frame.pts)
@@ -283,38 +290,48 @@ class VideoFrames:
         except (av.error.InvalidDataError, av.error.FFmpegError) as exc:
             raise VideoError(f"decoding failed near frame {start}: {exc}") from exc
 
-    def pick(self, indices: Iterable[int]) -> Iterator[tuple[int, np.ndarray]]:
-        """(index, rgb) for exactly the asked frames, in order. Between two asked frames the decoder
-        goes on from where it is, or seeks when a keyframe lies nearer; only asked frames are
-        converted out of YUV (a track's 48 frames spread over 600 cost 600 decodes, not 600 images)."""
-        wanted = sorted({int(i) for i in indices if 0 <= int(i) < self.frame_count})
-        if not wanted:
-            return
+    def read(self, index: int, fmt: str = "rgb24") -> np.ndarray | None:
+        """Frame `index` in `fmt` (rgb24 or bgr24), or None past the end. The decoder keeps its place
+        between calls: it goes on from there, or seeks when the frame's keyframe lies nearer, so a step
+        forward costs one frame and a jump the frames since its keyframe; only the asked frame is
+        converted out of YUV. Not thread-safe: one caller at a time."""
+        if not 0 <= index < self.frame_count:
+            return None
         if not self.seekable:
-            keep = set(wanted)
-            yield from ((i, rgb) for i, rgb in self.frames(wanted[0], wanted[-1] + 1) if i in keep)
-            return
+            rgb = next((f for _, f in self.frames(index, index + 1)), None)
+            return rgb if rgb is None or fmt == "rgb24" else np.ascontiguousarray(rgb[..., ::-1])
         stream = self._container.streams.video[0]
-        decoder, position = None, -1  # position: the index of the frame the decoder yields next
+        if self._decoder is None or not self._key_of[index] <= self._next <= index:
+            self._container.seek(self._pts[int(self._key_of[index])], stream=stream, backward=True, any_frame=False)
+            self._decoder, self._next = self._container.decode(stream), -1
+        try:
+            for frame in self._decoder:
+                at = self._index.get(frame.pts)
+                if at is None:
+                    raise VideoError(f"decoded a frame with unknown pts {frame.pts} after seeking")
+                self._next = at + 1
+                if at == index:
+                    return _resized(frame, self.width, fmt)
+                if at > index:  # the stream lacks that frame
+                    break
+        except (av.error.InvalidDataError, av.error.FFmpegError) as exc:
+            self._decoder = None
+            raise VideoError(f"decoding failed near frame {index}: {exc}") from exc
+        self._decoder = None
+        return None
+
+    def pick(self, indices: Iterable[int]) -> Iterator[tuple[int, np.ndarray]]:
+        """(index, rgb) for exactly the asked frames, in order, each decoded once (see read: a track's
+        48 frames spread over 600 cost 600 decodes, not 600 images)."""
+        wanted = sorted({int(i) for i in indices})
+        if not self.seekable and wanted:  # no seeking: one pass from the start, not one per frame
+            keep = set(wanted)
+            yield from ((i, rgb) for i, rgb in self.frames(max(wanted[0], 0), wanted[-1] + 1) if i in keep)
+            return
         for index in wanted:
-            key = max((k for k in self._keys if k <= self._pts[index]), default=self._keys[0])
-            if decoder is None or position > index or self._index[key] > position:
-                self._container.seek(key, stream=stream, backward=True, any_frame=False)
-                decoder, position = self._container.decode(stream), self._index[key]
-            try:
-                for frame in decoder:
-                    at = self._index.get(frame.pts)
-                    if at is None:
-                        raise VideoError(f"decoded a frame with unknown pts {frame.pts} after seeking")
-                    position = at + 1
-                    if at >= index:  # past it: the stream lacks that frame
-                        if at == index:
-                            yield index, _resized(frame, self.width)
-                        break
-                else:
-                    return
-            except (av.error.InvalidDataError, av.error.FFmpegError) as exc:
-                raise VideoError(f"decoding failed near frame {index}: {exc}") from exc
+            rgb = self.read(index)
+            if rgb is not None:
+                yield index, rgb
 
     def backward(self, start: int, stop: int, stride: int = 1, window: int = 32) -> Iterator[tuple[int, np.ndarray]]:
         """start, start-stride, ... > stop (stop exclusive, may be -1), decoded window by window."""
