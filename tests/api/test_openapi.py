@@ -47,7 +47,7 @@ def test_file_routes_name_their_media_type_not_json(app):
     media = {label: set(response.get("content", {})) for label, _, response in _success(spec)}
     assert media["GET /api/tracks/{track_id}/masks/{frame}.png"] == {"image/png"}
     assert media["GET /api/tracks/{track_id}/outline/{frame}.jpg"] == {"image/jpeg"}
-    assert media["GET /api/procedures/{procedure_id}/video"] == {"application/octet-stream"}
+    assert media["GET /api/procedures/{procedure_id}/video"] == {"video/*"}  # typed by the file name
 
 
 def test_the_record_answer_is_described_by_the_record_schema(app):

@@ -60,7 +60,9 @@ def read_registry(procedure: ProcedureDep, session: SessionDep, offset: int = Qu
 
 
 @router.get("/procedures/{procedure_id}/video", response_class=FileResponse,
-            responses=binary("application/octet-stream", "the uploaded video (Range requests answer 206)"))
+            responses={**binary("video/*", "the uploaded video, typed by its file name (video/mp4, ...)"),
+                       206: {**binary("video/*", "")[200], "description": "the byte range a Range header asked for"},
+                       416: {"description": "the Range lies beyond the end of the file"}})
 async def read_video(procedure: ProcedureDep, settings: SettingsDep, user: CurrentUser,
                request: Request) -> FileResponse:
     """The uploaded file, with Range support for the browser's player. Each opening (no Range, or a
