@@ -467,7 +467,8 @@ def profile_summary(raw: str, top: int = 20) -> list[dict]:
 
 def _profilers(pids: list[int], out: Path) -> list[subprocess.Popen]:
     """py-spy on each worker for as long as it lives (it writes when the worker exits)."""
-    spy = shutil.which("py-spy")
+    beside = Path(sys.executable).with_name("py-spy")  # pip puts it beside the interpreter
+    spy = shutil.which("py-spy") or (str(beside) if beside.exists() else None)
     if spy is None:
         raise SystemExit("--profile needs py-spy (pip install py-spy)")
     out.mkdir(parents=True, exist_ok=True)
