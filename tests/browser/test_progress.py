@@ -235,7 +235,8 @@ def test_a_stage_under_way_shows_each_part(page, server, tracked):
     assert badge.get_by_role("button").all_inner_texts() == ["Cancel"]
     assert page.locator("#jobs .job").count() == 2
     screenshot(page, "progress-02-viewer-parts")
-    badge.screenshot(path=str(SCREENSHOTS / "progress-02-parts-badge.png"))
+    # The poller redraws the badge, so an element screenshot may find it detached: clip the page instead.
+    page.screenshot(path=str(SCREENSHOTS / "progress-02-parts-badge.png"), clip=badge.bounding_box())
     # The badges are redrawn at each poll and are no live region; a stage's change of state is said
     # once, in a status line for screen readers.
     assert page.locator("#jobs").get_attribute("aria-live") is None
