@@ -67,6 +67,16 @@ def test_long_label_in_a_drawn_prompt_is_refused(client, procedure, method, path
     assert [p["label"] for p in client.get(f"/api/procedures/{pid}/prompts").json()] == ["ok"]
 
 
+def test_a_voc_folder_of_more_than_a_thousand_files_is_imported(client, procedure):
+    # One file per frame, as REAL-Colon ships them: most frames hold no lesion.
+    empty = "<annotation><filename>frame_{:05d}.jpg</filename></annotation>"
+    files = [("files", _voc("frame_00001.xml", 1))] + [
+        ("files", (f"x{i:05d}.xml", empty.format(2).encode(), "application/xml")) for i in range(1200)]
+    response = client.post(f"/api/procedures/{procedure['id']}/prompts/voc", files=files)
+    assert response.status_code == 201, response.text
+    assert response.json()["prompts_created"] == 1
+
+
 def test_voc_with_an_unknown_encoding_is_a_named_problem(client, procedure):
     pid = procedure["id"]
     files = [("files", _voc("frame_00003.xml", 3, head='<?xml version="1.0" encoding="no-such-codec"?>')),

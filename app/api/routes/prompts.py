@@ -143,7 +143,9 @@ def import_prompts_json(procedure: ProcedureDep, session: SessionDep, user: Writ
 
 
 @router.post("/procedures/{procedure_id}/prompts/voc", response_model=ImportResult,
-             status_code=status.HTTP_201_CREATED)
+             status_code=status.HTTP_201_CREATED,
+             # Starlette's multipart default stops at 1,000 files (400); a procedure has one per frame.
+             form_limits={"max_files": MAX_VOC_FILES + 1})
 async def import_prompts_voc(procedure: ProcedureDep, files: list[UploadFile], session: SessionDep,
                              user: WriterUser, every_box: bool = False) -> ImportResult:
     """PASCAL VOC XML files (REAL-Colon style, one per frame). By default only the first box of each
