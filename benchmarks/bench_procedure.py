@@ -193,14 +193,30 @@ def _upscale(src: Path, dst: Path, size: tuple[int, int]) -> None:
             out.mux(packet)
 
 
+def write_voc(truth, voc: Path, size: tuple[int, int], repeat: int = 1) -> None:
+    """One VOC file per frame with the render's boxes scaled to `size`. Played `repeat` times, only the
+    first render's files hold boxes (the later ones none, as frames without a lesion): the physician's
+    boxes, and so the tracks, are those of one procedure with these lesions, not `repeat` times as many."""
+    from app.synth import SynthConfig
+    from app.synth.writer import VOC_PATTERN, voc_xml
+
+    cfg = replace(SynthConfig.from_dict(truth.manifest["config"]), width=size[0], height=size[1])
+    sx, sy = size[0] / truth.size[0], size[1] / truth.size[1]
+    n = truth.frame_count
+    for i in range(n):
+        boxes = [(uid, scale_box(b, sx, sy, *size)) for uid, b in truth.boxes(i)]
+        (voc / VOC_PATTERN.format(i)).write_text(voc_xml(cfg, i, boxes))
+        for k in range(1, repeat):
+            (voc / VOC_PATTERN.format(k * n + i)).write_text(voc_xml(cfg, k * n + i, []))
+
+
 def ensure_procedure(cache: Path, frames: int, lesions: int, seed: int, min_seen_twice: int,
                      size: tuple[int, int] = SOURCE_SIZE, repeat: int = 1) -> Path:
     """video.mp4 at `size` and voc/ with the boxes scaled to it; built once, then read from the cache.
     With repeat > 1 the procedure is a render of frames / repeat frames played `repeat` times back to
     back (the encoded stream remuxed, the VOC files numbered on): the frames cost what they would in a
     long procedure, at a fraction of the render time."""
-    from app.synth import SynthConfig, load_truth
-    from app.synth.writer import VOC_PATTERN, voc_xml
+    from app.synth import load_truth
 
     if repeat < 1 or frames % repeat:
         raise SystemExit(f"--frames {frames} is not a whole number of --repeat {repeat} renders")
@@ -220,15 +236,10 @@ def ensure_procedure(cache: Path, frames: int, lesions: int, seed: int, min_seen
     _upscale(truth.video_path, part / "once.mp4", size)
     (repeat_video(part / "once.mp4", repeat) if repeat > 1 else part / "once.mp4").rename(part / "video.mp4")
     (part / "once.mp4").unlink(missing_ok=True)
-    cfg = replace(SynthConfig.from_dict(truth.manifest["config"]), width=size[0], height=size[1])
-    sx, sy = size[0] / truth.size[0], size[1] / truth.size[1]
+    write_voc(truth, part / "voc", size, repeat)
     n = truth.frame_count
-    for i in range(n):
-        boxes = [(uid, scale_box(b, sx, sy, *size)) for uid, b in truth.boxes(i)]
-        for k in range(repeat):
-            (part / "voc" / VOC_PATTERN.format(k * n + i)).write_text(voc_xml(cfg, k * n + i, boxes))
     (part / "procedure.json").write_text(json.dumps({
-        "synth": str(src), "frames": n * repeat, "repeat": repeat, "size": list(size),
+        "synth": str(src), "frames": n * repeat, "repeat": repeat, "boxes": "first render only", "size": list(size),
         "render_size": list(truth.size), "lesions": len(truth.manifest["lesions"]), "seen_twice": twice,
         "withdrawal_mm_per_frame": truth.manifest["path"]["withdrawal_mm_per_frame"],
         "colon_length_mm": truth.manifest["colon"]["length_mm"]}, indent=1))

@@ -135,13 +135,15 @@ def test_the_procedure_is_upscaled_with_its_boxes(tmp_path):
     stamp = (proc / "video.mp4").stat().st_mtime_ns
     assert bp.ensure_procedure(tmp_path, 6, 3, 7, 0, size=(620, 540)) == proc
     assert (proc / "video.mp4").stat().st_mtime_ns == stamp
-    # Played twice: the same render (cached), twice the frames, the VOC files numbered on.
+    # Played twice: the same render (cached), twice the frames, the VOC files numbered on, the boxes on
+    # the first pass only.
     twice = bp.ensure_procedure(tmp_path, 12, 3, 7, 0, size=(620, 540), repeat=2)
     assert probe(twice / "video.mp4").frame_count == 12
     for i in range(6):
         a, b = (ET.parse(twice / "voc" / f"{k:06d}.xml").getroot() for k in (i, i + 6))
-        assert b.findtext("filename").endswith(f"_{i + 6}.jpg")
-        assert [ET.tostring(o) for o in a.iter("object")] == [ET.tostring(o) for o in b.iter("object")]
+        assert a.findtext("filename").endswith(f"_{i}.jpg") and b.findtext("filename").endswith(f"_{i + 6}.jpg")
+        assert ET.tostring(a) == ET.tostring(ET.parse(proc / "voc" / f"{i:06d}.xml").getroot())
+        assert not list(b.iter("object"))
     with pytest.raises(SystemExit, match="whole number"):
         bp.ensure_procedure(tmp_path, 13, 3, 7, 0, repeat=2)
     with pytest.raises(SystemExit, match="lesions are seen twice"):
