@@ -55,6 +55,7 @@ class RunDirStore:
         self._prompt_of: dict[int, int] = {}  # track id -> prompt id
         self._job_of: dict[int, int | None] = {}  # track id -> the stage run that saved it
         self._clouds: list[dict[str, Any]] = []
+        self._last_id = 0
         if settings is not None:
             self.out.mkdir(parents=True, exist_ok=True)
             snapshot = settings.snapshot()
@@ -71,9 +72,9 @@ class RunDirStore:
         video = self.video_path()
         self.timestamps = timestamps
         ingest = {"name": video.name, "video_sha256": sha256_of(video), "fps": info.fps,
-                        "frames": info.frame_count, "stride": stride, "width": info.width, "height": info.height,
-                        "duration_s": round(info.frame_count / info.fps, 3), "codec": info.codec,
-                        "prompts": len(self._prompts)}
+                  "frames": info.frame_count, "stride": stride, "width": info.width, "height": info.height,
+                  "duration_s": round(info.frame_count / info.fps, 3), "codec": info.codec,
+                  "prompts": len(self._prompts)}
         _write(self.out / "ingest.json", ingest)
         # The run's layer documents exist from here on, empty until their stage fills them.
         self._write_tracks()
@@ -94,8 +95,8 @@ class RunDirStore:
         return doc
 
     def add_prompts(self, prompts: Sequence[Prompt]) -> None:
-        """The run's prompts (ids 1, 2, … in the given order), counted in ingest.json."""
-        self._prompts = [StoredPrompt(i, p) for i, p in enumerate(prompts, start=len(self._prompts) + 1)]
+        """More prompts for the run (ids 1, 2, … in the given order), counted in ingest.json."""
+        self._prompts += [StoredPrompt(i, p) for i, p in enumerate(prompts, start=len(self._prompts) + 1)]
         if (self.out / "ingest.json").is_file():
             _write(self.out / "ingest.json", {**self.ingest(), "prompts": len(self._prompts)})
 
@@ -134,16 +135,30 @@ class RunDirStore:
         self._kept[key] = (prompt_id, track)
 
     def save_tracks(self, keys: Sequence[int], job_id: int | None) -> int:
+        """The kept tracks, each replacing its prompt's earlier track (and that track's cloud), under a
+        new id, as the database does."""
         (self.out / "masks").mkdir(exist_ok=True)
         for key in keys:
             prompt_id, track = self._kept[key]
-            track_id = len(self._tracks) + 1
+            self._forget([t for t, p in self._prompt_of.items() if p == prompt_id])
+            self._last_id += 1
+            track_id = self._last_id  # never an id a forgotten track had
             self._tracks.append(track.to_json(track_id))
             self._prompt_of[track_id], self._job_of[track_id] = prompt_id, job_id
             self._masks[track_id] = track.masks_json()
             _write(self.out / "masks" / f"track_{track_id}.json", self._masks[track_id])
         self._write_tracks()
         return len(keys)
+
+    def _forget(self, track_ids: list[int]) -> None:
+        for track_id in track_ids:
+            self._tracks = [t for t in self._tracks if t["id"] != track_id]
+            self._clouds = [c for c in self._clouds if c["track_id"] != track_id]
+            for table in (self._prompt_of, self._job_of, self._masks):
+                table.pop(track_id, None)
+            (self.out / "masks" / f"track_{track_id}.json").unlink(missing_ok=True)
+        if track_ids:
+            _write(self.out / "local3d.json", {"clouds": self._clouds})
 
     def track_ids_of_job(self, job_id: int | None) -> list[int]:
         return [t for t, job in self._job_of.items() if job == job_id]
