@@ -111,11 +111,11 @@ def evaluate_procedure(procedure, gt_dir: Path) -> None:
     """The paper's tables and figures for a procedure whose ground truth is known."""
     from app.core.config import get_settings
     from app.evaluation.run import evaluate_run
-    from app.services.artifacts import artifacts_of
+    from app.services.artifacts import evaluation_dir
     from app.stores.database import DatabaseStore
 
     settings = get_settings()
-    evaluate_run(argparse.Namespace(run_dir=None, gt=gt_dir, out=artifacts_of(settings, procedure) / "evaluation",
+    evaluate_run(argparse.Namespace(run_dir=None, gt=gt_dir, out=evaluation_dir(settings, procedure),
                                     arc_tolerance_mm=None, depth=None, depth_frames=None, depth_tracks=None,
                                     engine=None),
                  log=lambda message: None, store=DatabaseStore(settings, procedure.id))

@@ -39,7 +39,7 @@ from app.pipeline.topology.result import DESCRIPTORS, DOCUMENT, read_document
 from app.pipeline.tracking import Track as PipelineTrack
 from app.pipeline.tracking.prompts import Prompt
 from app.pipeline.video import VideoInfo
-from app.services.artifacts import artifacts_of
+from app.services import artifacts
 from app.services.identity_state import current
 from app.stores.base import StoredPrompt, StoredTrack, VideoFacts
 
@@ -55,9 +55,8 @@ class DatabaseStore:
             raise LookupError(f"procedure {self.procedure_id} is gone")
         return procedure
 
-    def _folder(self, *parts: str) -> Path:
-        """A folder of the procedure's artifacts (the only place their layout is named)."""
-        return artifacts_of(self.settings, self._procedure()).joinpath(*parts)
+    def _topology_dir(self) -> Path:
+        return artifacts.topology_dir(self.settings, self._procedure())
 
     def _relative(self, path: Path) -> str:
         return str(path.relative_to(self.settings.data_dir))
@@ -90,13 +89,13 @@ class DatabaseStore:
     # Layer 1 --------------------------------------------------------------------------------------------
 
     def topology(self) -> dict[str, Any] | None:
-        return read_document(self._folder("topology"))
+        return read_document(self._topology_dir())
 
     def descriptors_path(self) -> Path:
-        return self._folder("topology") / DESCRIPTORS
+        return self._topology_dir() / DESCRIPTORS
 
     def save_topology(self, result: TopologyResult, job_id: int | None) -> None:
-        final = self._folder("topology")
+        final = self._topology_dir()
         staging = final.with_name("topology.partial")
         shutil.rmtree(staging, ignore_errors=True)
         result.save(staging)
@@ -105,7 +104,7 @@ class DatabaseStore:
         self._topology_rows(result.to_json(), job_id, final)
 
     def replace_topology(self, document: dict[str, Any], job_id: int | None) -> None:
-        folder = self._folder("topology")
+        folder = self._topology_dir()
         tmp = folder / (DOCUMENT + ".partial")
         tmp.write_text(json.dumps(document, separators=(",", ":")))
         tmp.replace(folder / DOCUMENT)
@@ -156,7 +155,7 @@ class DatabaseStore:
 
     def _kept(self, key: int) -> Path:
         """Where a part leaves its track for the join: the data dir is shared by every worker."""
-        return self._folder("tracking", "parts", f"job_{key}.json.zst")
+        return artifacts.kept_tracks_dir(self.settings, self._procedure()) / f"job_{key}.json.zst"
 
     def keep_track(self, key: int, prompt_id: int, track: PipelineTrack) -> None:
         with session_scope(write=False) as session:
@@ -224,7 +223,7 @@ class DatabaseStore:
 
     def save_cloud(self, track_id: int, cloud: LocalCloud, engine: dict[str, str], job_id: int | None) -> bool:
         """The track's cloud files, row and local-3D quality flag; False where the track is gone."""
-        ply, viser = write_cloud_dir(cloud, self._folder("local3d", f"track_{track_id}"))
+        ply, viser = write_cloud_dir(cloud, artifacts.cloud_dir(self.settings, self._procedure(), track_id))
         summary = cloud.summary()
         with session_scope() as session:
             row = session.get(Track, track_id)

@@ -10,7 +10,7 @@ from app.api.deps import ProcedureDep, SettingsDep
 from app.api.schemas import binary
 from app.media.frames import frame_jpeg
 from app.pipeline.video import VideoError
-from app.services.artifacts import artifacts_of
+from app.services.artifacts import frame_cache
 
 router = APIRouter(prefix="/api", tags=["frames"])
 
@@ -23,7 +23,7 @@ async def read_frame(procedure: ProcedureDep, registry_index: int, settings: Set
     video_frame = registry_index * procedure.stride
     if registry_index < 0 or video_frame >= procedure.frame_count:
         raise HTTPException(status_code=404, detail=f"registry index {registry_index} is outside the procedure")
-    cache = artifacts_of(settings, procedure) / "frames"
+    cache = frame_cache(settings, procedure)
     try:
         path = await run_in_threadpool(frame_jpeg, settings.data_dir / procedure.video_file, cache,
                                        video_frame, width)

@@ -12,14 +12,9 @@ from fastapi.responses import FileResponse
 
 from app.api.deps import ProcedureDep, SettingsDep
 from app.api.schemas import Reports, binary
-from app.models import Procedure
-from app.services.artifacts import artifacts_of
+from app.services.artifacts import evaluation_dir
 
 router = APIRouter(prefix="/api", tags=["reports"])
-
-
-def evaluation_dir(settings: SettingsDep, procedure: Procedure) -> Path:
-    return artifacts_of(settings, procedure) / "evaluation"
 
 
 def _pick(rows: list[dict[str, Any]], keys: tuple[str, ...]) -> list[dict[str, Any]]:

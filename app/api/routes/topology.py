@@ -17,6 +17,7 @@ from app.api.deps import ProcedureDep, SessionDep, SettingsDep, WriterUser
 from app.api.schemas import Assignments, NodeGrowth, RevisitPublic, RevisitsPublic, TopologySummary
 from app.core.fields import INT64_MAX
 from app.models import AuditEvent, JobPublic, NodePublic, RevisitEvent, TopologyRun, TopoNode
+from app.pipeline.topology.result import DOCUMENT
 from app.workers.runner import enqueue
 
 router = APIRouter(prefix="/api/procedures/{procedure_id}/topology", tags=["topology"])
@@ -38,7 +39,7 @@ _parse_lock = threading.Lock()
 
 
 def document(settings: SettingsDep, run: TopologyRun) -> dict[str, Any]:
-    path = settings.data_dir / run.artifact_dir / "topology.json"
+    path = settings.data_dir / run.artifact_dir / DOCUMENT
     with _parse_lock:  # the viewer's parallel first requests parse a large file once, not each
         return _document(str(path), path.stat().st_mtime_ns)
 
