@@ -9,6 +9,7 @@ import queue
 import threading
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
+from functools import lru_cache
 from pathlib import Path
 from typing import TypeVar
 
@@ -220,6 +221,49 @@ def read_frames(path: Path, indices: Iterable[int], width: int | None = None) ->
     return out
 
 
+@dataclass(frozen=True)
+class _PacketIndex:
+    seekable: bool  # every packet has its own presentation timestamp
+    pts: list[int]  # sorted: frame i's pts
+    index: dict[int, int]  # pts -> frame
+    keys: list[int]  # the keyframes' pts, sorted
+    key_of: np.ndarray  # frame -> the keyframe at or before it: what a seek to it decodes from
+
+
+def _identity(path: Path) -> tuple[int, int]:
+    stat = path.stat()
+    return stat.st_size, stat.st_mtime_ns
+
+
+@lru_cache(maxsize=16)
+def _packet_index(path: str, size: int, mtime_ns: int) -> _PacketIndex:
+    """One pass over the file's packets, kept per file (by path, size and time): every part job of a
+    procedure opens the same video, and indexing 45,000 packets each time cost 6 % of a procedure."""
+    container = _open(Path(path))
+    try:
+        stream = container.streams.video[0]
+        pts: list[int] | None = []
+        keys = []
+        for packet in container.demux(stream):
+            if packet.size == 0:
+                continue
+            if packet.pts is None:
+                pts = None
+                break
+            pts.append(packet.pts)
+            if packet.is_keyframe:
+                keys.append(packet.pts)
+    finally:
+        container.close()
+    if not pts or len(set(pts)) != len(pts):
+        return _PacketIndex(False, [], {}, [], np.zeros(0, np.int64))
+    ordered = sorted(pts)
+    keys = sorted(keys) or [ordered[0]]
+    key_set = set(keys)
+    key_of = np.maximum.accumulate([i if p in key_set else 0 for i, p in enumerate(ordered)])
+    return _PacketIndex(True, ordered, {p: i for i, p in enumerate(ordered)}, keys, key_of)
+
+
 class VideoFrames:
     """Random-access windows of a video, decoded at `width`, using keyframe seeks.
 
@@ -232,24 +276,10 @@ class VideoFrames:
         self._container = _open(self.path)
         stream = self._container.streams.video[0]
         self.source_size = (stream.codec_context.width, stream.codec_context.height)
-        pts, keys = [], []
-        for packet in self._container.demux(stream):
-            if packet.size == 0:
-                continue
-            if packet.pts is None:
-                pts = None
-                break
-            pts.append(packet.pts)
-            if packet.is_keyframe:
-                keys.append(packet.pts)
-        self.seekable = bool(pts) and len(set(pts)) == len(pts)
+        index = _packet_index(str(self.path.resolve()), *_identity(self.path))
+        self.seekable = index.seekable
         if self.seekable:
-            self._pts = sorted(pts)
-            self._index = {p: i for i, p in enumerate(self._pts)}
-            self._keys = sorted(keys) or [self._pts[0]]
-            key_set = set(self._keys)
-            # For each frame, the index of the keyframe at or before it: what a seek to it decodes from.
-            self._key_of = np.maximum.accumulate([i if p in key_set else 0 for i, p in enumerate(self._pts)])
+            self._pts, self._index, self._keys, self._key_of = index.pts, index.index, index.keys, index.key_of
             self.frame_count = len(self._pts)
         else:
             self.frame_count = sum(1 for _ in iter_frames(self.path))
