@@ -148,3 +148,21 @@ def test_the_procedure_is_upscaled_with_its_boxes(tmp_path):
         bp.ensure_procedure(tmp_path, 13, 3, 7, 0, repeat=2)
     with pytest.raises(SystemExit, match="lesions are seen twice"):
         bp.ensure_procedure(tmp_path, 6, 3, 7, min_seen_twice=4, size=(640, 560))
+
+
+@pytest.mark.slow
+def test_a_short_procedure_end_to_end(tmp_path):
+    """The whole server path on 120 frames: every stage done through the queue, the figures written."""
+    out = tmp_path / "figures.json"
+    assert bp.main(["--frames", "120", "--lesions", "2", "--min-seen-twice", "0", "--cache", str(tmp_path / "cache"),
+                    "--work", str(tmp_path / "work"), "--sample-interval", "0.2", "--json", str(out)]) == 0
+    fig = json.loads(out.read_text())
+    run = fig["sqlite"]
+    done = {s["stage"] for s in run["stages"] if s["status"] == "done"}
+    assert set(bp.STAGES) <= done
+    assert run["prompts"] >= 1 and run["tracks"] == run["prompts"] and run["lesions_in_record"] >= 1
+    assert all(s["parts"] == run["tracks"] for s in run["stages"] if s["stage"] in ("tracking", "local3d"))
+    assert run["peak_rss"]["serve"]["peak_mb"] > 50 and run["peak_rss"]["worker"]["peak_mb"] > 50
+    assert fig["whole_vs_decode"] > 1 and run["whole_s"] >= run["stages_span_s"]
+    assert all(v["status"] == 200 for k, v in run["page"].items() if "each track" not in k)
+    assert run["latency_idle"]["frame"]["n"] == 20 and run["latency_idle"]["frame"]["not_200"] == 0
