@@ -2,8 +2,13 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import cv2
 import numpy as np
+
+from app.media.frames import decode_frame
+from app.pipeline.tracking.masks import rle_decode
 
 OUTLINE_BGR = (40, 40, 230)
 
@@ -30,3 +35,8 @@ def outline_jpeg(rgb: np.ndarray, box: tuple[float, float, float, float], mask: 
     if not ok:
         raise RuntimeError("JPEG encoding failed")
     return data.tobytes()
+
+
+def frame_outline(video: Path, frame: int, box: tuple[float, float, float, float], mask_rle: dict | None) -> bytes:
+    """The outline JPEG of a track at one of its frames, from the video and the stored mask (RLE)."""
+    return outline_jpeg(decode_frame(video, frame), box, None if mask_rle is None else rle_decode(mask_rle))

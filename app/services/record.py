@@ -10,8 +10,7 @@ from sqlmodel import Session, col, select
 
 from app import __version__
 from app.core.config import Settings
-from app.media.frames import decode_frame
-from app.media.thumbnails import outline_jpeg
+from app.media.thumbnails import frame_outline
 from app.models import (
     Job,
     JobStatus,
@@ -21,7 +20,6 @@ from app.models import (
     TrackFrameRow,
 )
 from app.pipeline.record import build_record, config_hash
-from app.pipeline.tracking.masks import rle_decode
 from app.services.identity_state import current, decision_log
 from app.stores.database import DatabaseStore, procedure_facts, tracks_of
 
@@ -34,9 +32,8 @@ def _image(settings: Settings, procedure: Procedure, track_id: int, row: TrackFr
         return None
     if mode == "url":
         return f"/api/tracks/{track_id}/outline/{row.frame}.jpg"
-    rgb = decode_frame(settings.data_dir / procedure.video_file, row.frame)
-    mask = None if row.mask_rle is None else rle_decode(row.mask_rle)
-    data = outline_jpeg(rgb, (row.x0, row.y0, row.x1, row.y1), mask)
+    data = frame_outline(settings.data_dir / procedure.video_file, row.frame, (row.x0, row.y0, row.x1, row.y1),
+                         row.mask_rle)
     return "data:image/jpeg;base64," + base64.b64encode(data).decode()
 
 

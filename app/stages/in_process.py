@@ -16,11 +16,9 @@ from typing import Any
 from app import __version__
 from app.core.config import Settings
 from app.engines.load import load_engine
-from app.media.thumbnails import outline_jpeg
+from app.media.thumbnails import frame_outline
 from app.pipeline.record import build_record, config_hash, validate_record
-from app.pipeline.tracking.masks import rle_decode
 from app.pipeline.tracking.prompts import Prompt, load_prompt_file, load_voc_dir, seed_prompts
-from app.pipeline.video import VideoFrames
 from app.stages import PART_STAGES, PIPELINE, Part, Stage
 from app.stores.run_dir import RunDirStore
 
@@ -160,16 +158,13 @@ def _engine(reported: tuple[str, str] | None, role: str, settings: Settings) -> 
 def _representative_images(store: RunDirStore, tracks: list[dict[str, Any]]) -> dict[int, str]:
     images: dict[int, str] = {}
     (store.out / "images").mkdir(exist_ok=True)
-    with VideoFrames(store.video_path()) as source:
-        for doc in tracks:
-            rep = doc["representative"]
-            row = next((f for f in doc["frames"] if f["frame"] == rep), None)
-            if row is None:
-                continue
-            rgb = next(iter(source.frames(rep, rep + 1)))[1]
-            rle = store.masks(doc["id"])["frames"].get(str(rep))
-            name = f"images/track_{doc['id']}_frame_{rep}.jpg"
-            (store.out / name).write_bytes(outline_jpeg(rgb, tuple(row["box"]),
-                                                        None if rle is None else rle_decode(rle)))
-            images[doc["id"]] = name
+    for doc in tracks:
+        rep = doc["representative"]
+        row = next((f for f in doc["frames"] if f["frame"] == rep), None)
+        if row is None:
+            continue
+        name = f"images/track_{doc['id']}_frame_{rep}.jpg"
+        (store.out / name).write_bytes(frame_outline(store.video_path(), rep, tuple(row["box"]),
+                                                     store.masks(doc["id"])["frames"].get(str(rep))))
+        images[doc["id"]] = name
     return images

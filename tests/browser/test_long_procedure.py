@@ -99,7 +99,7 @@ def _viewer_figures(page, cold: list[int], step_from: int) -> dict:
             "step_f_ms_p50": round(_pct(steps, 0.5), 1), "step_f_ms_p95": round(_pct(steps, 0.95), 1),
             # frames on screen per second, first to last shown frame; and the old figure: frames advanced in 3 s
             "playback_fps": round(steady, 1), "playback_fps_3s_window": round((_shown(page) - before) / 3.0, 1),
-            "playback_frames_skipped": sum(max(0, b - a - 1) for a, b in zip(frames_seen, frames_seen[1:]))}
+            "playback_frames_skipped": sum(max(0, b - a - 1) for a, b in zip(frames_seen, frames_seen[1:], strict=False))}
 
 
 def test_45k_frames_and_32_tracks_stay_responsive(page, server, tmp_path):

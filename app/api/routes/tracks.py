@@ -13,8 +13,7 @@ from app.api.deps import CurrentUser, ProcedureDep, SessionDep, SettingsDep, Wri
 from app.api.fields import DbId, FrameIndex
 from app.api.schemas import TrackDetail, TrackFrames, binary
 from app.core.fields import INT64_MAX, MAX_PROMPTS_PER_REQUEST
-from app.media.frames import decode_frame
-from app.media.thumbnails import outline_jpeg
+from app.media.thumbnails import frame_outline
 from app.models import AuditEvent, Job, JobPublic, LesionPrompt, Procedure, Track, TrackFrameRow, TrackPublic
 from app.pipeline.tracking.masks import mask_to_png, rle_decode
 from app.workers.runner import enqueue
@@ -88,7 +87,5 @@ async def read_outline(track_id: DbId, frame: FrameIndex, session: SessionDep, s
     if row is None or row.outside:
         raise HTTPException(status_code=404, detail=f"track {track_id} is not visible at frame {frame}")
     video = settings.data_dir / session.get(Procedure, track.procedure_id).video_file
-    rgb = await run_in_threadpool(decode_frame, video, frame)
-    mask = None if row.mask_rle is None else rle_decode(row.mask_rle)
-    data = await run_in_threadpool(outline_jpeg, rgb, (row.x0, row.y0, row.x1, row.y1), mask)
+    data = await run_in_threadpool(frame_outline, video, frame, (row.x0, row.y0, row.x1, row.y1), row.mask_rle)
     return Response(data, media_type="image/jpeg", headers={"Cache-Control": "no-store"})
