@@ -7,13 +7,14 @@ from __future__ import annotations
 
 import queue
 import threading
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
 from typing import TypeVar
 
 import av
+import cv2
 import numpy as np
 
 
@@ -103,10 +104,21 @@ def probe(path: Path) -> VideoInfo:
     return scan(path)[0]
 
 
+FullFrameSink = Callable[[int, np.ndarray], None]
+
+
+def _full_bgr(frame: av.VideoFrame) -> np.ndarray:
+    """The frame at source size in OpenCV's BGR layout. Even-sized 4:2:0 frames (nearly every video)
+    take OpenCV's I420 conversion, which costs about half of swscale's packed BGR here (both BT.601)."""
+    if frame.format.name == "yuv420p" and frame.width % 2 == 0 and frame.height % 2 == 0:
+        return cv2.cvtColor(frame.to_ndarray(), cv2.COLOR_YUV2BGR_I420)
+    return frame.to_ndarray(format="bgr24")
+
+
 def _resized(frame: av.VideoFrame, width: int | None, fmt: str = "rgb24") -> np.ndarray:
     """The frame out of YUV, in `fmt` (rgb24, or bgr24 for OpenCV), scaled down to `width`."""
     if width is None or width >= frame.width:
-        return frame.to_ndarray(format=fmt)
+        return _full_bgr(frame) if fmt == "bgr24" else frame.to_ndarray(format=fmt)
     height = max(2, round(frame.height * width / frame.width))
     return frame.to_ndarray(format=fmt, width=width, height=height)
 
@@ -136,8 +148,12 @@ class DecodedFrame:
     source_height: int
 
 
-def iter_decoded(path: Path, stride: int = 1, width: int | None = None) -> Iterator[DecodedFrame]:
-    """Like iter_frames, with each frame's pts time and source size (the frame registry needs both)."""
+def iter_decoded(path: Path, stride: int = 1, width: int | None = None,
+                 full: FullFrameSink | None = None) -> Iterator[DecodedFrame]:
+    """Like iter_frames, with each frame's pts time and source size (the frame registry needs both).
+
+    `full`, when given, is handed each yielded frame at source size (BGR) as well, from the same
+    decode: what a second pass over the video would otherwise decode again."""
     container = _open(path)
     try:
         stream = container.streams.video[0]
@@ -145,6 +161,8 @@ def iter_decoded(path: Path, stride: int = 1, width: int | None = None) -> Itera
         for index, frame in enumerate(container.decode(stream)):
             if index % stride == 0:
                 time_s = float(frame.time) if frame.time is not None else float("nan")
+                if full is not None:
+                    full(index, _resized(frame, None, "bgr24"))
                 yield DecodedFrame(index, time_s, _resized(frame, width), frame.width, frame.height)
     finally:
         container.close()

@@ -106,9 +106,12 @@ def _check(cancelled: Callable[[], bool] | None, where: str) -> None:
 
 
 def decode_features(video_path: Path, params: TopologyParams, descriptor: Any,
-                    progress: Progress | None = None, cancelled: Callable[[], bool] | None = None
+                    progress: Progress | None = None, cancelled: Callable[[], bool] | None = None,
+                    full_frames: video.FullFrameSink | None = None
                     ) -> tuple[FrameRegistry, FovMask, FeatureStore, int]:
-    """The single sequential decode: registry, FOV mask (from the first frames), per-frame features."""
+    """The single sequential decode: registry, FOV mask (from the first frames), per-frame features.
+    `full_frames` receives every registry frame at source size from the same decode (the viewer's
+    frame pack)."""
     info = video.probe(Path(video_path))
     stride = params.stride or choose_stride(info.frame_count, params.long_procedure_frames)
     expected = max(1, -(-info.frame_count // stride))
@@ -118,7 +121,8 @@ def decode_features(video_path: Path, params: TopologyParams, descriptor: Any,
     fov: FovMask | None = None
     # closing: a cancel raised in the loop stops the decoder thread now, not when the generator is collected
     with contextlib.closing(video.prefetched(video.iter_decoded(Path(video_path), stride=stride,
-                                                               width=params.work_width))) as frames:
+                                                               width=params.work_width,
+                                                               full=full_frames))) as frames:
         for frame in frames:
             r = builder.add(frame.index, frame.time_s, (frame.source_width, frame.source_height), frame.rgb.shape)
             if fov is None:
@@ -145,9 +149,10 @@ def decode_features(video_path: Path, params: TopologyParams, descriptor: Any,
 
 
 def run_topology(video_path: Path, params: TopologyParams | None = None, descriptor: Any = None,
-                 progress: Progress | None = None, cancelled: Callable[[], bool] | None = None
-                 ) -> TopologyResult:
-    """Registry, FOV mask, descriptors, forward-only mapping, all localization variants and revisits."""
+                 progress: Progress | None = None, cancelled: Callable[[], bool] | None = None,
+                 full_frames: video.FullFrameSink | None = None) -> TopologyResult:
+    """Registry, FOV mask, descriptors, forward-only mapping, all localization variants and revisits
+    (`full_frames`: see decode_features)."""
     params = params or TopologyParams()
     if descriptor is None:
         from app.engines.descriptor.classical import ClassicalDescriptor
@@ -157,7 +162,7 @@ def run_topology(video_path: Path, params: TopologyParams | None = None, descrip
     # Per-frame OpenCV calls work on ~300-pixel images, where OpenCV's thread pool costs more than it
     # gives and competes with the decoder's threads; run them single-threaded for the decode loop.
     with single_threaded_opencv():
-        registry, fov, store, _ = decode_features(video_path, params, descriptor, progress, cancelled)
+        registry, fov, store, _ = decode_features(video_path, params, descriptor, progress, cancelled, full_frames)
     timings["decode_and_features"] = time.perf_counter() - t0
     _check(cancelled, "descriptor encoding")
 
