@@ -46,11 +46,13 @@ def run(args: argparse.Namespace) -> int:
     if args.parent_pid is not None:
         _exit_with_parent(args.parent_pid)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
+    if settings.worker_nice:
+        os.nice(settings.worker_nice)  # the job threads inherit it: every stage yields to the server
     upgrade()
     # The first sweep runs before the consumer takes work: jobs a dead worker left are queued again.
     monitor = WorkerMonitor(parent_pid=args.parent_pid).start()
     where = settings.queue_path if settings.queue_backend == "sqlite" else redact_url(settings.redis_url)
-    print(f"lesionmap worker: queue {settings.queue_backend} ({where})", flush=True)
+    print(f"lesionmap worker: queue {settings.queue_backend} ({where}), nice +{settings.worker_nice}", flush=True)
     try:
         Consumer(huey, workers=max(1, args.workers), worker_type="thread", periodic=False).run()
     finally:

@@ -43,6 +43,9 @@ class Settings(BaseSettings):
     queue_backend: Literal["sqlite", "redis", "immediate"] = "sqlite"
     redis_url: str = "redis://127.0.0.1:6379/0"
     job_max_attempts: int = Field(default=2, ge=1)
+    # A worker lowers its CPU priority by this much (Unix nice), so that on a host it shares with the
+    # server the review pages are served first and the pipeline takes the cores they leave; 0 keeps it.
+    worker_nice: int = Field(default=10, ge=0, le=19)
 
     # Engines per role; deep ones need a local checkpoint (never downloaded).
     descriptor_engine: str = "classical"
@@ -63,6 +66,10 @@ class Settings(BaseSettings):
     work_width: int = Field(default=320, ge=64)
     revisit_gap: int = Field(default=150, ge=1)
     entry_cut: int | None = Field(default=None, ge=0)
+    # The viewer's frame pack: Layer 1 keeps every registry frame as a JPEG at source size (about
+    # 60 kB each at 1240x1080, 1.4 GB for a 45,000-frame procedure), so any frame is served with one
+    # read instead of a decode from its keyframe. Off: frames are decoded on request and cached.
+    frame_pack: bool = True
 
     # Layer 3.
     local3d_max_frames: int = Field(default=48, ge=2)
@@ -139,10 +146,11 @@ class Settings(BaseSettings):
 
     def snapshot(self) -> dict[str, Any]:
         """What reproduces a run: every field except secrets and deployment (paths, the database and
-        queue, request limits): one SQLite process and many workers on PostgreSQL give the same
-        record, config hash included."""
+        queue, request limits, the worker's priority, the viewer's frame pack): one SQLite process and
+        many workers on PostgreSQL give the same record, config hash included."""
         skip = {"secret_key", "database_url", "data_dir", "redis_url", "queue_backend", "job_max_attempts",
-                "body_max_bytes", "import_max_bytes", "upload_expiry_hours", "uploads_per_user_max"}
+                "body_max_bytes", "import_max_bytes", "upload_expiry_hours", "uploads_per_user_max",
+                "worker_nice", "frame_pack"}
         return json.loads(self.model_dump_json(exclude=skip))
 
 

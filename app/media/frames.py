@@ -1,5 +1,5 @@
-"""Exact decoded frames for the browser (JPEG, cached on disk per procedure and width), the track
-outlines and the record's images.
+"""Exact decoded frames for the browser (JPEG: from the frame pack Layer 1 writes, else decoded and
+cached on disk per procedure and width), the track outlines and the record's images.
 
 The viewer plays the video itself with the browser's decoder where it can (GET .../video); these frames
 serve the rest: the first frame before the video is ready, codecs the browser cannot play, evidence
@@ -18,9 +18,9 @@ import av
 import cv2
 import numpy as np
 
+from app.media.frame_pack import JPEG_QUALITY, pack_folder, packed_frame
 from app.pipeline.video import VideoError, VideoFrames
 
-JPEG_QUALITY = 88
 _OPEN_MAX = 4
 
 
@@ -69,17 +69,21 @@ def decode_frame(video: Path, video_frame: int, width: int | None = None) -> np.
     return _decode(video, video_frame, width, "rgb24")
 
 
-def frame_jpeg(video: Path, cache_dir: Path, video_frame: int, width: int | None = None) -> Path:
-    """Path of the cached JPEG of `video_frame` (decoded and written on first request)."""
+def frame_jpeg(video: Path, cache_dir: Path, video_frame: int, width: int | None = None, stride: int = 1) -> bytes:
+    """The JPEG of `video_frame`: from the frame pack (every registry frame at source size, written by
+    Layer 1; `stride` is the registry's), else from the per-width cache, else decoded and cached."""
+    if width is None and (packed := packed_frame(pack_folder(cache_dir), video_frame, stride)) is not None:
+        return packed
     path = cache_dir / f"w{width or 0}" / f"{video_frame}.jpg"
     if path.is_file():
-        return path
+        return path.read_bytes()
     bgr = _decode(video, video_frame, width, "bgr24")  # OpenCV's layout: no RGB pass, no channel swap
     ok, data = cv2.imencode(".jpg", bgr, [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])
     if not ok:
         raise RuntimeError("JPEG encoding failed")
+    jpeg = data.tobytes()
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f"{path.stem}.{threading.get_ident()}.part")  # concurrent requests for one frame
-    tmp.write_bytes(data.tobytes())
+    tmp.write_bytes(jpeg)
     tmp.replace(path)
-    return path
+    return jpeg

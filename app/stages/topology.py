@@ -33,7 +33,9 @@ def run(ctx: StageContext) -> None:
         params = replace(params, entry_cut_frame=given.entry_cut_frame)
     descriptor = load_engine("descriptor", ctx.settings)
     ctx.set_engine(descriptor.name, str(descriptor.version))
-    result = run_topology(ctx.store.video_path(), params, descriptor, progress=ctx.progress, cancelled=ctx.cancelled)
+    with ctx.store.frame_pack() as pack:
+        result = run_topology(ctx.store.video_path(), params, descriptor, progress=ctx.progress,
+                              cancelled=ctx.cancelled, full_frames=pack)
     ctx.store.save_topology(result, ctx.job_id)
 
 

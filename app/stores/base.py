@@ -5,6 +5,7 @@ a run directory (`lesionmap analyze`). A stage never names a table, a file or a 
 from __future__ import annotations
 
 from collections.abc import Sequence
+from contextlib import AbstractContextManager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol
@@ -17,7 +18,7 @@ from app.pipeline.local3d import LocalCloud
 from app.pipeline.topology import TopologyResult
 from app.pipeline.tracking import Track
 from app.pipeline.tracking.prompts import Prompt
-from app.pipeline.video import VideoInfo
+from app.pipeline.video import FullFrameSink, VideoInfo
 
 
 @dataclass(frozen=True)
@@ -63,6 +64,9 @@ class RunStore(Protocol):
     def descriptors_path(self) -> Path: ...
     def save_topology(self, result: TopologyResult, job_id: int | None) -> None: ...
     def replace_topology(self, document: dict[str, Any], job_id: int | None) -> None: ...
+    # Where Layer 1's decode leaves each registry frame at source size for the viewer (the frame
+    # pack), or None when nothing should be written.
+    def frame_pack(self) -> AbstractContextManager[FullFrameSink | None]: ...
 
     # Layer 2: a part keeps its track until the join saves every part's at once
     def prompts(self, ids: Sequence[int] | None) -> list[StoredPrompt]: ...

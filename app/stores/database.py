@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import shutil
 from collections.abc import Sequence
+from contextlib import AbstractContextManager, nullcontext
 from pathlib import Path
 from typing import Any
 
@@ -15,6 +16,7 @@ from sqlmodel import Session, col, delete, select
 
 from app.core.config import Settings
 from app.core.db import session_scope
+from app.media.frame_pack import frame_pack_writer, pack_folder
 from app.models import (
     IdentityPair,
     IdentityRun,
@@ -38,7 +40,7 @@ from app.pipeline.topology import TopologyResult
 from app.pipeline.topology.result import DESCRIPTORS, DOCUMENT, read_document
 from app.pipeline.tracking import Track as PipelineTrack
 from app.pipeline.tracking.prompts import Prompt
-from app.pipeline.video import VideoInfo
+from app.pipeline.video import FullFrameSink, VideoInfo
 from app.services import artifacts
 from app.services.identity_state import current
 from app.stores.base import StoredPrompt, StoredTrack, VideoFacts
@@ -93,6 +95,14 @@ class DatabaseStore:
 
     def descriptors_path(self) -> Path:
         return self._topology_dir() / DESCRIPTORS
+
+    def frame_pack(self) -> AbstractContextManager[FullFrameSink | None]:
+        """The pack in the procedure's frame cache, unless it is complete already, another worker is
+        writing it, or LESIONMAP_FRAME_PACK is off."""
+        if not self.settings.frame_pack:
+            return nullcontext(None)
+        procedure = self._procedure()
+        return frame_pack_writer(pack_folder(artifacts.frame_cache(self.settings, procedure)), procedure.stride)
 
     def save_topology(self, result: TopologyResult, job_id: int | None) -> None:
         final = self._topology_dir()

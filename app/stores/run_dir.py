@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 from collections.abc import Sequence
+from contextlib import AbstractContextManager, nullcontext
 from pathlib import Path
 from typing import Any
 
@@ -25,7 +26,7 @@ from app.pipeline.topology import TopologyResult
 from app.pipeline.topology.result import DESCRIPTORS, DOCUMENT, read_document
 from app.pipeline.tracking import Track
 from app.pipeline.tracking.prompts import Prompt
-from app.pipeline.video import VideoInfo
+from app.pipeline.video import FullFrameSink, VideoInfo
 from app.services.uploads import sha256_of
 from app.stores.base import StoredPrompt, StoredTrack, VideoFacts
 
@@ -107,6 +108,10 @@ class RunDirStore:
 
     def descriptors_path(self) -> Path:
         return self.out / DESCRIPTORS
+
+    def frame_pack(self) -> AbstractContextManager[FullFrameSink | None]:
+        """None: a run directory has no viewer to serve frames to, and a pack is ~60 kB a registry frame."""
+        return nullcontext(None)
 
     def save_topology(self, result: TopologyResult, job_id: int | None) -> None:
         result.save(self.out)

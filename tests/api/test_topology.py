@@ -66,5 +66,30 @@ def test_frames_are_exact_jpegs(client, procedure):
     assert client.get(f"/api/procedures/{procedure['id']}/frames/30.jpg", params={"width": 64}).status_code == 200
 
 
+def test_layer_1_writes_the_frame_pack_the_frames_are_served_from(client, procedure):
+    from app.core.config import get_settings
+    from app.core.db import session_scope
+    from app.media.frame_pack import is_complete, pack_folder, packed_frame
+    from app.models import Procedure
+    from app.services.artifacts import frame_cache
+    from app.stores.database import DatabaseStore
+
+    settings = get_settings()
+    with session_scope(write=False) as session:
+        cache = frame_cache(settings, session.get(Procedure, procedure["id"]))
+    folder = pack_folder(cache)
+    assert is_complete(folder)
+    for index in (0, 33, 79):
+        response = client.get(f"/api/procedures/{procedure['id']}/frames/{index}.jpg")
+        assert response.status_code == 200 and response.content == packed_frame(folder, index, 1)
+    assert not (cache / "w0").exists()  # nothing was decoded on request
+    with DatabaseStore(settings, procedure["id"]).frame_pack() as writer:
+        assert writer is None  # a second Layer 1 run leaves the complete pack alone
+    off = settings.model_copy(update={"frame_pack": False})
+    (folder / "frames.done").unlink()
+    with DatabaseStore(off, procedure["id"]).frame_pack() as writer:
+        assert writer is None
+
+
 def test_no_topology_yet_is_404(client):
     assert client.get("/api/procedures/999999/topology").status_code == 404

@@ -2,7 +2,8 @@
 directory, for the UI's speed test: the video is real (small frames, so it is quick to write and every
 frame can be served), the topology document, nodes, revisits and tracks are synthetic rows with the
 shapes the stages write. Run as `python -m tests.browser.long_procedure VIDEO` with the server's
-LESIONMAP_DATA_DIR; prints the procedure id."""
+LESIONMAP_DATA_DIR; prints the procedure id. `... VIDEO FRAMES WxH [pack]` registers a plain video,
+with the frame pack Layer 1 would write if `pack` is given."""
 
 from __future__ import annotations
 
@@ -71,6 +72,22 @@ def register_video(video: Path, frames: int, size: tuple[int, int], name: str) -
         session.add(procedure)
         session.flush()
         return procedure.id
+
+
+def write_frame_pack(procedure_id: int) -> int:
+    """The frame pack Layer 1's decode leaves (the same store method, decode and writer), without the
+    rest of Layer 1; returns the frames packed."""
+    from contextlib import closing
+
+    from app.core.config import get_settings
+    from app.pipeline.video import iter_decoded
+    from app.stores.database import DatabaseStore
+
+    store = DatabaseStore(get_settings(), procedure_id)
+    with store.frame_pack() as writer, closing(iter_decoded(store.video_path(), width=64, full=writer)) as frames:
+        for _ in frames:
+            pass
+    return writer.count
 
 
 def seed(video: Path) -> int:
@@ -142,8 +159,13 @@ def seed(video: Path) -> int:
 
 
 if __name__ == "__main__":
-    if len(sys.argv) > 2:  # VIDEO FRAMES WxH: register a plain video
+    if len(sys.argv) > 2:  # VIDEO FRAMES WxH [pack]: register a plain video (with Layer 1's frame pack)
         w, h = (int(v) for v in sys.argv[3].split("x"))
-        print(register_video(Path(sys.argv[1]), int(sys.argv[2]), (w, h), f"{w}x{h} frames (seeded)"))
+        packed = sys.argv[4:] == ["pack"]
+        pid = register_video(Path(sys.argv[1]), int(sys.argv[2]), (w, h),
+                             f"{w}x{h} frames (seeded{', frame pack' if packed else ''})")
+        if packed:
+            write_frame_pack(pid)
+        print(pid)
     else:
         print(seed(Path(sys.argv[1])))

@@ -4,9 +4,9 @@ Chromium, and prints them (no timing asserts; the figures go to test-artifacts/p
 procedure is seeded into the server's database by tests/browser/long_procedure.py (a real 45k-frame
 video at 128x96, synthetic Layer 1 rows and a 45k-entry assignments document). The same viewer figures
 are then taken on a clinical-size video, with the browser's decoder and with server JPEGs
-(?decoder=server): LESIONMAP_PERF_SIZE (default 1240x1080), LESIONMAP_PERF_FRAMES (default 500;
-45000 for a full-length one, which takes several minutes to encode) and LESIONMAP_PERF_GOP (default 50,
-a keyframe every 2 s like clinical encodes)."""
+(?decoder=server), then with the frame pack Layer 1 leaves: LESIONMAP_PERF_SIZE (default 1240x1080),
+LESIONMAP_PERF_FRAMES (default 500; 45000 for a full-length one, which takes several minutes to
+encode) and LESIONMAP_PERF_GOP (default 50, a keyframe every 2 s like clinical encodes)."""
 
 from __future__ import annotations
 
@@ -156,6 +156,15 @@ def test_45k_frames_and_32_tracks_stay_responsive(page, server, tmp_path):
     page.goto(f"{server.url}/procedures/{big_id}?decoder=server")
     page.wait_for_function(f"() => document.getElementById('frame').naturalWidth === {BIG_SIZE[0]}")
     big_jpeg = _viewer_figures(page, order[70:], jpeg_run[0] + 10)
+    # The same video once Layer 1 has run: its decode left the frame pack, so every server JPEG is a read.
+    packed = subprocess.run([sys.executable, "-m", "tests.browser.long_procedure", str(big), str(BIG_FRAMES), BIG,
+                             "pack"], env=server.env, cwd=REPO, capture_output=True, text=True, timeout=3600)
+    assert packed.returncode == 0, packed.stderr
+    page.goto(f"{server.url}/procedures/{int(packed.stdout.strip().splitlines()[-1])}")
+    page.wait_for_function("() => ['shown', 'dropped'].includes(document.getElementById('frame-wrap').dataset.video)")
+    packed_order = rng.sample(free, 70)
+    fetch_packed = page.evaluate(MEASURE_FETCH, packed_order[:30])
+    big_packed = _viewer_figures(page, packed_order[30:], video_run[0])
 
     figures = {
         "frames": FRAMES, "tracks": TRACKS, "page_ready_ms": round(ready_ms, 1),
@@ -168,6 +177,9 @@ def test_45k_frames_and_32_tracks_stay_responsive(page, server, tmp_path):
         **{f"viewer_{k}": v for k, v in small.items()},
         **{f"viewer_{BIG}_{k}": v for k, v in big_video.items()},
         **{f"viewer_{BIG}_server_jpeg_{k}": v for k, v in big_jpeg.items()},
+        f"frame_fetch_{BIG}_packed_cold_ms_p50": round(_pct(fetch_packed, 0.5), 1),
+        f"frame_fetch_{BIG}_packed_cold_ms_p95": round(_pct(fetch_packed, 0.95), 1),
+        **{f"viewer_{BIG}_packed_{k}": v for k, v in big_packed.items()},
         "big_frames": BIG_FRAMES, "big_gop": BIG_GOP, "load_average": [round(x, 2) for x in os.getloadavg()],
         "machine": f"{platform.machine()} {platform.processor() or ''} cpus={__import__('os').cpu_count()}".strip(),
     }
@@ -178,3 +190,4 @@ def test_45k_frames_and_32_tracks_stay_responsive(page, server, tmp_path):
         print(f"  {k:44s} {v}")
     assert len(fetch_cold) == 60 and not page.errors, page.errors
     assert small["mode"] == "video" and big_video["mode"] == "video" and big_jpeg["mode"] == "jpeg"
+    assert big_packed["mode"] == "video"

@@ -1,4 +1,5 @@
-"""`lesionmap worker` names its queue without the Redis password, and a refused setting does not echo it."""
+"""`lesionmap worker` names its queue without the Redis password, runs at a lower CPU priority, and a
+refused setting does not echo the password."""
 
 from __future__ import annotations
 
@@ -35,6 +36,7 @@ def test_worker_prints_the_redis_url_without_its_password(tmp_path):
             seen.append(line)
             if line.startswith("lesionmap worker:") or len(seen) > 5000:
                 break
+        niceness = os.getpriority(os.PRIO_PROCESS, proc.pid)
         time.sleep(3)  # and what the consumer logs while it fails to reach the queue
     finally:
         proc.kill()
@@ -42,6 +44,8 @@ def test_worker_prints_the_redis_url_without_its_password(tmp_path):
     text = "".join(seen) + rest
     assert "hunter2" not in text
     assert f"lesionmap worker: queue redis (redis://worker:***@127.0.0.1:{url.rsplit(':', 1)[1]})" in text, text[-2000:]
+    # LESIONMAP_WORKER_NICE's default: the pipeline yields the cores to the server it shares them with
+    assert niceness == min(19, os.getpriority(os.PRIO_PROCESS, 0) + 10)
 
 
 def test_a_refused_redis_url_is_not_echoed_in_the_error(tmp_path):

@@ -8,9 +8,12 @@ from fastapi import APIRouter, Depends, Form, HTTPException, Request
 from fastapi.responses import HTMLResponse, RedirectResponse
 
 from app.api.deps import CurrentUser, ProcedureDep, SessionDep, check_csrf, login_or_raise
+from app.core.config import get_settings
 from app.core.fields import NAME_MAX, PASSWORD_MAX
 from app.core.security import csrf_matches, new_csrf_token
 from app.core.templating import templates
+from app.media.frame_pack import is_complete, pack_folder
+from app.services.artifacts import frame_cache
 from app.services.logins import end_session, start_session
 
 router = APIRouter(include_in_schema=False)
@@ -57,8 +60,10 @@ def procedures_page(request: Request, user: CurrentUser) -> HTMLResponse:
 
 
 def _procedure_page(request: Request, template: str, page: str, procedure, user) -> HTMLResponse:
+    packed = is_complete(pack_folder(frame_cache(get_settings(), procedure)))
     return templates.TemplateResponse(request, template, {"user": user, "procedure": procedure, "page": page,
-                                                          "writable": user.role != "reviewer"})
+                                                          "writable": user.role != "reviewer",
+                                                          "frames_packed": packed})
 
 
 @router.get("/procedures/{procedure_id}", response_class=HTMLResponse)

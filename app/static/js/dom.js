@@ -36,5 +36,6 @@ export function fmtNum(x, d = 3) { return x === null || x === undefined ? "–" 
 export function procedureInfo() {
   const d = $("procedure").dataset;
   return { id: Number(d.id), frames: Number(d.frames), stride: Number(d.stride), width: Number(d.width),
-           height: Number(d.height), fps: Number(d.fps), writable: d.writable === "true" };
+           height: Number(d.height), fps: Number(d.fps), writable: d.writable === "true",
+           framesPacked: d.framesPacked === "true" };
 }

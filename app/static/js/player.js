@@ -5,7 +5,10 @@
 // screen; on a constant-rate video that is frame round((mediaTime - t0) * fps), t0 being frame 0's time,
 // so the label, the boxes and the masks follow the frame shown, never merely the frame asked for.
 // Paused, a jump also asks the server for the frame's JPEG and shows whichever comes first (both are
-// exact); a step shows the server's JPEG and seeks the video once the steps pause.
+// exact); a step shows the server's JPEG and seeks the video once the steps pause. Once Layer 1 has
+// written the frame pack (info.framesPacked), a jump does the same as a step: the server's JPEG is then
+// one file read (~10 ms), where a seek decodes from the keyframe (40-150 ms at 1240x1080) on the cores
+// the JPEG needs.
 //
 // JPEG: exact server-decoded frames (GET /api/procedures/{id}/frames/{i}.jpg). The page starts with it
 // (the first frame appears without waiting for the video) and keeps it when the browser cannot play the
@@ -31,6 +34,7 @@ export class Player {
     this.jpegFirst = 0;      // how often it did (for the browser tests' figures)
     this.mode = wrap.dataset.mode = "jpeg";
     this.playing = false;
+    this.framesPacked = Boolean(info.framesPacked);
     this.listeners = [];
     this.waiters = [];
     this.fetchTimes = [];    // ms from asking for a frame to its being on screen
@@ -94,8 +98,9 @@ export class Player {
       if (this.playing) { this._seek(frame); return; }
       this._requestJpeg();
       // A step is the server's next frame (its decoder goes on by one), a browser seek would decode from
-      // the keyframe again: the video follows once the steps pause. A jump races both decoders.
-      if (step) this.seekTimer = setTimeout(() => this._seek(this.frame), STEP_SEEK_DELAY_MS);
+      // the keyframe again: the video follows once the steps pause. A jump races both decoders, unless
+      // the frame pack makes every JPEG a read.
+      if (step || this.framesPacked) this.seekTimer = setTimeout(() => this._seek(this.frame), STEP_SEEK_DELAY_MS);
       else this._seek(frame);
       return;
     }

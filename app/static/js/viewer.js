@@ -171,6 +171,7 @@ document.addEventListener("keydown", (e) => {
 // --- jobs: reload what a finished job produced
 const jobs = watchJobs(info.id, $("jobs"), (job) => {
   if (job.status === "failed") say(`${job.stage} failed: ${(job.error || "").split("\n")[0]}`, "error");
+  if (job.stage === "topology" && job.status === "done") player.framesPacked = true;  // its decode wrote the pack
   if (["topology", "localize"].includes(job.stage)) loadTopology().catch((err) => showStatus(timelineStatus, err.message, "error"));
   if (["tracking", "local3d", "identity", "localize"].includes(job.stage)) {
     Promise.all([tracks.load(), boxes.load()]).then(() => tracks.setFrame(player.videoFrame))
