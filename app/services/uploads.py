@@ -8,7 +8,9 @@ the event loop that serves every other request.
 
 A resumable upload nobody touched for `upload_expiry_hours` is deleted (swept whenever one is created
 or read), and a user holds at most `uploads_per_user_max` at a time: each may claim up to the upload
-cap of disk."""
+cap of disk. Its owner may discard it at any moment (the page's Cancel), even while a chunk is being
+written or the upload completed: whichever comes second finds no upload (404), and a discarded one
+leaves neither its file nor a procedure behind."""
 
 from __future__ import annotations
 
@@ -202,13 +204,18 @@ class ResumableUploads:
     def get(self, upload_id: str, owner_id: int) -> PendingUpload:
         meta = self._meta(upload_id)
         self.sweep()
-        if not meta.exists():
+        try:
+            upload = PendingUpload(**json.loads(meta.read_text()))
+        except FileNotFoundError:
             raise UploadError(404, "no such upload (unfinished uploads expire after "
-                                   f"{self.settings.upload_expiry_hours:g} hours untouched)")
-        upload = PendingUpload(**json.loads(meta.read_text()))
+                                   f"{self.settings.upload_expiry_hours:g} hours untouched, and a "
+                                   "cancelled or completed one is gone)") from None
         if upload.owner_id != owner_id:
             raise UploadError(404, "no such upload")
-        upload.offset = self._part(upload.id).stat().st_size
+        try:
+            upload.offset = self._part(upload.id).stat().st_size
+        except FileNotFoundError:  # discarded between the two reads
+            raise UploadError(404, "no such upload (it was cancelled)") from None
         return upload
 
     async def append(self, upload: PendingUpload, start: int, end: int, chunks: AsyncIterator[bytes]) -> int:
@@ -223,7 +230,13 @@ class ResumableUploads:
         expected = end - start + 1
         part = self._part(upload.id)
         offset = upload.offset
-        with part.open("r+b") as out:
+        try:
+            out = part.open("r+b")
+        except FileNotFoundError:  # discarded since get(); a chunk must not bring the file back
+            raise UploadError(404, "no such upload (it was cancelled)") from None
+        # A discard while the chunk is written unlinks the file under this handle: the rest of the
+        # chunk goes nowhere, and nothing is left once the handle closes.
+        with out:
             await to_thread.run_sync(out.seek, offset)
             async for batch in _batched(chunks):
                 if offset + len(batch) > end + 1:
@@ -241,13 +254,23 @@ class ResumableUploads:
         if upload.offset != upload.size:
             raise UploadError(409, f"upload incomplete: {upload.offset} of {upload.size} bytes received")
         part = self._part(upload.id)
-        digest = sha256_of(part)
-        self._meta(upload.id).unlink(missing_ok=True)
+        try:
+            digest = sha256_of(part)
+            # The claim: once its description is gone, a discard finds no upload and cannot take the
+            # file from under the procedure about to be registered.
+            self._meta(upload.id).unlink()
+        except FileNotFoundError:  # discarded (or completed by another request) since get()
+            raise UploadError(404, "no such upload (it was cancelled)") from None
         return _finalise(self.settings, part, _suffix(upload.filename), digest, upload.size)
 
     def discard(self, upload: PendingUpload) -> None:
+        """Delete a pending upload: its description first, so that a chunk or a completion arriving
+        meanwhile finds no upload, then its bytes."""
+        try:
+            self._meta(upload.id).unlink()
+        except FileNotFoundError:  # completed or discarded by another request since get()
+            raise UploadError(404, "no such upload") from None
         self._part(upload.id).unlink(missing_ok=True)
-        self._meta(upload.id).unlink(missing_ok=True)
 
 
 def store_file(settings: Settings, source: Path) -> StoredVideo:

@@ -7,6 +7,7 @@ import re
 
 from fastapi import APIRouter, HTTPException, Query, Request, status
 from pydantic import BaseModel, Field
+from starlette.requests import ClientDisconnect
 
 from app.api.deps import CurrentUser, SessionDep, SettingsDep, WriterUser
 from app.api.schemas import UploadResult, UploadState
@@ -28,6 +29,14 @@ def _upload_error(exc: UploadError) -> HTTPException:
     return HTTPException(status_code=exc.status, detail=exc.detail)
 
 
+def _gone() -> HTTPException:
+    """The sender closed the connection mid-body (a lost network, the page's Cancel aborting its chunk):
+    nobody reads this answer, but it is an answer, not an unhandled exception in the log. A streamed
+    upload keeps nothing; a chunk keeps what was written of it (whole megabytes), and the upload
+    resumes from there."""
+    return HTTPException(status_code=400, detail="the connection closed before the end of the body")
+
+
 def _register(session: SessionDep, user: WriterUser, stored: StoredVideo, filename: str,
               name: str | None) -> UploadResult:
     procedure, job = register_video(session, user.id, stored, filename, name)
@@ -44,6 +53,8 @@ async def upload_procedure(request: Request, session: SessionDep, user: WriterUs
         stored = await store_stream(settings, request.stream(), filename, int(length) if length else None)
     except UploadError as exc:
         raise _upload_error(exc) from exc
+    except ClientDisconnect:
+        raise _gone() from None
     return _register(session, user, stored, filename, name)
 
 
@@ -95,6 +106,8 @@ async def append_upload(upload_id: str, request: Request, user: WriterUser, sett
         offset = await uploads.append(upload, start, end, request.stream())
     except UploadError as exc:
         raise _upload_error(exc) from exc
+    except ClientDisconnect:
+        raise _gone() from None
     return UploadState(id=upload.id, filename=upload.filename, size=upload.size, offset=offset)
 
 
@@ -111,6 +124,9 @@ def complete_upload(upload_id: str, session: SessionDep, user: WriterUser, setti
 
 @router.delete("/uploads/{upload_id}", status_code=status.HTTP_204_NO_CONTENT)
 def discard_upload(upload_id: str, user: WriterUser, settings: SettingsDep) -> None:
+    """Cancel an unfinished upload of yours: the bytes the server holds are deleted, and a chunk or a
+    completion still under way finds no upload. 404 for an unknown, expired, completed or another
+    user's upload (a completed one is a procedure, deleted as one)."""
     uploads = ResumableUploads(settings)
     try:
         uploads.discard(uploads.get(upload_id, user.id))

@@ -2,7 +2,7 @@ import { api } from "./api.js";
 import { $, el, showStatus } from "./dom.js";
 import { isActive, poll, stageBadges } from "./jobs.js";
 import { fmtBytes, progressView } from "./progress.js";
-import { uploadFile } from "./upload.js";
+import { UploadCancelled, uploadFile } from "./upload.js";
 
 const rows = $("procedure-rows");
 
@@ -27,6 +27,15 @@ async function load() {
 const poller = poll(load, { fast: 1000, slow: 5000 });
 
 const form = $("upload-form");
+// Shown while bytes are sent; gone once the server checks the video, which then becomes a procedure
+// (deleted as one).
+const cancel = $("upload-cancel");
+let sending = null;  // the AbortController of the upload under way
+cancel?.addEventListener("click", () => {
+  cancel.disabled = true;
+  showStatus($("upload-status"), "cancelling the upload…");
+  sending?.abort();
+});
 form?.addEventListener("submit", async (event) => {
   event.preventDefault();
   const file = $("upload-file").files[0];
@@ -35,17 +44,29 @@ form?.addEventListener("submit", async (event) => {
   if (!file) return;
   const view = progressView($("upload-progress"), `Upload of ${file.name}`);
   button.disabled = true;
+  sending = new AbortController();
+  cancel.disabled = false;
+  cancel.hidden = false;
   showStatus(status, `uploading ${file.name} (${fmtBytes(file.size)})…`);
   try {
-    await uploadFile(file, $("upload-name").value, view);
+    await uploadFile(file, $("upload-name").value, view, { signal: sending.signal, onChecking: () => { cancel.hidden = true; } });
     view.hide();
     showStatus(status, "uploaded", "ok");
     form.reset();
     poller.refresh();
   } catch (err) {
-    // The bar stays where it stopped: choosing the same file again goes on from there.
-    showStatus(status, `Upload failed: ${err.message}`, "error");
+    if (err instanceof UploadCancelled) {
+      // Nothing to resume: the file stays chosen, and Upload starts it again from the first byte.
+      view.hide();
+      if (err.left) showStatus(status, `Upload of ${file.name} cancelled; ${err.left}.`, "error");
+      else showStatus(status, `Upload of ${file.name} cancelled; the server kept nothing of it.`);
+    } else {
+      // The bar stays where it stopped: choosing the same file again goes on from there.
+      showStatus(status, `Upload failed: ${err.message}`, "error");
+    }
   } finally {
+    sending = null;
+    cancel.hidden = true;
     button.disabled = false;
   }
 });

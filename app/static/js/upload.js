@@ -1,12 +1,18 @@
 // Resumable chunked upload: create, PUT chunks at the server's offset, complete. A dropped
 // connection is retried from the offset the server reports, so multi-GB files survive it, and the
 // upload's id is kept in localStorage under the file's name, size and date: choosing the same file
-// again after a reload (or a closed tab) goes on from what the server already holds.
+// again after a reload (or a closed tab) goes on from what the server already holds. Cancelling (an
+// AbortSignal) stops the chunk being sent, deletes what the server holds and forgets the upload.
 import { ApiError, api, csrf } from "./api.js";
 import { fmtBytes } from "./progress.js";
 
 const CHUNK = 8 * 1024 * 1024;
-const sleep = (ms) => new Promise((r) => setTimeout(r, ms));
+// A pause that a cancel ends at once.
+const sleep = (ms, signal) => new Promise((resolve) => {
+  const timer = setTimeout(done, ms);
+  function done() { clearTimeout(timer); signal?.removeEventListener("abort", done); resolve(); }
+  signal?.addEventListener("abort", done, { once: true });
+});
 const fileKey = (file) => `lesionmap.upload:${file.name}:${file.size}:${file.lastModified}`;
 
 // localStorage may be refused (a private window, a full quota): then only this page resumes.
@@ -16,11 +22,24 @@ const remembered = {
   drop(key) { try { localStorage.removeItem(key); } catch (_) { /* see above */ } },
 };
 
+// What uploadFile throws once the person cancelled: the server's partial upload is deleted, unless
+// `left` says what it still holds (it could not be reached; it expires there).
+export class UploadCancelled extends Error {
+  constructor(left = "") {
+    super(left ? `upload cancelled; ${left}` : "upload cancelled");
+    this.name = "UploadCancelled";
+    this.left = left;
+  }
+}
+
 // One chunk by XMLHttpRequest rather than fetch: fetch reports nothing while a body is sent, and an
 // 8 MB chunk on a slow link is many seconds of a bar that does not move.
-function putChunk(path, blob, range, onSent) {
+function putChunk(path, blob, range, onSent, signal) {
   return new Promise((resolve, reject) => {
     const xhr = new XMLHttpRequest();
+    const abort = () => xhr.abort();
+    signal?.addEventListener("abort", abort, { once: true });
+    xhr.onloadend = () => signal?.removeEventListener("abort", abort);
     xhr.open("PUT", path);
     xhr.setRequestHeader("Content-Range", range);
     xhr.setRequestHeader("Content-Type", "application/octet-stream");
@@ -34,7 +53,7 @@ function putChunk(path, blob, range, onSent) {
     };
     xhr.onerror = () => reject(new ApiError(0, "network error; is the server running?"));
     xhr.onabort = () => reject(new ApiError(0, "the chunk was aborted"));
-    xhr.send(blob);
+    if (signal?.aborted) abort(); else xhr.send(blob);
   });
 }
 
@@ -55,24 +74,44 @@ async function startOrResume(file, name) {
   return upload;
 }
 
+// Cancelled: forget the upload here and delete it on the server (the chunk that was being sent is
+// aborted already; one still being written there finds no upload). 404: nothing is left there either.
+async function discard(file, path) {
+  remembered.drop(fileKey(file));
+  try {
+    await api(path, { method: "DELETE" });
+  } catch (err) {
+    if (err.status !== 404) {
+      throw new UploadCancelled(`the server could not delete what it received (${err.message}); ` +
+        "it deletes an upload itself after a day untouched");
+    }
+  }
+  throw new UploadCancelled();
+}
+
 // `report` is a progress view (progress.js): show(sent, total, note), wait(note), interrupted().
-export async function uploadFile(file, name, report) {
+// `signal` (an AbortController's) cancels; `onChecking()` is called when every byte is sent and the
+// server checks the video, from when a cancel no longer applies (the procedure is being made).
+export async function uploadFile(file, name, report, { signal, onChecking } = {}) {
   const upload = await startOrResume(file, name);
   const path = `/api/uploads/${encodeURIComponent(upload.id)}`;
+  const cancelled = () => signal?.aborted;
+  if (cancelled()) return discard(file, path);
   let offset = upload.offset, failures = 0;
   const resumedAt = offset;
   const note = () => (resumedAt > 0 ? `resumed from an earlier upload at ${fmtBytes(resumedAt)}` : "");
   report.show(offset, file.size, note());
   try {
-    while (offset < file.size) {
+    while (offset < file.size && !cancelled()) {
       const end = Math.min(offset + CHUNK, file.size);
       try {
         const start = offset;
         const state = await putChunk(path, file.slice(start, end), `bytes ${start}-${end - 1}/${file.size}`,
-          (sent) => report.show(start + sent, file.size, note()));
+          (sent) => report.show(start + sent, file.size, note()), signal);
         offset = state.offset; failures = 0;
         report.show(offset, file.size, note());
       } catch (err) {
+        if (cancelled()) break;
         if (final(err)) throw err;
         if (++failures > 8) throw new Error(`upload stopped after repeated failures: ${err.message}`);
         report.interrupted();
@@ -82,11 +121,14 @@ export async function uploadFile(file, name, report) {
           const wait = Math.min(1000 * 2 ** failures, 15000);
           const why = err.status ? `the server answered ${err.status}` : "connection lost";
           report.show(offset, file.size, `${why}, trying again in ${Math.round(wait / 1000)} s (${failures} of 8)`);
-          await sleep(wait);
+          await sleep(wait, signal);
+          if (cancelled()) break;
         }
         try { offset = (await api(path)).offset; } catch (_) { /* still away: the next chunk's answer says */ }
       }
     }
+    if (cancelled()) return await discard(file, path);
+    onChecking?.();
     report.wait("checking the video (checksum, frames)…");
     const result = await api(`${path}/complete`, { method: "POST" });
     remembered.drop(fileKey(file));
