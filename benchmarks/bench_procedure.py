@@ -399,7 +399,7 @@ class Sampler(threading.Thread):
         t = time.perf_counter()
         r = self.client.get(url)
         self.samples.append({"endpoint": endpoint, "stages": stages, "status": r.status_code,
-                             "ms": (time.perf_counter() - t) * 1000.0})
+                             "ms": (time.perf_counter() - t) * 1000.0, "source": r.headers.get("x-frame-source")})
 
     def run(self) -> None:
         while not self.stop.is_set():
@@ -418,11 +418,14 @@ class Sampler(threading.Thread):
             mine = [s for s in self.samples if s["endpoint"] == endpoint and (not s["stages"]) == idle]
             ok = [s["ms"] for s in mine if s["status"] == 200]
             out[endpoint] = {**latency_summary(ok), "not_200": len(mine) - len(ok)}
-        if not idle:  # the frame endpoint per running stage
+        if not idle:  # the frame endpoint per running stage, and by what served it (the frame pack or a decode)
+            frames = [s for s in self.samples if s["endpoint"] == "frame" and s["stages"] and s["status"] == 200]
             for stage in STAGES[1:]:  # the sampler starts when ingest is done
-                ok = [s["ms"] for s in self.samples if s["endpoint"] == "frame" and stage in s["stages"]
-                      and s["status"] == 200]
+                ok = [s["ms"] for s in frames if stage in s["stages"]]
                 out[f"frame during {stage}"] = {**latency_summary(ok), "not_200": None}
+            for source in sorted({s["source"] for s in frames if s["source"]}):
+                ok = [s["ms"] for s in frames if s["source"] == source]
+                out[f"frame from {source}"] = {**latency_summary(ok), "not_200": None}
         return out
 
 

@@ -13,6 +13,7 @@ from __future__ import annotations
 import threading
 from collections import OrderedDict
 from pathlib import Path
+from typing import NamedTuple
 
 import av
 import cv2
@@ -69,14 +70,19 @@ def decode_frame(video: Path, video_frame: int, width: int | None = None) -> np.
     return _decode(video, video_frame, width, "rgb24")
 
 
-def frame_jpeg(video: Path, cache_dir: Path, video_frame: int, width: int | None = None, stride: int = 1) -> bytes:
+class FrameJpeg(NamedTuple):
+    data: bytes
+    source: str  # "pack", "cache" (decoded by an earlier request) or "decoded"
+
+
+def frame_jpeg(video: Path, cache_dir: Path, video_frame: int, width: int | None = None, stride: int = 1) -> FrameJpeg:
     """The JPEG of `video_frame`: from the frame pack (every registry frame at source size, written by
     Layer 1; `stride` is the registry's), else from the per-width cache, else decoded and cached."""
     if width is None and (packed := packed_frame(pack_folder(cache_dir), video_frame, stride)) is not None:
-        return packed
+        return FrameJpeg(packed, "pack")
     path = cache_dir / f"w{width or 0}" / f"{video_frame}.jpg"
     if path.is_file():
-        return path.read_bytes()
+        return FrameJpeg(path.read_bytes(), "cache")
     bgr = _decode(video, video_frame, width, "bgr24")  # OpenCV's layout: no RGB pass, no channel swap
     ok, data = cv2.imencode(".jpg", bgr, [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])
     if not ok:
@@ -86,4 +92,4 @@ def frame_jpeg(video: Path, cache_dir: Path, video_frame: int, width: int | None
     tmp = path.with_name(f"{path.stem}.{threading.get_ident()}.part")  # concurrent requests for one frame
     tmp.write_bytes(jpeg)
     tmp.replace(path)
-    return jpeg
+    return FrameJpeg(jpeg, "decoded")

@@ -82,6 +82,7 @@ def test_layer_1_writes_the_frame_pack_the_frames_are_served_from(client, proced
     for index in (0, 33, 79):
         response = client.get(f"/api/procedures/{procedure['id']}/frames/{index}.jpg")
         assert response.status_code == 200 and response.content == packed_frame(folder, index, 1)
+        assert response.headers["x-frame-source"] == "pack"
     assert not (cache / "w0").exists()  # nothing was decoded on request
     with DatabaseStore(settings, procedure["id"]).frame_pack() as writer:
         assert writer is None  # a second Layer 1 run leaves the complete pack alone

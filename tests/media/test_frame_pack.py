@@ -40,12 +40,12 @@ def test_the_pack_serves_each_registry_frame_as_the_server_would_decode_it(video
     uncached = tmp_path / "uncached"
     for frame in (0, 2, 34, 58):
         packed = fp.packed_frame(fp.pack_folder(cache), frame, 2)
-        assert packed == media.frame_jpeg(video, uncached, frame)  # the same pixels, the same encoder
-        assert media.frame_jpeg(video, cache, frame, stride=2) == packed
+        assert packed == media.frame_jpeg(video, uncached, frame).data  # the same pixels, the same encoder
+        assert media.frame_jpeg(video, cache, frame, stride=2) == (packed, "pack")
     assert not (cache / "w0").exists()  # served from the pack, nothing decoded
     for frame in (1, 59, 60, -2):  # not registry frames, or outside the video
         assert fp.packed_frame(fp.pack_folder(cache), frame, 2) is None
-    assert media.frame_jpeg(video, cache, 1, stride=2)[:2] == b"\xff\xd8"  # decoded instead
+    assert media.frame_jpeg(video, cache, 1, stride=2).source == "decoded"
 
 
 def test_frames_are_readable_while_the_pack_is_written(video, tmp_path):

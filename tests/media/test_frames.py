@@ -50,14 +50,15 @@ def test_scaled_frames_and_jpegs_are_the_same_frames(video, tmp_path):
     for i in [7, 8, 60, 2]:
         assert np.array_equal(media.decode_frame(video, i, width=48), small[i])
     truth = dict(iter_frames(video))
-    jpeg = media.frame_jpeg(video, tmp_path / "cache", 33)
+    jpeg, source = media.frame_jpeg(video, tmp_path / "cache", 33)
+    assert source == "decoded"
     decoded = cv2.cvtColor(cv2.imdecode(np.frombuffer(jpeg, np.uint8), cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB).astype(int)
     assert np.abs(decoded - truth[33]).mean() < 6  # JPEG loss only: another frame differs by far more
     assert np.abs(decoded - truth[34]).mean() > np.abs(decoded - truth[33]).mean() + 1
     cached = tmp_path / "cache" / "w0" / "33.jpg"
     assert cached.read_bytes() == jpeg
     cached.write_bytes(b"the cached copy")
-    assert media.frame_jpeg(video, tmp_path / "cache", 33) == b"the cached copy"  # served from the cache
+    assert media.frame_jpeg(video, tmp_path / "cache", 33) == (b"the cached copy", "cache")
 
 
 def test_a_frame_past_the_end_is_an_index_error(video):

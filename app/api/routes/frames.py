@@ -29,6 +29,7 @@ async def read_frame(procedure: ProcedureDep, registry_index: int, settings: Set
                                        video_frame, width, procedure.stride)
     except (IndexError, VideoError) as exc:
         raise HTTPException(status_code=404, detail=str(exc)) from exc
-    return Response(jpeg, media_type="image/jpeg", headers={
-        # Patient images stay out of browser and proxy caches; the frame pack and the server's JPEG cache make a re-request cheap.
-        "Cache-Control": "no-store", "X-Video-Frame": str(video_frame)})
+    return Response(jpeg.data, media_type="image/jpeg", headers={
+        # Patient images stay out of browser and proxy caches; the frame pack and the JPEG cache make a
+        # re-request cheap. X-Frame-Source says which served it (pack, cache, decoded).
+        "Cache-Control": "no-store", "X-Video-Frame": str(video_frame), "X-Frame-Source": jpeg.source})
