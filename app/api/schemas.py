@@ -10,12 +10,12 @@ a key a model leaves out. `Open` ones pass unknown keys through: an engine's own
 from __future__ import annotations
 
 import json
-from datetime import datetime
 from functools import cache
 from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
+from app.core.fields import UTCDatetime
 from app.models import (
     DecisionPublic,
     JobPublic,
@@ -53,7 +53,7 @@ class Me(BaseModel):
 
 
 class ArchivedProcedure(ProcedurePublic):
-    deleted_at: datetime
+    deleted_at: UTCDatetime
     deleted_by: int | None
 
 
@@ -64,7 +64,7 @@ class ArchivedRecord(BaseModel):
 
 class AuditEventPublic(BaseModel):
     id: int
-    at: datetime
+    at: UTCDatetime
     user_id: int | None
     action: str
     target_type: str
@@ -218,7 +218,7 @@ class PhysicianEdge(Document):
     b: int
     source: Literal["physician"]
     user: str
-    time: str
+    time: UTCDatetime = Field(description="when the physician decided")
 
 
 class AutoMergeEdge(Document):

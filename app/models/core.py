@@ -10,6 +10,8 @@ from typing import Any
 from sqlalchemy import JSON, Column, Index, UniqueConstraint
 from sqlmodel import Field, SQLModel
 
+from app.core.fields import UTCDatetime
+
 # Named constraints so that Alembic batch migrations on SQLite can drop and alter them.
 SQLModel.metadata.naming_convention = {
     "ix": "ix_%(column_0_label)s",
@@ -109,7 +111,7 @@ class ProcedurePublic(ProcedureBase):
     codec: str
     stride: int
     status: ProcedureStatus
-    created_at: datetime
+    created_at: UTCDatetime
 
 
 class ProceduresPublic(SQLModel):
@@ -167,10 +169,10 @@ class JobPublic(SQLModel):
     error: str | None
     engine_name: str | None
     engine_version: str | None
-    heartbeat_at: datetime | None
-    created_at: datetime
-    started_at: datetime | None
-    finished_at: datetime | None
+    heartbeat_at: UTCDatetime | None
+    created_at: UTCDatetime
+    started_at: UTCDatetime | None
+    finished_at: UTCDatetime | None
 
 
 class JobsPublic(SQLModel):

@@ -10,6 +10,7 @@ from typing import Any
 from sqlalchemy import JSON, Column, Index, UniqueConstraint
 from sqlmodel import Field, SQLModel
 
+from app.core.fields import UTCDatetime
 from app.models.core import NEVER_REUSE_IDS, utcnow
 
 
@@ -75,6 +76,6 @@ class DecisionPublic(SQLModel):
     action: str
     user_id: int
     user: str = ""
-    at: datetime
+    at: UTCDatetime
     note: str
     stale: bool = False

@@ -8,6 +8,7 @@ from typing import Any
 from sqlalchemy import JSON, Column
 from sqlmodel import Field, SQLModel
 
+from app.core.fields import UTCDatetime
 from app.models.core import NEVER_REUSE_IDS, utcnow
 
 
@@ -43,4 +44,4 @@ class LocalCloudPublic(SQLModel):
     summary: dict[str, Any]
     engine_name: str
     engine_version: str
-    created_at: datetime
+    created_at: UTCDatetime

@@ -11,6 +11,7 @@ from typing import Any
 from sqlalchemy import JSON, Column, Index
 from sqlmodel import Field, SQLModel
 
+from app.core.fields import UTCDatetime
 from app.models.core import NEVER_REUSE_IDS, utcnow
 
 
@@ -86,4 +87,4 @@ class TopologyPublic(SQLModel):
     adopted_variant: str
     params: dict[str, Any]
     variant_table: list[dict[str, Any]]
-    created_at: datetime
+    created_at: UTCDatetime

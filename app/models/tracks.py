@@ -8,6 +8,7 @@ from typing import Any
 from sqlalchemy import JSON, Column, Index
 from sqlmodel import Field, SQLModel
 
+from app.core.fields import UTCDatetime
 from app.models.core import NEVER_REUSE_IDS, utcnow
 
 
@@ -39,7 +40,7 @@ class PromptPublic(PromptBase):
     source: str
     unique_id: str | None
     created_by: int | None
-    created_at: datetime
+    created_at: UTCDatetime
     track_id: int | None = None
 
 
@@ -99,4 +100,4 @@ class TrackPublic(SQLModel):
     ended: dict[str, Any]
     engine_name: str
     engine_version: str
-    created_at: datetime
+    created_at: UTCDatetime

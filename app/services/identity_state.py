@@ -10,6 +10,7 @@ from dataclasses import dataclass
 from sqlmodel import Session, select
 
 from app.core.config import Settings
+from app.core.fields import utc_iso
 from app.models import Decision, DecisionPublic, IdentityPair, IdentityRun, Track, User
 from app.pipeline.identity import (
     DecisionEvent,
@@ -66,7 +67,7 @@ def decision_log(session: Session, procedure_id: int) -> list[DecisionPublic]:
 
 def decision_events(session: Session, procedure_id: int, keys: dict[int, str]) -> list[DecisionEvent]:
     """The decisions that shape lesions: stale ones are never re-applied to whatever holds their ids now."""
-    return [DecisionEvent(a=d.a, b=d.b, action=d.action, user=email, time=d.at.isoformat(), note=d.note)
+    return [DecisionEvent(a=d.a, b=d.b, action=d.action, user=email, time=utc_iso(d.at), note=d.note)
             for d, email in decision_rows(session, procedure_id) if in_force(d, keys)]
 
 

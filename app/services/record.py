@@ -10,6 +10,7 @@ from sqlmodel import Session, col, select
 
 from app import __version__
 from app.core.config import Settings
+from app.core.fields import utc_iso
 from app.media.thumbnails import frame_outline
 from app.models import (
     Job,
@@ -52,10 +53,10 @@ def _provenance(session: Session, procedure: Procedure, settings: Settings) -> d
         "config_hash": config_hash(snapshot),
         "engines": engines,
         "code_version": __version__,
-        "created_at": datetime.now(UTC).isoformat(),
-        "started_at": procedure.created_at.isoformat(),
-        "stage_times": {j.stage: {"started": j.started_at.isoformat() if j.started_at else None,
-                                  "finished": j.finished_at.isoformat() if j.finished_at else None}
+        "created_at": utc_iso(datetime.now(UTC)),
+        "started_at": utc_iso(procedure.created_at),
+        "stage_times": {j.stage: {"started": utc_iso(j.started_at) if j.started_at else None,
+                                  "finished": utc_iso(j.finished_at) if j.finished_at else None}
                         for j in latest.values()},
     }
 
@@ -69,7 +70,7 @@ def record_for(session: Session, procedure: Procedure, settings: Settings, image
               for c in session.exec(select(LocalCloudRow).where(LocalCloudRow.procedure_id == procedure.id)).all()}
     identity = current(session, procedure.id, settings)
     decisions = [{"a": d.a, "b": d.b, "a_key": d.a_key, "b_key": d.b_key, "action": d.action, "user": d.user,
-                  "time": d.at.isoformat(), "note": d.note, "stale": d.stale}
+                  "time": utc_iso(d.at), "note": d.note, "stale": d.stale}
                  for d in decision_log(session, procedure.id)]
     frames = sorted({f for t in tracks for f in (t["first"], t["last"]) if f is not None})
     stamps = dict(session.exec(select(RegistryFrame.video_frame, RegistryFrame.timestamp_s).where(
