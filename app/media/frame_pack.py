@@ -145,6 +145,8 @@ class FramePackWriter:
         try:
             if complete and self.error is None and self.count:
                 (self.folder / DONE).write_text(f"{self.count} frames, stride {self.stride}\n")
+        except OSError as exc:  # a full disk, or the procedure deleted meanwhile: frames stay decodable
+            log.warning("frame pack in %s not marked done: %s", self.folder, exc)
         finally:
             os.close(self._lock_fd)  # releases the lock
 
