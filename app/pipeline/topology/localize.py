@@ -8,6 +8,7 @@ keeps running."""
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -52,6 +53,10 @@ class LocalizationParams:
     # little beyond one frame; spacing the same 11 taps keeps the span in appearance change (and the
     # cost) the same at any camera speed.
     seq_step: int = 1
+
+
+# queries whose likelihood rows the filter builds at a time (each row is its own query's)
+LIKE_BLOCK = 1024
 
 
 @dataclass
@@ -112,6 +117,21 @@ def sequence_similarities(descriptors: np.ndarray, query: np.ndarray, view_sets:
     most of their frames, so each block of queries is multiplied once with the union of their columns.
     Slopes and offsets map onto few column shifts (step * round(slope * k), k in -half..half), so each set
     gathers one matrix per shift and the slopes add row slices of those."""
+    outs = [np.empty((query.size, len(r)), np.float32) for r in view_sets]
+    for s0, parts in sequence_blocks(descriptors, query, view_sets, half, slopes, block, step):
+        for out, part in zip(outs, parts, strict=True):
+            out[s0:s0 + part.shape[0]] = part
+    return outs
+
+
+def sequence_blocks(descriptors: np.ndarray, query: np.ndarray, view_sets: list[np.ndarray], half: int,
+                    slopes: tuple[float, ...], block: int = 1024, step: int = 1, columns: int = 1024
+                    ) -> Iterator[tuple[int, list[np.ndarray]]]:
+    """sequence_similarities one block of queries at a time: (first query position, per set its
+    (block, V) scores). A caller that reduces each block (to nodes, to the best rejects) never holds
+    the (Q, V) matrices: on a 45,000-frame procedure those were ~0.8 GB for the variants' sets together,
+    most of Layer 1's peak. A set's views are gathered `columns` at a time; every view's score is
+    elementwise in its own column, so the values are those of gathering them all at once."""
     size = descriptors.shape[0]
     step = max(1, int(step))
     taps = np.arange(-half, half + 1)
@@ -122,14 +142,14 @@ def sequence_similarities(descriptors: np.ndarray, query: np.ndarray, view_sets:
     distinct = sorted({e for per in shifts.values() for e in per})
     all_rows = np.concatenate([np.asarray(r, np.int64) for r in view_sets]) if view_sets else np.zeros(0, np.int64)
     cols = np.unique(np.clip(all_rows[:, None] + np.asarray(distinct)[None, :], 0, size - 1))
+    if query.size == 0 or cols.size == 0:
+        return
     pos = np.full(size, -1, np.int64)
     pos[cols] = np.arange(cols.size)
     col_desc = descriptors[cols]
     gathers = [{e: pos[np.clip(np.asarray(r, np.int64) + e, 0, size - 1)] for e in distinct} for r in view_sets]
-    outs = [np.empty((query.size, len(r)), np.float32) for r in view_sets]
-    if query.size == 0 or cols.size == 0:
-        return outs
     contiguous = query.size < 2 or bool(np.all(np.diff(query) == 1))
+    columns = max(1, int(columns))
     for s0 in range(0, query.size, block):
         qb = query[s0:s0 + block]
         lo = max(0, int(qb.min()) + int(offsets[0]))
@@ -140,18 +160,22 @@ def sequence_similarities(descriptors: np.ndarray, query: np.ndarray, view_sets:
             rows = np.clip(qb + d, 0, size - 1) - lo
             row_sel.append(slice(rows[0], rows[-1] + 1) if contiguous and rows[0] + rows.size - 1 == rows[-1]
                            else rows)
-        for gather, out in zip(gathers, outs, strict=True):
-            if out.shape[1] == 0:
-                continue
-            shifted = {e: np.take(sims, ci, axis=1) for e, ci in gather.items()}
-            best = None
-            for per_slope in shifts.values():
-                acc = np.zeros((qb.size, out.shape[1]), np.float32)
-                for sel, e in zip(row_sel, per_slope, strict=True):
-                    acc += shifted[e][sel]
-                best = acc if best is None else np.maximum(best, acc)
-            out[s0:s0 + block] = best / offsets.size
-    return outs
+        parts = []
+        for gather, rows_of_set in zip(gathers, view_sets, strict=True):
+            part = np.empty((qb.size, len(rows_of_set)), np.float32)
+            for c0 in range(0, part.shape[1], columns):
+                shifted = {e: np.take(sims, ci[c0:c0 + columns], axis=1) for e, ci in gather.items()}
+                width = min(columns, part.shape[1] - c0)
+                best = None
+                for per_slope in shifts.values():
+                    acc = np.zeros((qb.size, width), np.float32)
+                    for sel, e in zip(row_sel, per_slope, strict=True):
+                        acc += shifted[e][sel]
+                    best = acc if best is None else np.maximum(best, acc)
+                part[:, c0:c0 + width] = best / offsets.size
+            parts.append(part)
+        del sims
+        yield s0, parts
 
 
 @dataclass(frozen=True)
@@ -172,61 +196,85 @@ def likelihood_inputs(descriptors: np.ndarray, query: np.ndarray, specs: list[Ma
     rejects than like the nodes: 'diffusion') the chain position of its best reject: the number of
     nodes whose first view precedes it, so the reject lies between positions p - 1 and p.
 
-    With sequence matching, every spec's sequence scores come from one shared pass."""
+    With sequence matching, every spec's sequence scores come from one shared pass, and each block of
+    queries is reduced to nodes (and to its best rejects) as it comes: every step after the per-view
+    scores works row by row, so no (Q, V) matrix is kept."""
     seq = params.seq_half > 0
     wanted: list[np.ndarray] = []
-    if seq:
-        for spec in specs:
-            if spec.view_rows is not None:
-                wanted.append(np.asarray(spec.view_rows, np.int64))
-            if spec.view_rows is not None and spec.reject_rows is not None and _has_rejects(spec, params):
-                wanted.append(np.asarray(spec.reject_rows, np.int64))
-    scores = iter(sequence_similarities(descriptors, query, wanted, params.seq_half, tuple(params.seq_slopes),
-                                        step=params.seq_step) if wanted else [])
-    out = []
+    slots: list[tuple[int | None, int | None]] = []     # per spec: its views' and its rejects' set
     for spec in specs:
-        n_nodes, owner = spec.n_nodes, spec.owner
+        v = r = None
         if seq and spec.view_rows is not None:
-            per_view = next(scores)
-            sims = np.full((query.size, n_nodes), -1.0, np.float32)
-            if np.all(np.diff(owner) >= 0):
-                present = np.bincount(owner, minlength=n_nodes) > 0
-                starts = np.searchsorted(owner, np.flatnonzero(present))
-                sims[:, present] = np.maximum.reduceat(per_view, starts, axis=1)
-            else:
-                for k in range(n_nodes):
-                    sims[:, k] = per_view[:, owner == k].max(axis=1)
-        else:
-            sims = node_similarity(descriptors[query], spec.views, owner, n_nodes)
+            v = len(wanted)
+            wanted.append(np.asarray(spec.view_rows, np.int64))
+            if spec.reject_rows is not None and _has_rejects(spec, params):
+                r = len(wanted)
+                wanted.append(np.asarray(spec.reject_rows, np.int64))
+        slots.append((v, r))
+    out = []
+    reducers = []
+    for spec, (v, r) in zip(specs, slots, strict=True):
+        n_nodes, owner = spec.n_nodes, spec.owner
+        sims = (np.full((query.size, n_nodes), -1.0, np.float32) if v is not None
+                else node_similarity(descriptors[query], spec.views, owner, n_nodes))
         reject_at = np.full(query.size, -1, np.int64)
-        if _has_rejects(spec, params):
-            r3 = min(3, spec.reject_views.shape[0])
-            if seq and spec.reject_rows is not None and spec.view_rows is not None:
-                # the same sequence scores as the nodes get: a per-frame score would lose to them by design
-                rsim = next(scores)
-            else:
-                rsim = descriptors[query] @ spec.reject_views.T
-            rs = np.sort(rsim, axis=1)[:, -r3:].mean(axis=1)
-            m3 = np.sort(sims, axis=1)[:, -min(3, n_nodes):].mean(axis=1)
-            diffuse = rs > m3
-            if spec.reject_rows is not None and spec.view_rows is not None:
-                firsts = np.full(n_nodes, np.iinfo(np.int64).max, np.int64)
-                np.minimum.at(firsts, owner, np.asarray(spec.view_rows, np.int64))
-                r_rows = np.asarray(spec.reject_rows, np.int64)
-                gap = np.searchsorted(np.sort(firsts), r_rows)
-                # A reject past either end of the chain lies between no two nodes; beside the end node
-                # only while within one sequence window of it (2 * seq_half * seq_step frames). Farther
-                # out the map lacks that stretch: app.synth seed 205 at realistic speed had rejects
-                # for 35 mm of cecum past the last node, and the withdrawal there was localized at it.
-                rows_v = np.asarray(spec.view_rows, np.int64)
-                reach = 2 * max(params.seq_half, 1) * max(params.seq_step, 1)
-                past = ((gap >= n_nodes) & (r_rows - rows_v[owner == n_nodes - 1].max() > reach)) | (
-                    (gap <= 0) & (rows_v[owner == 0].min() - r_rows > reach))
-                gap[past] = np.iinfo(np.int32).max
-                reject_at[diffuse] = gap[np.argmax(rsim[diffuse], axis=1)]
-            else:
-                reject_at[diffuse] = np.iinfo(np.int32).max      # no chain position known: never near
+        gap = None
+        rejects = _has_rejects(spec, params)
+        if rejects and spec.reject_rows is not None and spec.view_rows is not None:
+            firsts = np.full(n_nodes, np.iinfo(np.int64).max, np.int64)
+            np.minimum.at(firsts, owner, np.asarray(spec.view_rows, np.int64))
+            r_rows = np.asarray(spec.reject_rows, np.int64)
+            gap = np.searchsorted(np.sort(firsts), r_rows)
+            # A reject past either end of the chain lies between no two nodes; beside the end node
+            # only while within one sequence window of it (2 * seq_half * seq_step frames). Farther
+            # out the map lacks that stretch: app.synth seed 205 at realistic speed had rejects
+            # for 35 mm of cecum past the last node, and the withdrawal there was localized at it.
+            rows_v = np.asarray(spec.view_rows, np.int64)
+            reach = 2 * max(params.seq_half, 1) * max(params.seq_step, 1)
+            past = ((gap >= n_nodes) & (r_rows - rows_v[owner == n_nodes - 1].max() > reach)) | (
+                (gap <= 0) & (rows_v[owner == 0].min() - r_rows > reach))
+            gap[past] = np.iinfo(np.int32).max
+        # per-frame reject scores where the sequence pass does not give them
+        rsim_all = descriptors[query] @ spec.reject_views.T if rejects and r is None else None
         out.append((sims, reject_at))
+        reducers.append((spec, v, r, sims, reject_at, gap, rsim_all, rejects))
+
+    def reduce(s0: int, parts: list[np.ndarray] | None, seq_only: bool) -> None:
+        for spec, v, r, sims, reject_at, gap, rsim_all, rejects in reducers:
+            if (v is not None) != seq_only:
+                continue
+            n_nodes, owner = spec.n_nodes, spec.owner
+            s1 = s0 + (parts[v].shape[0] if parts is not None and v is not None else sims.shape[0] - s0)
+            sb = sims[s0:s1]
+            if v is not None:
+                per_view = parts[v]
+                if np.all(np.diff(owner) >= 0):
+                    present = np.bincount(owner, minlength=n_nodes) > 0
+                    starts = np.searchsorted(owner, np.flatnonzero(present))
+                    sb[:, present] = np.maximum.reduceat(per_view, starts, axis=1)
+                else:
+                    for k in range(n_nodes):
+                        sb[:, k] = per_view[:, owner == k].max(axis=1)
+            if not rejects:
+                continue
+            r3 = min(3, spec.reject_views.shape[0])
+            # the same sequence scores as the nodes get: a per-frame score would lose to them by design
+            rsim = parts[r] if r is not None else rsim_all[s0:s1]
+            rs = np.sort(rsim, axis=1)[:, -r3:].mean(axis=1)
+            m3 = np.sort(sb, axis=1)[:, -min(3, n_nodes):].mean(axis=1)
+            diffuse = rs > m3
+            at = reject_at[s0:s1]
+            if gap is not None:
+                at[diffuse] = gap[np.argmax(rsim[diffuse], axis=1)]
+            else:
+                at[diffuse] = np.iinfo(np.int32).max      # no chain position known: never near
+
+    if wanted:
+        for s0, parts in sequence_blocks(descriptors, query, wanted, params.seq_half, tuple(params.seq_slopes),
+                                         step=params.seq_step):
+            reduce(s0, parts, True)
+    if query.size:
+        reduce(0, None, False)
     return out
 
 
@@ -260,10 +308,17 @@ def localize(descriptors: np.ndarray, views: np.ndarray, owner: np.ndarray, n_no
         inputs = likelihood_inputs(descriptors, query, [spec], params)[0]
     sims, reject_at = inputs
     k = min(params.top_k, n_nodes)
-    top = np.argpartition(-sims, k - 1, axis=1)[:, :k]
-    like = np.full((q_count, n_nodes), params.l_other, np.float64)
-    top_s = rescale(np.take_along_axis(sims, top, axis=1), params.sim_lo, params.sim_hi)
-    np.put_along_axis(like, top, np.where(top_s >= params.tau_l, top_s, params.l_weak), axis=1)
+    like_block = max(1, int(LIKE_BLOCK))
+
+    def likelihoods(s0: int) -> np.ndarray:
+        """The likelihood rows of queries s0.. (a block of them: each row is its own query's, so
+        the filter never needs the whole (Q, N) float64 matrix, 0.1 GB or more on a long procedure)."""
+        part = sims[s0:s0 + like_block]
+        top = np.argpartition(-part, k - 1, axis=1)[:, :k]
+        like = np.full(part.shape, params.l_other, np.float64)
+        top_s = rescale(np.take_along_axis(part, top, axis=1), params.sim_lo, params.sim_hi)
+        np.put_along_axis(like, top, np.where(top_s >= params.tau_l, top_s, params.l_weak), axis=1)
+        return like
 
     trans = transition_matrix(n_nodes, params.alpha, params.radius)
     p = np.full(n_nodes, 1.0 / n_nodes)
@@ -274,7 +329,10 @@ def localize(descriptors: np.ndarray, views: np.ndarray, owner: np.ndarray, n_no
     node = np.full(q_count, -1, np.int64)
     best = np.zeros(q_count, np.int64)
     mass = np.zeros(q_count, np.float32)
+    like = likelihoods(0)
     for q in range(q_count):
+        if q % like_block == 0 and q:
+            like = likelihoods(q)
         # where the filter is: the last posterior's mode (the prediction spreads a peak evenly over its
         # neighbourhood, so its own argmax is the neighbourhood's first node)
         at = int(np.argmax(p))
@@ -284,7 +342,7 @@ def localize(descriptors: np.ndarray, views: np.ndarray, owner: np.ndarray, n_no
             g = int(reject_at[q])
             diffuse = params.reject_hops < 0 or (g - 1 - at if at < g else at - g) > params.reject_hops
         if not diffuse:
-            p = p * like[q]
+            p = p * like[q % like_block]
         elif params.l_reject > 0 and reject_at[q] <= n_nodes:
             g = int(reject_at[q])
             toward = np.full(n_nodes, params.l_other)

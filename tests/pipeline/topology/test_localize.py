@@ -259,3 +259,72 @@ def test_rejects_past_the_end_of_the_chain_are_a_stretch_the_map_lacks():
     back = np.flatnonzero((places <= 6) & (np.arange(places.size) >= 130))
     assert (loc.node[back] >= 0).mean() >= 0.9
     assert (np.abs(loc.node[back][loc.node[back] >= 0] - places[back][loc.node[back] >= 0]) <= 1).all()
+
+
+def _reference_inputs(d, query, spec, params):
+    """likelihood_inputs' rule on whole (Q, V) matrices, as it was computed before it went block by block."""
+    from app.pipeline.topology.localize import sequence_similarities
+
+    per_view, rsim = sequence_similarities(d, query, [spec.view_rows, spec.reject_rows], params.seq_half,
+                                           tuple(params.seq_slopes), step=params.seq_step)
+    n, owner = spec.n_nodes, spec.owner
+    sims = np.full((query.size, n), -1.0, np.float32)
+    starts = np.searchsorted(owner, np.arange(n))
+    sims[:] = np.maximum.reduceat(per_view, starts, axis=1)
+    rs = np.sort(rsim, axis=1)[:, -min(3, rsim.shape[1]):].mean(axis=1)
+    m3 = np.sort(sims, axis=1)[:, -min(3, n):].mean(axis=1)
+    diffuse = rs > m3
+    firsts = np.full(n, np.iinfo(np.int64).max, np.int64)
+    np.minimum.at(firsts, owner, spec.view_rows)
+    gap = np.searchsorted(np.sort(firsts), spec.reject_rows)
+    reach = 2 * max(params.seq_half, 1) * max(params.seq_step, 1)
+    past = ((gap >= n) & (spec.reject_rows - spec.view_rows[owner == n - 1].max() > reach)) | (
+        (gap <= 0) & (spec.view_rows[owner == 0].min() - spec.reject_rows > reach))
+    gap[past] = np.iinfo(np.int32).max
+    reject_at = np.full(query.size, -1, np.int64)
+    reject_at[diffuse] = gap[np.argmax(rsim[diffuse], axis=1)]
+    return sims, reject_at
+
+
+def test_inputs_reduced_block_by_block_are_those_of_the_whole_matrices(monkeypatch):
+    """Each block of queries is reduced to nodes and rejects as it comes (no (Q, V) matrix is kept), and
+    views are gathered a few columns at a time: the same bits as reducing whole matrices, across block
+    boundaries (2,600 queries: three blocks), and the filter reading its likelihoods in blocks gives the
+    same localization as reading them at once."""
+    from app.pipeline.topology import localize as loc
+    from app.pipeline.topology.localize import (
+        MapSpec,
+        likelihood_inputs,
+        sequence_blocks,
+        sequence_similarities,
+    )
+
+    d = _slow_colon(np.random.default_rng(8), 20, places=130, dim=24)
+    size = d.shape[0]
+    view_rows = np.arange(3, size, 9)
+    view_rows = view_rows[(view_rows < 1000) | (view_rows >= 1300)]     # a stretch the map lacks ...
+    owner = np.repeat(np.arange(view_rows.size // 3 + 1), 3)[:view_rows.size]
+    reject_rows = np.r_[np.arange(1010, 1300, 40), np.arange(5, size, 397)]   # ... where rejects are
+    reject_rows.sort()
+    params = LocalizationParams(seq_step=2)
+    spec = MapSpec(d[view_rows], owner, int(owner.max()) + 1, view_rows, d[reject_rows], reject_rows)
+    query = np.arange(size)
+    sims, reject_at = likelihood_inputs(d, query, [spec], params)[0]
+    ref_sims, ref_at = _reference_inputs(d, query, spec, params)
+    assert np.array_equal(sims, ref_sims) and np.array_equal(reject_at, ref_at)
+    assert (reject_at >= 0).any()
+
+    whole = sequence_similarities(d, query, [view_rows], 5, (-1.0, 0.0, 1.0), step=2)[0]
+    narrow = np.vstack([parts[0] for _, parts in sequence_blocks(d, query, [view_rows], 5, (-1.0, 0.0, 1.0),
+                                                                 step=2, columns=7)])
+    assert np.array_equal(whole, narrow)
+
+    run = lambda: localize(d, spec.views, owner, spec.n_nodes, params, 0.5, spec.reject_views,  # noqa: E731
+                           view_rows=view_rows, reject_rows=reject_rows, inputs=(sims, reject_at))
+    blocked = run()
+    monkeypatch.setattr(loc, "LIKE_BLOCK", 10 ** 9)
+    at_once = run()
+    monkeypatch.setattr(loc, "LIKE_BLOCK", 5)
+    tiny = run()
+    for other in (at_once, tiny):
+        assert all(np.array_equal(getattr(blocked, f), getattr(other, f)) for f in ("node", "mass", "best"))
