@@ -262,7 +262,19 @@ class ClassicalDescriptor(Descriptor):
         self.model = _Model(centers, mean.astype(np.float32), basis.astype(np.float32), pm, ps)
 
     @staticmethod
-    def _vlad(features: list[LocalFeatures], centers: np.ndarray) -> np.ndarray:
+    def _vlad(features: list[LocalFeatures], centers: np.ndarray, frames_per_block: int = 128) -> np.ndarray:
+        """VLAD rows of `features`, `frames_per_block` frames at a time: every step works frame by frame
+        (the word of each descriptor, the residual sums of its frame, the normalisations of its row), so
+        the blocks give the same rows, without float32 copies of all the frames' descriptors at once
+        (the fit's 1,500 frames took ~0.25 GB in those)."""
+        k = centers.shape[0]
+        out = np.empty((len(features), k * 128), np.float32)
+        for s in range(0, len(features), frames_per_block):
+            out[s:s + frames_per_block] = ClassicalDescriptor._vlad_block(features[s:s + frames_per_block], centers)
+        return out
+
+    @staticmethod
+    def _vlad_block(features: list[LocalFeatures], centers: np.ndarray) -> np.ndarray:
         k = centers.shape[0]
         counts = np.array([f.sift.shape[0] for f in features])
         out = np.zeros((len(features) * k, 128), np.float32)
@@ -288,7 +300,7 @@ class ClassicalDescriptor(Descriptor):
         if self.model is None:
             raise RuntimeError("the classical descriptor has no codebook yet: call fit() on this procedure")
         w = self.params.thumb_weight
-        chunks = []
+        out: np.ndarray | None = None     # filled batch by batch: no list of batches to stack at the end
         for s in range(0, len(features), batch):
             part = features[s:s + batch]
             v = (self._vlad(part, self.model.centers) - self.model.pca_mean) @ self.model.pca_basis
@@ -301,10 +313,11 @@ class ClassicalDescriptor(Descriptor):
                 z /= np.maximum(np.linalg.norm(z, axis=1, keepdims=True), 1e-9)
                 classic /= np.maximum(np.linalg.norm(classic, axis=1, keepdims=True), 1e-9)
                 classic = np.hstack([np.sqrt(1 - pw) * classic, np.sqrt(pw) * z])
-            chunks.append(classic.astype(np.float32))
-        if not chunks:
+            if out is None:
+                out = np.empty((len(features), classic.shape[1]), np.float32)
+            out[s:s + len(part)] = classic
+        if out is None:
             return np.zeros((0, self.model.pca_basis.shape[1]), np.float32)
-        out = np.vstack(chunks)
         out /= np.maximum(np.linalg.norm(out, axis=1, keepdims=True), 1e-9)
         return out
 

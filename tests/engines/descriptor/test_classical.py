@@ -85,3 +85,18 @@ def test_a_new_mask_is_used_even_when_it_takes_a_freed_masks_id():
         got, want = d.extract(frame, second), ClassicalDescriptor().extract(frame, second)
         stale += got.sift.shape != want.sift.shape or not np.array_equal(got.thumb, want.thumb)
     assert stale == 0
+
+
+def test_vlad_in_blocks_of_frames_is_the_vlad_of_all_frames_at_once():
+    """The fit and the encoding compute VLAD rows a block of frames at a time (memory): every step is
+    per frame, so any block size gives the same bits."""
+    from app.engines.descriptor.classical import LocalFeatures
+
+    rng = np.random.default_rng(1)
+    feats = [LocalFeatures(rng.integers(0, 256, (int(n), 128), dtype=np.uint8), np.zeros(4, np.float16))
+             for n in rng.integers(0, 60, 41)]
+    centers = rng.random((16, 128)).astype(np.float32)
+    whole = ClassicalDescriptor._vlad(feats, centers, frames_per_block=10 ** 6)
+    for block in (1, 3, 40):
+        assert np.array_equal(ClassicalDescriptor._vlad(feats, centers, frames_per_block=block), whole)
+    assert whole.shape == (41, 16 * 128) and whole.dtype == np.float32
