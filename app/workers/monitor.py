@@ -11,6 +11,7 @@ from typing import Any
 
 from sqlmodel import Session, func, select
 
+from app.core.fields import as_utc
 from app.models import Job, JobStatus, utcnow
 from app.workers import heartbeat, runner
 
@@ -98,7 +99,7 @@ def queue_health(session: Session, backend: str) -> dict[str, Any]:
         "queue": {"backend": backend, "pending": pending},
         "jobs": {"queued": queued, "running": running, "waiting": waiting, "stale": int(stale),
                  "newest_heartbeat_age_s": None if newest_beat is None else
-                 round((utcnow() - runner.as_utc(newest_beat)).total_seconds(), 1)},
+                 round((utcnow() - as_utc(newest_beat)).total_seconds(), 1)},
         "worker": {"in_process": in_process, "alive": alive,
                    "heartbeat_age_s": None if worker_age is None else round(worker_age, 1)},
         "problems": problems,

@@ -10,13 +10,14 @@ from __future__ import annotations
 
 import logging
 import re
-from datetime import UTC, datetime, timedelta
+from datetime import datetime, timedelta
 from typing import Any
 
 from sqlmodel import Session, select
 
 from app.core.config import get_settings
 from app.core.db import session_scope
+from app.core.fields import as_utc
 from app.models import Job, JobStatus, utcnow
 from app.stages import STAGES, Part, Stage, stage_of
 from app.workers.context import ENDED, PARTS_SHARE, JobCancelled, JobContext, JobLost, update_parts_progress
@@ -399,6 +400,3 @@ def _why_dead(job: Job, cutoff: datetime) -> str | None:
     return None
 
 
-def as_utc(at: datetime) -> datetime:
-    """SQLite hands datetimes back without their UTC offset."""
-    return at if at.tzinfo else at.replace(tzinfo=UTC)
