@@ -25,6 +25,7 @@ from app.pipeline.topology.calibrate import Calibration, calibrate
 from app.pipeline.topology.geometry import KeyFeatures, OrbExtractor, count_inliers
 from app.pipeline.topology.mapping import NodeMap, build_map
 from app.pipeline.topology.params import TopologyParams
+from app.pipeline.topology.pool import Packer
 from app.pipeline.topology.result import TopologyResult
 from app.pipeline.topology.variants import default_cut, relocalize
 
@@ -44,14 +45,18 @@ class FeatureStore:
         self.orb = OrbExtractor(params.geometry)
         self.local: list[Any] = []
         self.keys: list[KeyFeatures] = []
+        # what is kept per frame goes into large blocks (pool.py), so that it goes back to the system
+        # when dropped: the local features after the encoding, the keys with the store
+        self._key_packer = Packer()
+        self._local_packer = Packer()
         self._pending: list[np.ndarray] = []      # frames waiting for a batch (non-streaming engines)
         self._direct: list[np.ndarray] = []
 
     def add(self, rgb: np.ndarray, mask: np.ndarray) -> None:
         grey = cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY)
-        self.keys.append(self.orb(grey, mask))
+        self.keys.append(self._key_packer.pack(self.orb(grey, mask)))
         if self.streaming:
-            self.local.append(self.descriptor.extract(rgb, mask))
+            self.local.append(self._local_packer.pack(self.descriptor.extract(rgb, mask)))
         else:
             self._pending.append(rgb)
             if len(self._pending) >= 32:
@@ -68,6 +73,7 @@ class FeatureStore:
                 self.descriptor.fit(self.local)
             out = self.descriptor.encode(self.local)
             self.local = []                        # the raw local features are no longer needed
+            self._local_packer.release()
             return out
         self.flush(mask)
         return np.vstack(self._direct) if self._direct else np.zeros((0, 1), np.float32)
