@@ -699,6 +699,8 @@ def main(argv: list[str] | None = None) -> int:
     fig["sqlite"] = run_procedure(proc, work / "sqlite", sample_interval=args.sample_interval or None,
                                   timeout_s=args.timeout, profile=args.profile)
     fig["whole_vs_decode"] = round(fig["sqlite"]["whole_s"] / fig["decode_only_s"], 2)
+    if args.json:  # kept if a scale-out run fails
+        args.json.write_text(json.dumps(fig, indent=1))
     if args.scaleout:
         frames = args.scaleout_frames or args.frames
         sproc = proc if frames == args.frames else ensure_procedure(args.cache, frames, args.lesions, args.seed,
