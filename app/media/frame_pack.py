@@ -23,16 +23,15 @@ import struct
 import threading
 from pathlib import Path
 
-import cv2
-import numpy as np
+from app.media.jpeg import JPEG_QUALITY, planes_jpeg
+from app.pipeline.video import YuvPlanes
 
 log = logging.getLogger(__name__)
 
-JPEG_QUALITY = 88  # every server JPEG of a frame, packed or decoded on request
 PACK = "pack"      # the pack's folder inside a procedure's frame cache
 DATA, INDEX, DONE, LOCK = "frames.jpgs", "frames.idx", "frames.done", "frames.lock"
 _ENTRY = struct.Struct("<qqq")  # video frame, offset into DATA, length
-_DEPTH = 4                      # frames waiting for the encoder: 4 MB each at 1240x1080
+_DEPTH = 4                      # frames waiting for the encoder (the decoder's buffers: 2 MB at 1240x1080)
 _STOP = object()
 
 
@@ -68,8 +67,8 @@ def is_complete(folder: Path) -> bool:
 
 
 class FramePackWriter:
-    """Receives registry frames (video frame index, BGR at source size) in order, and writes the pack
-    from a thread of its own, so the JPEG encoding overlaps the decode and Layer 1's features.
+    """Receives registry frames (video frame index, YUV planes at source size) in order, and writes the
+    pack from a thread of its own, so the JPEG encoding overlaps the decode and Layer 1's features.
 
     A write error (a full disk) stops the pack, with a warning, and never the caller: the pack only
     makes frames faster, the endpoint decodes whatever it lacks. Closed after an error in the caller
@@ -108,22 +107,20 @@ class FramePackWriter:
             os.close(fd)
             raise
 
-    def __call__(self, video_frame: int, bgr: np.ndarray) -> None:
+    def __call__(self, video_frame: int, planes: YuvPlanes) -> None:
         if self.error is None:
-            self._queue.put((video_frame, bgr))
+            self._queue.put((video_frame, planes))
 
     def _encode(self) -> None:
         while (item := self._queue.get()) is not _STOP:
             if self.error is not None:
                 continue  # drain, so the caller never blocks on a stopped pack
-            video_frame, bgr = item
+            video_frame, planes = item
             try:
                 if video_frame != self.count * self.stride:
                     raise ValueError(f"frame {video_frame} arrived as registry frame {self.count}")
-                ok, jpeg = cv2.imencode(".jpg", bgr, [cv2.IMWRITE_JPEG_QUALITY, self.quality])
-                if not ok:
-                    raise ValueError(f"JPEG encoding failed at frame {video_frame}")
-                self._write(self._data, jpeg.tobytes())
+                jpeg = planes_jpeg(planes, self.quality)
+                self._write(self._data, jpeg)
                 self._write(self._index, _ENTRY.pack(video_frame, self._offset, len(jpeg)))
                 self._offset += len(jpeg)
                 self.count += 1

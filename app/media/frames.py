@@ -16,11 +16,11 @@ from pathlib import Path
 from typing import NamedTuple
 
 import av
-import cv2
 import numpy as np
 
-from app.media.frame_pack import JPEG_QUALITY, pack_folder, packed_frame
-from app.pipeline.video import VideoError, VideoFrames
+from app.media.frame_pack import pack_folder, packed_frame
+from app.media.jpeg import bgr_jpeg, planes_jpeg
+from app.pipeline.video import VideoError, VideoFrames, YuvPlanes
 
 _OPEN_MAX = 4
 
@@ -56,10 +56,10 @@ def _reader(video: Path, width: int | None) -> _Reader:
         return reader
 
 
-def _decode(video: Path, video_frame: int, width: int | None, fmt: str) -> np.ndarray:
+def _decode(video: Path, video_frame: int, width: int | None, fmt: str) -> np.ndarray | YuvPlanes:
     reader = _reader(video, width)
     with reader.lock:
-        image = reader.frames.read(video_frame, fmt)
+        image = reader.frames.read_planes(video_frame) if fmt == "yuv420p" else reader.frames.read(video_frame, fmt)
     if image is None:
         raise IndexError(f"frame {video_frame} is beyond the end of the video")
     return image
@@ -83,11 +83,9 @@ def frame_jpeg(video: Path, cache_dir: Path, video_frame: int, width: int | None
     path = cache_dir / f"w{width or 0}" / f"{video_frame}.jpg"
     if path.is_file():
         return FrameJpeg(path.read_bytes(), "cache")
-    bgr = _decode(video, video_frame, width, "bgr24")  # OpenCV's layout: no RGB pass, no channel swap
-    ok, data = cv2.imencode(".jpg", bgr, [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])
-    if not ok:
-        raise RuntimeError("JPEG encoding failed")
-    jpeg = data.tobytes()
+    # At source size the pack's encoding, from the YUV planes; scaled, OpenCV's BGR (no RGB pass)
+    jpeg = (planes_jpeg(_decode(video, video_frame, None, "yuv420p")) if width is None
+            else bgr_jpeg(_decode(video, video_frame, width, "bgr24")))
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f"{path.stem}.{threading.get_ident()}.part")  # concurrent requests for one frame
     tmp.write_bytes(jpeg)

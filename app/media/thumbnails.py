@@ -8,6 +8,7 @@ import cv2
 import numpy as np
 
 from app.media.frames import decode_frame
+from app.media.jpeg import bgr_jpeg
 from app.pipeline.tracking.masks import rle_decode
 
 OUTLINE_BGR = (40, 40, 230)
@@ -31,10 +32,7 @@ def outline_jpeg(rgb: np.ndarray, box: tuple[float, float, float, float], mask: 
     cx, cy, half = (x0 + x1) / 2, (y0 + y1) / 2, side * (0.5 + margin)
     ix0, iy0 = max(0, int(cx - half)), max(0, int(cy - half))
     ix1, iy1 = min(w, int(cx + half)), min(h, int(cy + half))
-    ok, data = cv2.imencode(".jpg", bgr[iy0:iy1, ix0:ix1], [cv2.IMWRITE_JPEG_QUALITY, quality])
-    if not ok:
-        raise RuntimeError("JPEG encoding failed")
-    return data.tobytes()
+    return bgr_jpeg(bgr[iy0:iy1, ix0:ix1], quality)
 
 
 def frame_outline(video: Path, frame: int, box: tuple[float, float, float, float], mask_rle: dict | None) -> bytes:

@@ -14,7 +14,6 @@ from pathlib import Path
 from typing import TypeVar
 
 import av
-import cv2
 import numpy as np
 
 
@@ -104,21 +103,35 @@ def probe(path: Path) -> VideoInfo:
     return scan(path)[0]
 
 
-FullFrameSink = Callable[[int, np.ndarray], None]
+@dataclass(frozen=True)
+class YuvPlanes:
+    """A decoded frame at source size as 4:2:0 planes, views of the decoder's own buffers (no copy, no
+    colour conversion). `full_range` False: studio range (Y 16-235), what nearly every video holds."""
+
+    y: np.ndarray
+    u: np.ndarray
+    v: np.ndarray
+    full_range: bool
 
 
-def _full_bgr(frame: av.VideoFrame) -> np.ndarray:
-    """The frame at source size in OpenCV's BGR layout. Even-sized 4:2:0 frames (nearly every video)
-    take OpenCV's I420 conversion, which costs about half of swscale's packed BGR here (both BT.601)."""
-    if frame.format.name == "yuv420p" and frame.width % 2 == 0 and frame.height % 2 == 0:
-        return cv2.cvtColor(frame.to_ndarray(), cv2.COLOR_YUV2BGR_I420)
-    return frame.to_ndarray(format="bgr24")
+def _planes(frame: av.VideoFrame) -> YuvPlanes:
+    if frame.format.name not in ("yuv420p", "yuvj420p"):  # 4:2:2, 4:4:4, 10-bit, NV12: converted once
+        frame = frame.reformat(format="yuv420p")
+    views = []
+    for plane, (w, h) in zip(frame.planes, ((frame.width, frame.height),) + (((frame.width + 1) // 2,
+                                                                          (frame.height + 1) // 2),) * 2,
+                             strict=True):
+        views.append(np.frombuffer(plane, np.uint8).reshape(-1, plane.line_size)[:h, :w])
+    return YuvPlanes(*views, full_range=frame.format.name == "yuvj420p")
+
+
+FullFrameSink = Callable[[int, YuvPlanes], None]
 
 
 def _resized(frame: av.VideoFrame, width: int | None, fmt: str = "rgb24") -> np.ndarray:
     """The frame out of YUV, in `fmt` (rgb24, or bgr24 for OpenCV), scaled down to `width`."""
     if width is None or width >= frame.width:
-        return _full_bgr(frame) if fmt == "bgr24" else frame.to_ndarray(format=fmt)
+        return frame.to_ndarray(format=fmt)
     height = max(2, round(frame.height * width / frame.width))
     return frame.to_ndarray(format=fmt, width=width, height=height)
 
@@ -152,8 +165,8 @@ def iter_decoded(path: Path, stride: int = 1, width: int | None = None,
                  full: FullFrameSink | None = None) -> Iterator[DecodedFrame]:
     """Like iter_frames, with each frame's pts time and source size (the frame registry needs both).
 
-    `full`, when given, is handed each yielded frame at source size (BGR) as well, from the same
-    decode: what a second pass over the video would otherwise decode again."""
+    `full`, when given, is handed each yielded frame at source size as well (its YUV planes), from the
+    same decode: what a second pass over the video would otherwise decode again."""
     container = _open(path)
     try:
         stream = container.streams.video[0]
@@ -162,7 +175,7 @@ def iter_decoded(path: Path, stride: int = 1, width: int | None = None,
             if index % stride == 0:
                 time_s = float(frame.time) if frame.time is not None else float("nan")
                 if full is not None:
-                    full(index, _resized(frame, None, "bgr24"))
+                    full(index, _planes(frame))
                 yield DecodedFrame(index, time_s, _resized(frame, width), frame.width, frame.height)
     finally:
         container.close()
@@ -343,11 +356,23 @@ class VideoFrames:
         between calls: it goes on from there, or seeks when the frame's keyframe lies nearer, so a step
         forward costs one frame and a jump the frames since its keyframe; only the asked frame is
         converted out of YUV. Not thread-safe: one caller at a time."""
+        frame = self._frame(index)
+        return None if frame is None else _resized(frame, self.width, fmt)
+
+    def read_planes(self, index: int) -> YuvPlanes | None:
+        """Frame `index` at source size as its YUV planes (see read), or None past the end."""
+        frame = self._frame(index)
+        return None if frame is None else _planes(frame)
+
+    def _frame(self, index: int) -> av.VideoFrame | None:
         if not 0 <= index < self.frame_count:
             return None
-        if not self.seekable:
-            rgb = next((f for _, f in self.frames(index, index + 1)), None)
-            return rgb if rgb is None or fmt == "rgb24" else np.ascontiguousarray(rgb[..., ::-1])
+        if not self.seekable:  # no timestamps to seek by: decode from the start
+            container = _open(self.path)
+            try:
+                return next((f for i, f in enumerate(container.decode(video=0)) if i == index), None)
+            finally:
+                container.close()
         stream = self._container.streams.video[0]
         if self._decoder is None or not self._key_of[index] <= self._next <= index:
             self._container.seek(self._pts[int(self._key_of[index])], stream=stream, backward=True, any_frame=False)
@@ -359,7 +384,7 @@ class VideoFrames:
                     raise VideoError(f"decoded a frame with unknown pts {frame.pts} after seeking")
                 self._next = at + 1
                 if at == index:
-                    return _resized(frame, self.width, fmt)
+                    return frame
                 if at > index:  # the stream lacks that frame
                     break
         except (av.error.InvalidDataError, av.error.FFmpegError) as exc:
