@@ -614,7 +614,7 @@ def scaleout_env(workers: int, tag: str) -> dict[str, str]:
 def report(fig: dict) -> str:
     run = fig["sqlite"]
     lines = [f"machine: {fig['machine']}", f"load average before / after: {fig['load_before']} / {fig['load_after']}",
-             f"procedure: {fig['procedure']}", ""]
+             f"procedure: {fig['procedure']}", *([f"settings: {fig['settings']}"] if fig.get("settings") else []), ""]
     whole = run["whole_s"]
     rows = [{"what": k, "value": v} for k, v in (
         ("source", f"{fig['size']}, {run['frames']} frames, stride {run['stride']}, {fig['video_mb']} MB"),
@@ -678,7 +678,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--profile", type=Path, help="record the worker with py-spy into this folder (perturbs the timing)")
     ap.add_argument("--timeout", type=float, default=6 * 3600, help="seconds the stages may take per run")
     ap.add_argument("--json", type=Path, help="write the figures here too")
+    ap.add_argument("--setting", action="append", default=[], metavar="NAME=VALUE",
+                    help="a LESIONMAP_ setting for the server and workers, e.g. FRAME_PACK=false (repeatable)")
     args = ap.parse_args(argv)
+    try:
+        settings = {f"LESIONMAP_{k.upper().removeprefix('LESIONMAP_')}": v
+                    for k, v in (item.split("=", 1) for item in args.setting)}
+    except ValueError:
+        ap.error("--setting takes NAME=VALUE")
     if args.scaleout and "LESIONMAP_TEST_DATABASE_URL" not in os.environ:
         # Run this whole benchmark again with the servers up for as long as it lasts.
         own = argv if argv is not None else sys.argv[1:]
@@ -696,7 +703,8 @@ def main(argv: list[str] | None = None) -> int:
     fig["decode_only_s"] = round(decode_only_s(video), 1)
     fig["decode_only_registry_s"] = round(decode_only_s(video, stride=choose_stride(meta["frames"])), 1)
     print(f"the server path (SQLite, 1 worker; logs under {work}) ...", flush=True)
-    fig["sqlite"] = run_procedure(proc, work / "sqlite", sample_interval=args.sample_interval or None,
+    fig["settings"] = settings
+    fig["sqlite"] = run_procedure(proc, work / "sqlite", env=settings, sample_interval=args.sample_interval or None,
                                   timeout_s=args.timeout, profile=args.profile)
     fig["whole_vs_decode"] = round(fig["sqlite"]["whole_s"] / fig["decode_only_s"], 2)
     if args.json:  # kept if a scale-out run fails
@@ -710,7 +718,8 @@ def main(argv: list[str] | None = None) -> int:
         for n in (1, 2):
             print(f"PostgreSQL + Redis, {n} worker(s) ...", flush=True)
             fig["scaleout"].append(run_procedure(sproc, work / f"pg-w{n}", workers=n,
-                                                 env=scaleout_env(n, str(os.getpid())), sample_interval=None,
+                                                 env={**settings, **scaleout_env(n, str(os.getpid()))},
+                                                 sample_interval=None,
                                                  timeout_s=args.timeout))
     fig["load_after"] = _load()
     print(f"commit {fig['commit']}")
