@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from tests.utils.videos import blob_box, write_blob_video, write_panning_video
+from tests.utils.videos import blob_box, write_blob_video, write_panning_video, write_video
 
 
 @pytest.fixture
@@ -38,3 +38,19 @@ def seen_twice(client, tmp_path):
     jobs = {j["stage"]: j for j in client.get(f"/api/procedures/{pid}/jobs").json()["data"]}
     assert jobs["identity"]["status"] == "done", jobs["identity"]["error"]
     return pid
+
+
+@pytest.fixture
+def video(tmp_path):
+    """A 12-frame clip's bytes, for the upload tests (modules may override it)."""
+    return write_video(tmp_path / "clip.mp4", frames=12).read_bytes()
+
+
+@pytest.fixture
+def no_upload_leftovers(data_dir):
+    """Uploads a test left open would count as leftovers in other tests sharing the data directory."""
+    root = data_dir / "uploads"
+    before = set(root.iterdir()) if root.exists() else set()
+    yield
+    for path in set(root.iterdir()) - before if root.exists() else ():
+        path.unlink(missing_ok=True)

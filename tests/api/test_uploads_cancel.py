@@ -13,22 +13,8 @@ from fastapi.testclient import TestClient
 from app.core.config import get_settings
 from app.services.uploads import ResumableUploads, UploadError
 from tests.utils.users import login, new_user
-from tests.utils.videos import write_video
 
-
-@pytest.fixture(autouse=True)
-def _no_leftovers(data_dir):
-    """Uploads left open here would count as leftovers in other tests sharing the data directory."""
-    root = data_dir / "uploads"
-    before = set(root.iterdir()) if root.exists() else set()
-    yield
-    for path in set(root.iterdir()) - before if root.exists() else ():
-        path.unlink(missing_ok=True)
-
-
-@pytest.fixture
-def video(tmp_path):
-    return write_video(tmp_path / "clip.mp4", frames=12).read_bytes()
+pytestmark = pytest.mark.usefixtures("no_upload_leftovers")
 
 
 def _files(data_dir, upload_id: str) -> list[str]:
