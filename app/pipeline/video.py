@@ -117,12 +117,10 @@ class YuvPlanes:
 def _planes(frame: av.VideoFrame) -> YuvPlanes:
     if frame.format.name not in ("yuv420p", "yuvj420p"):  # 4:2:2, 4:4:4, 10-bit, NV12: converted once
         frame = frame.reformat(format="yuv420p")
-    views = []
-    for plane, (w, h) in zip(frame.planes, ((frame.width, frame.height),) + (((frame.width + 1) // 2,
-                                                                          (frame.height + 1) // 2),) * 2,
-                             strict=True):
-        views.append(np.frombuffer(plane, np.uint8).reshape(-1, plane.line_size)[:h, :w])
-    return YuvPlanes(*views, full_range=frame.format.name == "yuvj420p")
+    half = ((frame.width + 1) // 2, (frame.height + 1) // 2)
+    y, u, v = (np.frombuffer(plane, np.uint8).reshape(-1, plane.line_size)[:h, :w]  # rows are padded
+               for plane, (w, h) in zip(frame.planes, ((frame.width, frame.height), half, half), strict=True))
+    return YuvPlanes(y, u, v, full_range=frame.format.name == "yuvj420p")
 
 
 FullFrameSink = Callable[[int, YuvPlanes], None]
