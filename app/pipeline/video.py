@@ -165,11 +165,15 @@ def iter_decoded(path: Path, stride: int = 1, width: int | None = None,
 
     `full`, when given, is handed each yielded frame at source size as well (its YUV planes), from the
     same decode: what a second pass over the video would otherwise decode again."""
+    path = Path(path)
+    packets = _packet_index(str(path.resolve()), *_identity(path)) if stride > 1 else None
     container = _open(path)
     try:
         stream = container.streams.video[0]
         stream.thread_type = "AUTO"
-        for index, frame in enumerate(container.decode(stream)):
+        decoded = (_decoded(container, stream, packets.index, lambda at: at % stride == 0)
+                   if packets is not None and packets.seekable else enumerate(container.decode(stream)))
+        for index, frame in decoded:
             if index % stride == 0:
                 time_s = float(frame.time) if frame.time is not None else float("nan")
                 if full is not None:
@@ -177,6 +181,23 @@ def iter_decoded(path: Path, stride: int = 1, width: int | None = None,
                 yield DecodedFrame(index, time_s, _resized(frame, width), frame.width, frame.height)
     finally:
         container.close()
+
+
+def _decoded(container: av.container.InputContainer, stream: av.video.stream.VideoStream,
+             index: dict[int, int], needed: Callable[[int], bool]) -> Iterator[tuple[int, av.VideoFrame]]:
+    """(frame number, frame) from the container's position on, less the non-reference frames not
+    `needed`: no other frame is predicted from them, so the rest decode exactly as in a full pass.
+    With B-frames that is about a quarter of the frames at stride 2 and most of those before a jump's
+    target; without them, none. Numbers are pts ranks (`index`, from _packet_index)."""
+    context = stream.codec_context
+    for packet in container.demux(stream):
+        at = None if packet.pts is None else index.get(packet.pts)
+        context.skip_frame = "DEFAULT" if at is None or needed(at) else "NONREF"
+        for frame in packet.decode():
+            at = index.get(frame.pts)
+            if at is None:
+                raise VideoError(f"decoded a frame with unknown pts {frame.pts}")
+            yield at, frame
 
 
 T = TypeVar("T")
@@ -314,6 +335,7 @@ class VideoFrames:
             self.frame_count = sum(1 for _ in iter_frames(self.path))
         self._decoder: Iterator[av.VideoFrame] | None = None  # read()'s, positioned before frame _next
         self._next = -1
+        self._want = 0  # the frame _frame decodes towards
 
     def close(self) -> None:
         self._container.close()
@@ -337,14 +359,15 @@ class VideoFrames:
         stream = self._container.streams.video[0]
         self._container.seek(key, stream=stream, backward=True, any_frame=False)
         self._decoder = None  # read()'s place is lost with this seek
+
+        def needed(at: int) -> bool:
+            return start <= at < stop and (at - start) % stride == 0
+
         try:
-            for frame in self._container.decode(stream):
-                index = self._index.get(frame.pts)
-                if index is None:
-                    raise VideoError(f"decoded a frame with unknown pts {frame.pts} after seeking")
+            for index, frame in _decoded(self._container, stream, self._index, needed):
                 if index >= stop:
                     return
-                if index >= start and (index - start) % stride == 0:
+                if needed(index):
                     yield index, _resized(frame, self.width)
         except (av.error.InvalidDataError, av.error.FFmpegError) as exc:
             raise VideoError(f"decoding failed near frame {start}: {exc}") from exc
@@ -372,19 +395,22 @@ class VideoFrames:
             finally:
                 container.close()
         stream = self._container.streams.video[0]
+        self._want = index
         if self._decoder is None or not self._key_of[index] <= self._next <= index:
             self._container.seek(self._pts[int(self._key_of[index])], stream=stream, backward=True, any_frame=False)
-            self._decoder, self._next = self._container.decode(stream), -1
+            # Frames after the target are all decoded: a step forward may ask for them next.
+            self._decoder = _decoded(self._container, stream, self._index, lambda at: at >= self._want)
+            self._next = -1
         try:
-            for frame in self._decoder:
-                at = self._index.get(frame.pts)
-                if at is None:
-                    raise VideoError(f"decoded a frame with unknown pts {frame.pts} after seeking")
+            for at, frame in self._decoder:
                 self._next = at + 1
                 if at == index:
                     return frame
                 if at > index:  # the stream lacks that frame
                     break
+        except VideoError:
+            self._decoder = None
+            raise
         except (av.error.InvalidDataError, av.error.FFmpegError) as exc:
             self._decoder = None
             raise VideoError(f"decoding failed near frame {index}: {exc}") from exc
