@@ -16,7 +16,8 @@ HELP = "Run a background worker that takes jobs from the queue (SQLite file or R
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--workers", type=int, default=1, help="concurrent jobs in this process (default 1)")
+    parser.add_argument("--workers", type=int, default=None,
+                        help="concurrent jobs in this process (default LESIONMAP_WORKER_THREADS: one per CPU)")
     parser.add_argument("--parent-pid", type=int, default=None, help=argparse.SUPPRESS)  # set by `serve`
 
 
@@ -31,6 +32,16 @@ def _exit_with_parent(parent_pid: int) -> None:
         pass
     if os.getppid() != parent_pid:  # it died before prctl took effect
         raise SystemExit(0)
+
+
+def job_threads(asked: int) -> int:
+    """`asked` jobs at once, or one per CPU this process may run on when 0."""
+    if asked > 0:
+        return asked
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not Linux
+        return max(1, os.cpu_count() or 1)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -52,9 +63,11 @@ def run(args: argparse.Namespace) -> int:
     # The first sweep runs before the consumer takes work: jobs a dead worker left are queued again.
     monitor = WorkerMonitor(parent_pid=args.parent_pid).start()
     where = settings.queue_path if settings.queue_backend == "sqlite" else redact_url(settings.redis_url)
-    print(f"lesionmap worker: queue {settings.queue_backend} ({where}), nice +{settings.worker_nice}", flush=True)
+    threads = job_threads(args.workers if args.workers is not None else settings.worker_threads)
+    print(f"lesionmap worker: queue {settings.queue_backend} ({where}), {threads} job thread(s), "
+          f"nice +{settings.worker_nice}", flush=True)
     try:
-        Consumer(huey, workers=max(1, args.workers), worker_type="thread", periodic=False).run()
+        Consumer(huey, workers=threads, worker_type="thread", periodic=False).run()
     finally:
         monitor.stop()
     return 0

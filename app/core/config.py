@@ -46,6 +46,10 @@ class Settings(BaseSettings):
     # A worker lowers its CPU priority by this much (Unix nice), so that on a host it shares with the
     # server the review pages are served first and the pipeline takes the cores they leave; 0 keeps it.
     worker_nice: int = Field(default=10, ge=0, le=19)
+    # Jobs one worker process runs at once; 0: one per CPU it may use. Most stages keep about one core
+    # busy, and a procedure's track parts need not wait for its Layer 1, so one job at a time leaves a
+    # core of a small host idle for most of a procedure.
+    worker_threads: int = Field(default=0, ge=0, le=64)
 
     # Engines per role; deep ones need a local checkpoint (never downloaded).
     descriptor_engine: str = "classical"
@@ -150,7 +154,7 @@ class Settings(BaseSettings):
         many workers on PostgreSQL give the same record, config hash included."""
         skip = {"secret_key", "database_url", "data_dir", "redis_url", "queue_backend", "job_max_attempts",
                 "body_max_bytes", "import_max_bytes", "upload_expiry_hours", "uploads_per_user_max",
-                "worker_nice", "frame_pack"}
+                "worker_nice", "worker_threads", "frame_pack"}
         return json.loads(self.model_dump_json(exclude=skip))
 
 

@@ -93,3 +93,6 @@ class Stage:
     parts: Callable[[StageContext], list[dict[str, Any]]] | None = None
     part: str | None = None
     join: Callable[[StageContext, list[Part]], None] | None = None
+    # Reads the whole video and holds something of every frame (Layer 1: ~0.9 GB at 45,000 frames):
+    # a worker process runs one such job at a time beside its others, so that its peak stays that of one.
+    whole_video: bool = False

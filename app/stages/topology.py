@@ -56,5 +56,5 @@ def then_identity(ctx: StageContext) -> Followups:
     return [("identity", {})] if ctx.store.has_tracks() else []
 
 
-STAGE = Stage("topology", run, then_identity, params=TopologyStageParams)
-LOCALIZE = Stage("localize", run_localize, then_identity, params=LocalizeParams)
+STAGE = Stage("topology", run, then_identity, params=TopologyStageParams, whole_video=True)
+LOCALIZE = Stage("localize", run_localize, then_identity, params=LocalizeParams, whole_video=True)

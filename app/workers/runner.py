@@ -8,8 +8,11 @@ that did not finish. A part's progress moves its job's."""
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import re
+import threading
+from collections.abc import Iterator
 from datetime import datetime, timedelta
 from typing import Any
 
@@ -33,6 +36,10 @@ STALE_AFTER = timedelta(seconds=6 * HEARTBEAT_INTERVAL_S)
 # How often a worker sweeps for stale jobs (and stamps its own liveness).
 SWEEP_INTERVAL_S = HEARTBEAT_INTERVAL_S
 ERROR_MAX_CHARS = 300
+
+# Held by the job thread running a whole-video stage (Stage.whole_video). Re-entrant: in immediate
+# mode a stage's follow-ups run inside it, on the same thread.
+_WHOLE_VIDEO = threading.RLock()
 
 # A directory part of an absolute path (POSIX or Windows): error messages keep only the file name.
 _SERVER_PATH = re.compile(r"""(?<![\w./\\])(?:[A-Za-z]:)?[/\\](?:[^\s'"/\\<>|:]+[/\\])+""")
@@ -127,7 +134,26 @@ def _finish(ctx: JobContext, status: JobStatus, message: str | None = None) -> b
         return True
 
 
+@contextlib.contextmanager
+def _turn(job_id: int) -> Iterator[None]:
+    """The job's turn in this process: at once, or after the whole-video job running here. The job
+    stays `queued` while it waits, so a cancel still stops it before it starts."""
+    with session_scope() as session:
+        job = session.get(Job, job_id)
+        whole_video = job is not None and job.stage in STAGES and STAGES[job.stage].whole_video
+    if not whole_video:
+        yield
+        return
+    with _WHOLE_VIDEO:
+        yield
+
+
 def execute_job(job_id: int) -> None:
+    with _turn(job_id):
+        _execute(job_id)
+
+
+def _execute(job_id: int) -> None:
     ctx = _start(job_id)
     if ctx is None:
         return

@@ -306,10 +306,12 @@ def test_two_workers_on_postgresql_and_redis_give_the_records_of_one_sqlite_proc
 
     cases = [_synth(tmp_path / f"case{seed}", seed) for seed in (3, 4)]
 
-    # The reference: one `serve` with its own worker, on SQLite (database and queue).
+    # The reference: one `serve` with its own worker running one job at a time, on SQLite (database
+    # and queue). The scale-out's workers run one job per CPU each (the default).
     _queue_and_doctor(env, "sqlite", "Dr S")
     port = _free_port()
-    server = _cli(["serve", "--port", str(port)], env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    server = _cli(["serve", "--port", str(port)], {**env, "LESIONMAP_WORKER_THREADS": "1"},
+                  stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         _wait_for(lambda: httpx.get(f"http://127.0.0.1:{port}/health").status_code == 200, what="the server")
         started = time.monotonic()

@@ -1,5 +1,5 @@
-"""`lesionmap worker` names its queue without the Redis password, runs at a lower CPU priority, and a
-refused setting does not echo the password."""
+"""`lesionmap worker` names its queue without the Redis password, runs a job per CPU at a lower CPU
+priority, and a refused setting does not echo the password."""
 
 from __future__ import annotations
 
@@ -44,6 +44,8 @@ def test_worker_prints_the_redis_url_without_its_password(tmp_path):
     text = "".join(seen) + rest
     assert "hunter2" not in text
     assert f"lesionmap worker: queue redis (redis://worker:***@127.0.0.1:{url.rsplit(':', 1)[1]})" in text, text[-2000:]
+    # LESIONMAP_WORKER_THREADS' default: one job at a time per CPU the worker may use
+    assert f"{len(os.sched_getaffinity(0))} job thread(s)" in text, text[-2000:]
     # LESIONMAP_WORKER_NICE's default: the pipeline yields the cores to the server it shares them with
     assert niceness == min(19, os.getpriority(os.PRIO_PROCESS, 0) + 10)
 

@@ -27,8 +27,8 @@ def procedure_id():
 def fake_stage():
     added = []
 
-    def add(name, run, then=None, on_failure=None):
-        STAGES[name] = Stage(name, run, then, on_failure)
+    def add(name, run, then=None, on_failure=None, **fields):
+        STAGES[name] = Stage(name, run, then, on_failure, **fields)
         added.append(name)
 
     yield add
