@@ -3,29 +3,25 @@ in: forward steps (decoding on), jumps inside a GOP and across GOPs (keyframe se
 
 from __future__ import annotations
 
-import av
 import cv2
 import numpy as np
 import pytest
 
 from app.media import frames as media
 from app.pipeline.video import iter_frames
+from tests.utils.videos import encode
 
 
 def _video(path, frames=120, size=(96, 64), gop=10):
-    with av.open(str(path), "w") as out:
-        stream = out.add_stream("libx264", rate=25)
-        stream.width, stream.height, stream.pix_fmt = size[0], size[1], "yuv420p"
-        stream.options = {"g": str(gop), "bf": "2"}  # B-frames: decode order is not presentation order
-        rng = np.random.default_rng(0)
-        for i in range(frames):
-            rgb = rng.integers(0, 255, (size[1], size[0], 3), dtype=np.uint8) // 4
-            rgb[:, (i * 3) % size[0]] = 255
-            for packet in stream.encode(av.VideoFrame.from_ndarray(rgb, format="rgb24")):
-                out.mux(packet)
-        for packet in stream.encode():
-            out.mux(packet)
-    return path
+    rng = np.random.default_rng(0)
+
+    def image(i):
+        rgb = rng.integers(0, 255, (size[1], size[0], 3), dtype=np.uint8) // 4
+        rgb[:, (i * 3) % size[0]] = 255
+        return rgb
+
+    # B-frames: decode order is not presentation order
+    return encode(path, map(image, range(frames)), options={"g": str(gop), "bf": "2"})
 
 
 @pytest.fixture

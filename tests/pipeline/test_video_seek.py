@@ -3,12 +3,12 @@ exact frames of the sequential decode, in any order of requests."""
 
 from __future__ import annotations
 
-import av
 import numpy as np
 import pytest
 
 from app.pipeline import video
 from app.pipeline.video import VideoFrames, iter_decoded, iter_frames
+from tests.utils.videos import encode
 
 GOP = 24
 
@@ -17,22 +17,16 @@ GOP = 24
 def clip(tmp_path_factory):
     """IBBBP... with no B-frame used as a reference: three of every four frames between keyframes are
     non-reference ones."""
-    path = tmp_path_factory.mktemp("seek") / "v.mp4"
-    with av.open(str(path), "w") as out:
-        stream = out.add_stream("libx264", rate=25)
-        stream.width, stream.height, stream.pix_fmt = 96, 64, "yuv420p"
-        stream.options = {"g": str(GOP), "keyint_min": str(GOP), "bf": "3",
-                          "x264-params": "b-adapt=0:b-pyramid=none:scenecut=0"}
-        rng = np.random.default_rng(1)
-        base = rng.integers(0, 200, (64, 96, 3), dtype=np.uint8)
-        for i in range(4 * GOP):
-            rgb = np.roll(base, i, axis=1)
-            rgb[:, (i * 3) % 96] = 255
-            for packet in stream.encode(av.VideoFrame.from_ndarray(rgb, format="rgb24")):
-                out.mux(packet)
-        for packet in stream.encode():
-            out.mux(packet)
-    return path
+    rng = np.random.default_rng(1)
+    base = rng.integers(0, 200, (64, 96, 3), dtype=np.uint8)
+
+    def image(i):
+        rgb = np.roll(base, i, axis=1)
+        rgb[:, (i * 3) % 96] = 255
+        return rgb
+
+    options = {"g": str(GOP), "keyint_min": str(GOP), "bf": "3", "x264-params": "b-adapt=0:b-pyramid=none:scenecut=0"}
+    return encode(tmp_path_factory.mktemp("seek") / "v.mp4", map(image, range(4 * GOP)), options=options)
 
 
 @pytest.fixture

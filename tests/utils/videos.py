@@ -2,26 +2,40 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from pathlib import Path
 
 import av
 import numpy as np
 
 
-def write_video(path: Path, frames: int = 12, size: tuple[int, int] = (64, 48), fps: int = 25) -> Path:
-    width, height = size
+def encode(path: Path, images: Iterable[np.ndarray], fps: int = 25, options: dict[str, str] | None = None) -> Path:
+    """RGB images (all one size) as an H.264 file; `options` are libx264's (GOP, B-frames...)."""
     with av.open(str(path), "w") as container:
         stream = container.add_stream("libx264", rate=fps)
-        stream.width, stream.height, stream.pix_fmt = width, height, "yuv420p"
-        for i in range(frames):
-            rgb = np.zeros((height, width, 3), np.uint8)
-            rgb[..., 0] = (i * 20) % 255
-            rgb[:, (i * 3) % width, 1] = 255
+        stream.pix_fmt = "yuv420p"
+        if options:
+            stream.options = options
+        for i, rgb in enumerate(images):
+            if i == 0:
+                stream.height, stream.width = rgb.shape[:2]
             for packet in stream.encode(av.VideoFrame.from_ndarray(rgb, format="rgb24")):
                 container.mux(packet)
         for packet in stream.encode():
             container.mux(packet)
     return path
+
+
+def write_video(path: Path, frames: int = 12, size: tuple[int, int] = (64, 48), fps: int = 25) -> Path:
+    width, height = size
+
+    def image(i: int) -> np.ndarray:
+        rgb = np.zeros((height, width, 3), np.uint8)
+        rgb[..., 0] = (i * 20) % 255
+        rgb[:, (i * 3) % width, 1] = 255
+        return rgb
+
+    return encode(path, map(image, range(frames)), fps)
 
 
 def write_panning_video(path: Path, frames: int = 60, size: tuple[int, int] = (128, 96), fps: int = 25,
@@ -35,16 +49,7 @@ def write_panning_video(path: Path, frames: int = 60, size: tuple[int, int] = (1
     half = frames // 2
     offsets = [int(i * (3 * width) / max(half - 1, 1)) for i in range(half)]
     offsets += offsets[::-1][: frames - half]
-    with av.open(str(path), "w") as container:
-        stream = container.add_stream("libx264", rate=fps)
-        stream.width, stream.height, stream.pix_fmt = width, height, "yuv420p"
-        for x in offsets:
-            rgb = np.ascontiguousarray(canvas[:, x:x + width])
-            for packet in stream.encode(av.VideoFrame.from_ndarray(rgb, format="rgb24")):
-                container.mux(packet)
-        for packet in stream.encode():
-            container.mux(packet)
-    return path
+    return encode(path, (np.ascontiguousarray(canvas[:, x:x + width]) for x in offsets), fps)
 
 
 def write_blob_video(path: Path, frames: int = 30, size: tuple[int, int] = (160, 120), fps: int = 25,
@@ -59,23 +64,16 @@ def write_blob_video(path: Path, frames: int = 30, size: tuple[int, int] = (160,
     base[...] = (190, 90, 95)
     noise = cv2.GaussianBlur(rng.normal(0, 25, (height, width)).astype(np.float32), (0, 0), 3)
     base = np.clip(base + noise[..., None], 0, 255).astype(np.uint8)
-    with av.open(str(path), "w") as container:
-        stream = container.add_stream("libx264", rate=fps)
-        stream.width, stream.height, stream.pix_fmt = width, height, "yuv420p"
-        for i in range(frames):
-            rgb = base.copy()
-            if i in hidden:
-                for packet in stream.encode(av.VideoFrame.from_ndarray(rgb, format="rgb24")):
-                    container.mux(packet)
-                continue
+
+    def image(i: int) -> np.ndarray:
+        rgb = base.copy()
+        if i not in hidden:
             cx, cy = 40 + 2 * i, 60
             cv2.circle(rgb, (cx, cy), 14, (150, 20, 30), -1)
             cv2.circle(rgb, (cx - 4, cy - 4), 4, (230, 160, 160), -1)
-            for packet in stream.encode(av.VideoFrame.from_ndarray(rgb, format="rgb24")):
-                container.mux(packet)
-        for packet in stream.encode():
-            container.mux(packet)
-    return path
+        return rgb
+
+    return encode(path, map(image, range(frames)), fps)
 
 
 def blob_box(i: int) -> list[float]:
