@@ -91,7 +91,9 @@ services:
     # A worker that dies is started again; the job it held is re-queued by the other workers' sweep
     # (or its own, at start) once its heartbeat is 30 s old.
     restart: unless-stopped
-    environment: *lesionmap-env
+    environment:
+      <<: *lesionmap-env
+      LESIONMAP_WORKER_THREADS: ${LESIONMAP_WORKER_THREADS:-1}   # jobs at once per replica
     volumes: ["data:/data", "${LESIONMAP_CHECKPOINTS:-./checkpoints}:/checkpoints:ro"]
     depends_on:
       postgres: { condition: service_healthy }
@@ -115,6 +117,7 @@ services:
     environment:
       <<: *lesionmap-env
       LESIONMAP_DEVICE: cuda
+      LESIONMAP_WORKER_THREADS: "1"   # one job at a time on its GPU
     volumes: ["data:/data", "${LESIONMAP_CHECKPOINTS:-./checkpoints}:/checkpoints:ro"]
     depends_on:
       postgres: { condition: service_healthy }
