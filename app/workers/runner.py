@@ -8,11 +8,9 @@ that did not finish. A part's progress moves its job's."""
 
 from __future__ import annotations
 
-import contextlib
 import logging
 import re
 import threading
-from collections.abc import Iterator
 from datetime import datetime, timedelta
 from typing import Any
 
@@ -40,6 +38,7 @@ ERROR_MAX_CHARS = 300
 # Held by the job thread running a whole-video stage (Stage.whole_video). Re-entrant: in immediate
 # mode a stage's follow-ups run inside it, on the same thread.
 _WHOLE_VIDEO = threading.RLock()
+WHOLE_VIDEO_RETRY_S = 5
 
 # A directory part of an absolute path (POSIX or Windows): error messages keep only the file name.
 _SERVER_PATH = re.compile(r"""(?<![\w./\\])(?:[A-Za-z]:)?[/\\](?:[^\s'"/\\<>|:]+[/\\])+""")
@@ -134,23 +133,35 @@ def _finish(ctx: JobContext, status: JobStatus, message: str | None = None) -> b
         return True
 
 
-@contextlib.contextmanager
-def _turn(job_id: int) -> Iterator[None]:
-    """The job's turn in this process: at once, or after the whole-video job running here. The job
-    stays `queued` while it waits, so a cancel still stops it before it starts."""
-    with session_scope() as session:
+def _whole_video(job_id: int) -> bool:
+    with session_scope(write=False) as session:
         job = session.get(Job, job_id)
-        whole_video = job is not None and job.stage in STAGES and STAGES[job.stage].whole_video
-    if not whole_video:
-        yield
-        return
-    with _WHOLE_VIDEO:
-        yield
+        return job is not None and job.stage in STAGES and STAGES[job.stage].whole_video
 
 
 def execute_job(job_id: int) -> None:
-    with _turn(job_id):
+    """Runs the job, except a whole-video one while this process runs another: that one goes back to
+    the queue for WHOLE_VIDEO_RETRY_S, still `queued` (a cancel stops it before it starts), so this
+    thread takes other work meanwhile, another worker may take it, and its delivery outlives this
+    process. In immediate mode (one caller's thread) it waits its turn instead."""
+    if not _whole_video(job_id):
         _execute(job_id)
+        return
+    if not _WHOLE_VIDEO.acquire(blocking=_waits_for_turn()):
+        dispatch_later(job_id, WHOLE_VIDEO_RETRY_S)
+        return
+    try:
+        _execute(job_id)
+    finally:
+        _WHOLE_VIDEO.release()
+
+
+def _waits_for_turn() -> bool:
+    return huey.immediate  # nothing would deliver it again
+
+
+def dispatch_later(job_id: int, delay_s: float) -> None:
+    run_job.schedule((job_id,), delay=delay_s)
 
 
 def _execute(job_id: int) -> None:
