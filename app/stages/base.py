@@ -96,3 +96,6 @@ class Stage:
     # Reads the whole video and holds something of every frame (Layer 1: ~0.9 GB at 45,000 frames):
     # a worker process runs one such job at a time beside its others, so that its peak stays that of one.
     whole_video: bool = False
+    # Stages whose results this one reads: while one of them is being built for the procedure, a job of
+    # this stage stays queued (the result it would give is replaced as soon as they finish).
+    waits_for: tuple[str, ...] = ()

@@ -38,7 +38,7 @@ ERROR_MAX_CHARS = 300
 # Held by the job thread running a whole-video stage (Stage.whole_video). Re-entrant: in immediate
 # mode a stage's follow-ups run inside it, on the same thread.
 _WHOLE_VIDEO = threading.RLock()
-WHOLE_VIDEO_RETRY_S = 5
+RETRY_LATER_S = 5
 
 # A directory part of an absolute path (POSIX or Windows): error messages keep only the file name.
 _SERVER_PATH = re.compile(r"""(?<![\w./\\])(?:[A-Za-z]:)?[/\\](?:[^\s'"/\\<>|:]+[/\\])+""")
@@ -133,22 +133,38 @@ def _finish(ctx: JobContext, status: JobStatus, message: str | None = None) -> b
         return True
 
 
-def _whole_video(job_id: int) -> bool:
+def _before_start(job_id: int) -> tuple[Stage | None, bool]:
+    """The queued job's stage, and whether a stage it reads (Stage.waits_for) is being built for the
+    same procedure: queued, running or waiting for its parts."""
     with session_scope(write=False) as session:
         job = session.get(Job, job_id)
-        return job is not None and job.stage in STAGES and STAGES[job.stage].whole_video
+        if job is None or job.status != JobStatus.queued or job.stage not in STAGES:
+            return None, False
+        stage = STAGES[job.stage]
+        pending = bool(stage.waits_for) and session.exec(select(Job.id).where(
+            Job.procedure_id == job.procedure_id, Job.stage.in_(stage.waits_for), Job.id != job.id,
+            Job.status.in_([JobStatus.queued, JobStatus.running, JobStatus.waiting])).limit(1)).first() is not None
+        return stage, pending
 
 
 def execute_job(job_id: int) -> None:
-    """Runs the job, except a whole-video one while this process runs another: that one goes back to
-    the queue for WHOLE_VIDEO_RETRY_S, still `queued` (a cancel stops it before it starts), so this
-    thread takes other work meanwhile, another worker may take it, and its delivery outlives this
-    process. In immediate mode (one caller's thread) it waits its turn instead."""
-    if not _whole_video(job_id):
+    """Runs the job, except when it must not start yet: while a stage it reads is being built for its
+    procedure (identity while Layer 1 runs: its result would be replaced at once), or when it is a
+    whole-video one and this process runs another. Such a job goes back to the queue for
+    RETRY_LATER_S, still `queued` (a cancel stops it before it starts), so this thread takes other
+    work meanwhile, another worker may take it, and its delivery outlives this process. In immediate
+    mode (one caller's thread, nothing to deliver it again) it runs at once, a whole-video one after
+    the one running."""
+    stage, inputs_pending = _before_start(job_id)
+    immediate = _immediate()
+    if inputs_pending and not immediate:
+        dispatch_later(job_id, RETRY_LATER_S)
+        return
+    if stage is None or not stage.whole_video:
         _execute(job_id)
         return
-    if not _WHOLE_VIDEO.acquire(blocking=_waits_for_turn()):
-        dispatch_later(job_id, WHOLE_VIDEO_RETRY_S)
+    if not _WHOLE_VIDEO.acquire(blocking=immediate):
+        dispatch_later(job_id, RETRY_LATER_S)
         return
     try:
         _execute(job_id)
@@ -156,8 +172,8 @@ def execute_job(job_id: int) -> None:
         _WHOLE_VIDEO.release()
 
 
-def _waits_for_turn() -> bool:
-    return huey.immediate  # nothing would deliver it again
+def _immediate() -> bool:
+    return huey.immediate
 
 
 def dispatch_later(job_id: int, delay_s: float) -> None:
@@ -208,7 +224,17 @@ def _settle_attempt(ctx: JobContext, stage: Stage, error: BaseException | None) 
     if stage.then:
         with session_scope() as session:
             for name, params in stage.then(ctx):
-                enqueue(session, ctx.procedure_id, name, params)
+                if not _queued_alike(session, ctx.procedure_id, name, params):
+                    enqueue(session, ctx.procedure_id, name, params)
+
+
+def _queued_alike(session: Session, procedure_id: int, stage: str, params: dict[str, Any]) -> bool:
+    """Whether the procedure has a job of `stage` with these params that has not started: it will read
+    what this job saved (saved before this job was marked done), so a second one would redo its work.
+    Identity is asked for by tracking and by Layer 1; on a worker running both at once, once is enough."""
+    queued = session.exec(select(Job).where(Job.procedure_id == procedure_id, Job.stage == stage,
+                                            Job.status == JobStatus.queued, Job.started_at.is_(None))).all()
+    return any(job.params == params and not job.cancel_requested for job in queued)
 
 
 def _parts_or_join(ctx: JobContext, stage: Stage) -> list[dict[str, Any]]:
