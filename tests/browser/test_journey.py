@@ -152,7 +152,8 @@ def test_whole_journey(page, server, tmp_path):
     plot_left, plot_w = canvas["x"] + 44, canvas["width"] - 44 - 12
     page.mouse.click(plot_left + plot_w * 30 / 35, canvas["y"] + canvas["height"] / 2)
     page.wait_for_function("() => document.getElementById('goto').value === '30'")
-    assert "Frame 30" in page.inner_text("#node-caption")
+    # The caption follows the frame shown, which comes after the seek the click started.
+    page.wait_for_function("() => document.getElementById('node-caption').textContent.startsWith('Frame 30')")
     page.once("dialog", lambda d: d.accept())
     cut_x = plot_left + plot_w * 18 / 35
     _drag(page, (cut_x, canvas["y"] + 20), (plot_left + plot_w * 24 / 35, canvas["y"] + 20))
