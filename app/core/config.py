@@ -43,6 +43,11 @@ class Settings(BaseSettings):
     queue_backend: Literal["sqlite", "redis", "immediate"] = "sqlite"
     redis_url: str = "redis://127.0.0.1:6379/0"
     job_max_attempts: int = Field(default=2, ge=1)
+    # A worker that dies mid-job (killed, out of memory) is not the job's error: deaths have their own
+    # allowance, and each re-queue after one waits longer (this many seconds, doubling per death), so
+    # that a job that keeps killing its worker fails with a message instead of failing the next job.
+    job_max_deaths: int = Field(default=5, ge=1)
+    job_death_backoff_s: float = Field(default=10.0, ge=0)
     # A worker lowers its CPU priority by this much (Unix nice), so that on a host it shares with the
     # server the review pages are served first and the pipeline takes the cores they leave; 0 keeps it.
     worker_nice: int = Field(default=10, ge=0, le=19)
@@ -153,6 +158,7 @@ class Settings(BaseSettings):
         queue, request limits, the worker's priority, the viewer's frame pack): one SQLite process and
         many workers on PostgreSQL give the same record, config hash included."""
         skip = {"secret_key", "database_url", "data_dir", "redis_url", "queue_backend", "job_max_attempts",
+                "job_max_deaths", "job_death_backoff_s",
                 "body_max_bytes", "import_max_bytes", "upload_expiry_hours", "uploads_per_user_max",
                 "worker_nice", "worker_threads", "frame_pack"}
         return json.loads(self.model_dump_json(exclude=skip))

@@ -144,11 +144,20 @@ class Job(SQLModel, table=True):
     params: dict[str, Any] = Field(default_factory=dict, sa_column=Column(JSON, nullable=False))
     attempts: int = 0
     max_attempts: int = 2
+    # Attempts whose worker died (killed, out of memory) since a person last started the job: they do
+    # not count against max_attempts, which is for the job's own errors, but against job_max_deaths.
+    deaths: int = 0
+    # A job re-queued after its worker died starts no earlier than this (a growing back-off).
+    not_before: datetime | None = None
     cancel_requested: bool = False
     error: str | None = None
     engine_name: str | None = Field(default=None, max_length=64)
     engine_version: str | None = Field(default=None, max_length=64)
     heartbeat_at: datetime | None = None
+    # Done, and the stages it asks for next may not be queued yet: set in the transaction that marks the
+    # job done, cleared once they are queued and handed to the queue, so that a worker killed in between
+    # leaves the sweep something to finish (an outbox).
+    followups_pending: bool = Field(default=False, index=True)
     created_at: datetime = Field(default_factory=utcnow)
     started_at: datetime | None = None
     finished_at: datetime | None = None
@@ -165,6 +174,8 @@ class JobPublic(SQLModel):
     params: dict[str, Any]
     attempts: int
     max_attempts: int
+    deaths: int
+    not_before: UTCDatetime | None
     cancel_requested: bool
     error: str | None
     engine_name: str | None

@@ -108,9 +108,16 @@ class JobHeartbeat:
         self._thread.start()
         return self
 
-    def __exit__(self, *exc: object) -> None:
+    def stop_beating(self) -> None:
+        """Before the attempt writes its outcome: a stamp after it would find the row no longer
+        running and take the attempt for lost. The owner record stays until the context exits, so a
+        worker killed while it writes the outcome is still found dead at once."""
         self._stop.set()
-        self._thread.join(timeout=self.interval + 35)
+        if self._thread.is_alive():
+            self._thread.join(timeout=self.interval + 35)
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop_beating()
         try:
             _huey().delete(owner_key(self.ctx.job_id))
         except Exception:  # noqa: BLE001 - a stale record names a finished attempt and is ignored

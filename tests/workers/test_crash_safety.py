@@ -20,12 +20,13 @@ from app.workers.context import JobLost
 
 
 def _stranded(procedure_id, *, age: timedelta, attempts: int = 1, max_attempts: int = 2, stage: str = "ingest",
-              cancel: bool = False) -> int:
+              cancel: bool = False, deaths: int = 0) -> int:
     """A job row as a worker killed mid-stage leaves it: running, its last heartbeat `age` ago."""
     beat = utcnow() - age
     with session_scope() as session:
         job = Job(procedure_id=procedure_id, stage=stage, status=JobStatus.running, attempts=attempts,
-                  max_attempts=max_attempts, started_at=beat, heartbeat_at=beat, cancel_requested=cancel)
+                  max_attempts=max_attempts, started_at=beat, heartbeat_at=beat, cancel_requested=cancel,
+                  deaths=deaths)
         session.add(job)
         session.flush()
         return job.id
@@ -38,9 +39,11 @@ def _job(job_id) -> Job:
 
 @pytest.fixture
 def no_dispatch(monkeypatch):
-    """Re-queued jobs stay queued (in immediate mode dispatch would run them at once)."""
+    """Re-queued jobs stay queued (in immediate mode dispatch would run them at once); so do those
+    handed to the queue for later (a back-off)."""
     sent: list[int] = []
     monkeypatch.setattr(runner, "dispatch", sent.append)
+    monkeypatch.setattr(runner, "dispatch_later", lambda job_id, delay_s: sent.append(job_id))
     return sent
 
 
@@ -66,7 +69,8 @@ def test_job_past_the_cutoff_is_requeued_and_a_fresh_one_is_left(procedure_id, n
     assert no_dispatch == [dead]
     job = _job(dead)
     assert job.status == "queued" and job.attempts == 1
-    assert job.message == "re-queued: its worker stopped responding during attempt 1"
+    assert job.message == ("re-queued: its worker stopped responding during attempt 1 (death 1 of at most 5); "
+                           "it runs again in 10 s")
     assert _job(alive).status == "running"
     assert runner.sweep_stale()["requeued"] == []  # a second sweeper finds nothing left to take
 
@@ -81,19 +85,19 @@ def test_requeued_job_runs_once_and_finishes(procedure_id, fake_stage):
     assert job.status == "done" and job.attempts == 2 and ran == [2]
 
 
-def test_job_out_of_attempts_fails_with_a_message_and_can_be_retried(client, procedure_id, fake_stage,
-                                                                    no_dispatch):
+def test_job_out_of_deaths_fails_with_a_message_and_can_be_retried(client, procedure_id, fake_stage, no_dispatch):
     failures = []
     fake_stage("fake_killed", lambda ctx: None, on_failure=lambda ctx, error: failures.append((ctx.job_id, error)))
-    job_id = _stranded(procedure_id, age=timedelta(minutes=2), attempts=2, stage="fake_killed")
+    job_id = _stranded(procedure_id, age=timedelta(minutes=2), attempts=5, max_attempts=6, deaths=4,
+                       stage="fake_killed")
     assert runner.sweep_stale()["failed"] == [job_id]
     job = _job(job_id)
-    assert job.status == "failed" and job.finished_at is not None and job.message == "failed"
-    assert job.error == ("its worker stopped responding during attempt 2 of 2 (killed or crashed); "
-                         "retry to run it again")
+    assert job.status == "failed" and job.finished_at is not None and job.message == "failed" and job.deaths == 5
+    assert job.error.startswith("the worker process died 5 times while running this job; last seen ")
     assert failures == [(job_id, job.error)]
     assert client.post(f"/api/jobs/{job_id}/retry").status_code == 200
-    assert _job(job_id).status == "queued" and no_dispatch == [job_id]
+    job = _job(job_id)
+    assert job.status == "queued" and job.deaths == 0 and no_dispatch == [job_id]
 
 
 def test_cancel_asked_of_a_dead_job_is_honoured(procedure_id, no_dispatch):
@@ -125,7 +129,7 @@ def test_dead_local_owner_is_found_before_the_cutoff(procedure_id, no_dispatch):
         _owner(older_attempt, gone.pid, attempt=1)
         outcome = runner.sweep_stale()
         assert outcome["requeued"] == [dead]
-        assert _job(dead).message == "re-queued: its worker process is gone during attempt 1"
+        assert _job(dead).message.startswith("re-queued: its worker process is gone during attempt 1 (death 1 ")
     finally:
         living.kill()
         living.wait()

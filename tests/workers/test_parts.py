@@ -8,6 +8,7 @@ from datetime import timedelta
 import pytest
 from sqlmodel import select
 
+from app.core.config import get_settings
 from app.core.db import session_scope
 from app.models import Job, JobStatus, utcnow
 from app.stages import PART_STAGES, STAGES, Stage
@@ -183,19 +184,22 @@ def test_a_running_part_stops_at_its_next_report_when_its_job_is_cancelled(proce
     assert queued == []
 
 
-def test_a_part_whose_worker_died_out_of_attempts_fails_its_job(procedure_id, fan_out, queued):
+def test_a_part_whose_worker_died_too_often_fails_its_job(procedure_id, fan_out, queued):
     job_id = _enqueue(procedure_id, {"items": ["a", "b"]})
     runner.execute_job(queued.pop(0))
     a, b = _parts(job_id)
     runner.execute_job(queued.pop(0))  # a done
     beat = utcnow() - timedelta(minutes=5)
-    with session_scope() as session:  # b as a worker killed mid-part on its last attempt leaves it
+    with session_scope() as session:  # b as a worker killed mid-part, for the last death it is allowed, leaves it
         row = session.get(Job, b.id)
-        row.status, row.attempts, row.started_at, row.heartbeat_at = JobStatus.running, row.max_attempts, beat, beat
+        row.status, row.attempts, row.started_at, row.heartbeat_at = JobStatus.running, 1, beat, beat
+        row.deaths = get_settings().job_max_deaths - 1
     outcome = runner.sweep_stale()
     assert outcome["failed"] == [b.id]
     job = _job(job_id)
-    assert job.status == "failed" and "1 of 2 part jobs failed" in job.error and "its worker" in job.error
+    assert job.status == "failed" and job.error.startswith(
+        "1 of 2 part jobs failed; the first: the worker process died 5 times while running this job; last seen ")
+    assert job.error.endswith("possibly out of memory; retry to run it again")
 
 
 def test_a_waiting_job_left_behind_by_a_dead_worker_is_moved_on_by_the_sweep(procedure_id, fan_out, queued):
