@@ -10,6 +10,7 @@ from __future__ import annotations
 import os
 import signal
 
+# "point" kills every job there; "point:stage" only the jobs of that stage.
 KILL_AT_ENV = "LESIONMAP_TEST_KILL_AT"
 # After the stage's work is done and before its outcome is written to the job row.
 BEFORE_OUTCOME = "before-outcome"
@@ -19,6 +20,6 @@ AFTER_DONE = "after-done"
 AFTER_FOLLOWUPS_CREATED = "after-followups-created"
 
 
-def kill_point(name: str) -> None:
-    if os.environ.get(KILL_AT_ENV) == name:
+def kill_point(name: str, stage: str) -> None:
+    if os.environ.get(KILL_AT_ENV) in (name, f"{name}:{stage}"):
         os.kill(os.getpid(), signal.SIGKILL)

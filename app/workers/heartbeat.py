@@ -4,8 +4,9 @@ A stage may run for minutes without calling `ctx.progress` (a model load, one lo
 the job row's `heartbeat_at` is stamped by a daemon thread for as long as the attempt runs. A worker
 killed with SIGKILL stops stamping at once; the sweep in `runner.sweep_stale` then finds the job.
 
-Each attempt also leaves an owner record (host, pid, attempt) in the queue's key-value store, so that
-a sweeper on the same host can tell a dead process at once instead of waiting out the stale cutoff.
+Each attempt also leaves an owner record (host, pid, attempt) in the queue's key-value store, from its
+start until its outcome is written and its follow-ups are queued, so that a sweeper on the same host
+can tell a dead process at once instead of waiting out the stale cutoff.
 The queue store is used because it is shared by exactly the processes that share the queue (a
 SQLite file on one host, or one Redis), and it needs no schema of its own."""
 

@@ -218,7 +218,7 @@ def _execute(job_id: int) -> None:
         heartbeat.stop_beating()
         if ctx.lost:
             return  # the sweeper re-queued or failed the job: that attempt's state wins
-        kill_point(BEFORE_OUTCOME)
+        kill_point(BEFORE_OUTCOME, ctx.stage)
         if error is None and parts:
             _wait_for_parts(ctx, stage, parts)
             return
@@ -243,7 +243,7 @@ def _settle_attempt(ctx: JobContext, stage: Stage, error: BaseException | None) 
         return
     if not _finish(ctx, JobStatus.done, followups=stage.then is not None):
         return
-    kill_point(AFTER_DONE)
+    kill_point(AFTER_DONE, ctx.stage)
     if stage.then:
         _queue_followups(ctx, stage)
 
@@ -264,7 +264,7 @@ def _queue_followups(ctx: JobContext, stage: Stage) -> list[int]:
             return []  # another sweeper closed it
         ids = [_queued_alike(session, ctx.procedure_id, name, params) or
                _new_job(session, ctx.procedure_id, name, params).id for name, params in asked]
-    kill_point(AFTER_FOLLOWUPS_CREATED)
+    kill_point(AFTER_FOLLOWUPS_CREATED, ctx.stage)
     for job_id in ids:
         dispatch(job_id)
     with session_scope() as session:

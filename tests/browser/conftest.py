@@ -9,6 +9,8 @@ import socket
 import subprocess
 import sys
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -37,11 +39,13 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-@pytest.fixture(scope="module")
-def server(tmp_path_factory):
-    root = tmp_path_factory.mktemp("server")
+@contextmanager
+def running_server(root: Path, **settings: str) -> Iterator[Server]:
+    """`lesionmap serve` with its worker on a free port, over a fresh data dir in `root`, with the
+    physician EMAIL; `settings` are more environment variables (LESIONMAP_...)."""
     env = {k: v for k, v in os.environ.items() if not k.startswith("LESIONMAP_")}
-    env.update(LESIONMAP_DATA_DIR=str(root / "data"), LESIONMAP_QUEUE_BACKEND="sqlite", PYTHONPATH=str(REPO))
+    env.update(LESIONMAP_DATA_DIR=str(root / "data"), LESIONMAP_QUEUE_BACKEND="sqlite", PYTHONPATH=str(REPO),
+               **settings)
     created = subprocess.run([sys.executable, "-m", "app.cli", "createuser", EMAIL, "--password-stdin",
                               "--name", "Dr Browser"], input=PASSWORD + "\n", text=True, env=env,
                              capture_output=True, timeout=120, cwd=REPO)
@@ -64,14 +68,22 @@ def server(tmp_path_factory):
             _kill_group(proc.pid, signal.SIGKILL)
             raise AssertionError(f"the server did not start:\n{log.read_text()[-3000:]}")
         time.sleep(0.3)
-    yield Server(url=url, env=env, data_dir=root / "data", log=log)
-    _kill_group(proc.pid, signal.SIGTERM)
     try:
-        proc.wait(timeout=15)
-    except subprocess.TimeoutExpired:
-        pass
-    time.sleep(0.5)
-    _kill_group(proc.pid, signal.SIGKILL)  # the worker, if it outlived serve
+        yield Server(url=url, env=env, data_dir=root / "data", log=log)
+    finally:
+        _kill_group(proc.pid, signal.SIGTERM)
+        try:
+            proc.wait(timeout=15)
+        except subprocess.TimeoutExpired:
+            pass
+        time.sleep(0.5)
+        _kill_group(proc.pid, signal.SIGKILL)  # the worker, if it outlived serve
+
+
+@pytest.fixture(scope="module")
+def server(tmp_path_factory):
+    with running_server(tmp_path_factory.mktemp("server")) as running:
+        yield running
 
 
 def _kill_group(pid: int, sig: int) -> None:

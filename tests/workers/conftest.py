@@ -6,9 +6,18 @@ import pytest
 from sqlmodel import select
 
 from app.core.db import session_scope
-from app.models import Procedure, User
+from app.models import Job, JobStatus, Procedure, User
 from app.stages import STAGES, Stage
 from tests.utils.users import new_user
+
+
+@pytest.fixture(autouse=True)
+def _no_leftover_running_jobs():
+    """Other tests share the database: leave no running row behind for /health or a sweep to find."""
+    yield
+    with session_scope() as session:
+        for job in session.exec(select(Job).where(Job.status == JobStatus.running)).all():
+            job.status = JobStatus.failed
 
 
 @pytest.fixture

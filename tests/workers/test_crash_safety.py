@@ -11,7 +11,6 @@ import time
 from datetime import timedelta
 
 import pytest
-from sqlmodel import select
 
 from app.core.db import session_scope
 from app.models import Job, JobStatus, utcnow
@@ -45,15 +44,6 @@ def no_dispatch(monkeypatch):
     monkeypatch.setattr(runner, "dispatch", sent.append)
     monkeypatch.setattr(runner, "dispatch_later", lambda job_id, delay_s: sent.append(job_id))
     return sent
-
-
-@pytest.fixture(autouse=True)
-def _no_leftover_running_jobs():
-    """Other tests share the database: leave no running row behind for /health or a sweep to find."""
-    yield
-    with session_scope() as session:
-        for job in session.exec(select(Job).where(Job.status == JobStatus.running)).all():
-            job.status = JobStatus.failed
 
 
 def test_stale_cutoff_is_well_under_a_minute():

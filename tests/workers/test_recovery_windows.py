@@ -83,14 +83,6 @@ def _identity_jobs(procedure_id) -> list[Job]:
         return list(session.exec(select(Job).where(Job.procedure_id == procedure_id, Job.stage == "identity")).all())
 
 
-@pytest.fixture(autouse=True)
-def _no_leftover_running_jobs():
-    yield
-    with session_scope() as session:
-        for job in session.exec(select(Job).where(Job.status == JobStatus.running)).all():
-            job.status = JobStatus.failed
-
-
 def test_a_worker_killed_after_the_stage_and_before_its_outcome_is_found_dead_at_once(
         procedure_id, queue, sent, window_stage):
     job_id = _queued_job(procedure_id)

@@ -7,11 +7,10 @@ from __future__ import annotations
 from datetime import timedelta
 
 import pytest
-from sqlmodel import select
 
 from app.core.config import get_settings
 from app.core.db import session_scope
-from app.models import Job, JobStatus, utcnow
+from app.models import Job, utcnow
 from app.workers import runner
 
 
@@ -22,14 +21,6 @@ def sent(monkeypatch):
     monkeypatch.setattr(runner, "dispatch", lambda job_id: calls.append((job_id, 0.0)))
     monkeypatch.setattr(runner, "dispatch_later", lambda job_id, delay_s: calls.append((job_id, delay_s)))
     return calls
-
-
-@pytest.fixture(autouse=True)
-def _no_leftover_running_jobs():
-    yield
-    with session_scope() as session:
-        for job in session.exec(select(Job).where(Job.status == JobStatus.running)).all():
-            job.status = JobStatus.failed
 
 
 def _queued(procedure_id, stage) -> int:
