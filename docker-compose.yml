@@ -13,6 +13,8 @@ x-lesionmap-env: &lesionmap-env
   LESIONMAP_DATA_DIR: /data
   LESIONMAP_QUEUE_BACKEND: redis
   LESIONMAP_REDIS_URL: redis://redis:6379/0
+  # The reverse proxy in front of `api`, if any (docs/deploy.md): only its X-Forwarded-For is believed.
+  LESIONMAP_TRUSTED_PROXIES: ${LESIONMAP_TRUSTED_PROXIES:-}
   # The postgres service below; another PostgreSQL server works the same (psycopg 3 driver).
   LESIONMAP_DATABASE_URL: ${LESIONMAP_DATABASE_URL:-postgresql+psycopg://lesionmap:${LESIONMAP_DB_PASSWORD:-}@postgres:5432/lesionmap}
   # Engines: every worker on one queue must name the same ones (any worker may take any job, and the

@@ -7,7 +7,7 @@ import argparse
 import os
 import sys
 
-from app.core.config import get_settings
+from app.core.config import Settings, get_settings
 
 NAME = "serve"
 HELP = "Serve the review tool (binds 127.0.0.1 by default) with one background worker"
@@ -24,6 +24,17 @@ def worker_argv() -> list[str]:
     return [sys.executable, "-m", "app.cli", "worker", "--parent-pid", str(os.getpid())]
 
 
+def uvicorn_config(settings: Settings, host: str, port: int, app: object = "app.main:create_app"):  # noqa: ANN201
+    """uvicorn's settings for the app. uvicorn by default believes X-Forwarded-For from loopback (and
+    FORWARDED_ALLOW_IPS), which would let any local client choose the address the login throttle
+    counts; here only LESIONMAP_TRUSTED_PROXIES may set it, and with none the headers are not read."""
+    import uvicorn
+
+    trusted = ",".join(part.strip() for part in settings.trusted_proxies.split(",") if part.strip())
+    return uvicorn.Config(app, factory=isinstance(app, str), host=host, port=port, log_level="info",
+                          proxy_headers=bool(trusted), forwarded_allow_ips=trusted)
+
+
 def serve(host: str, port: int, start_worker: bool) -> int:
     import uvicorn
 
@@ -37,7 +48,7 @@ def serve(host: str, port: int, start_worker: bool) -> int:
         worker = Supervisor(worker_argv()).start()
     print(f"lesionmap {'(with worker) ' if worker else ''}serving at http://{host}:{port}/", flush=True)
     try:
-        uvicorn.run("app.main:create_app", factory=True, host=host, port=port, log_level="info")
+        uvicorn.Server(uvicorn_config(settings, host, port)).run()
     finally:
         if worker:
             worker.stop()

@@ -3,6 +3,7 @@ config file passed to `lesionmap analyze --config`). Bad settings fail at start,
 
 from __future__ import annotations
 
+import ipaddress
 import json
 import secrets
 from functools import lru_cache
@@ -39,6 +40,10 @@ class Settings(BaseSettings):
     # A resumable upload nobody touched for this long is deleted; each user holds at most this many.
     upload_expiry_hours: float = Field(default=24.0, gt=0)
     uploads_per_user_max: int = Field(default=4, ge=1)
+    # Peers whose X-Forwarded-For / X-Forwarded-Proto are believed (addresses or networks, comma
+    # separated; "*" for any). Empty: the headers are ignored and the client is the TCP peer, so that
+    # nobody can rename themselves past the per-client login limit by sending the header.
+    trusted_proxies: str = ""
 
     queue_backend: Literal["sqlite", "redis", "immediate"] = "sqlite"
     redis_url: str = "redis://127.0.0.1:6379/0"
@@ -126,6 +131,7 @@ class Settings(BaseSettings):
             IdentityParams.from_settings(self)
         except ValueError as exc:
             problems.append(f"LESIONMAP_IDENTITY_ settings: {exc}")
+        problems += _proxy_problems(self.trusted_proxies)
         if self.queue_backend == "redis" and not self.redis_url.startswith(("redis://", "rediss://", "unix://")):
             problems.append("LESIONMAP_REDIS_URL must be a redis:// URL when the queue backend is redis")
         if problems:
@@ -162,6 +168,19 @@ class Settings(BaseSettings):
                 "body_max_bytes", "import_max_bytes", "upload_expiry_hours", "uploads_per_user_max",
                 "worker_nice", "worker_threads", "frame_pack"}
         return json.loads(self.model_dump_json(exclude=skip))
+
+
+def _proxy_problems(value: str) -> list[str]:
+    bad = []
+    for item in filter(None, (part.strip() for part in value.split(","))):
+        if item == "*":
+            continue
+        try:
+            ipaddress.ip_network(item, strict=False)
+        except ValueError:
+            bad.append(item)
+    return [f"LESIONMAP_TRUSTED_PROXIES: {', '.join(map(repr, bad))} is not an address or network "
+            "(e.g. 10.0.0.5 or 10.0.0.0/24)"] if bad else []
 
 
 def load_config_file(path: Path) -> dict[str, Any]:
