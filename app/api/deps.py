@@ -5,7 +5,7 @@ from __future__ import annotations
 from collections.abc import Iterator
 from typing import Annotated, TypeVar
 
-from fastapi import Depends, HTTPException, Request
+from fastapi import Depends, HTTPException, Request, Response
 from sqlmodel import Session
 
 from app.api.fields import DbId
@@ -13,7 +13,14 @@ from app.core.config import Settings, get_settings
 from app.core.db import get_engine, write_bind
 from app.core.security import csrf_matches
 from app.models import Procedure, Role, User
-from app.services.logins import Throttled, authenticate, session_user
+from app.services.logins import (
+    DEVICE_COOKIE,
+    DEVICE_LIFETIME,
+    Throttled,
+    authenticate,
+    device_token,
+    session_user,
+)
 
 SAFE_METHODS = {"GET", "HEAD", "OPTIONS"}
 Row = TypeVar("Row")
@@ -119,10 +126,18 @@ def client_of(request: Request) -> str:
 def login_or_raise(request: Request, session: SessionDep, email: str, password: str) -> User:
     """The user, or 401 (wrong) / 429 (throttled, with Retry-After)."""
     try:
-        user = authenticate(session, email, password, client_of(request))
+        user = authenticate(session, email, password, client_of(request), request.cookies)
     except Throttled as exc:
         raise HTTPException(status_code=429, detail="too many failed logins; try again later",
                             headers={"Retry-After": str(exc.retry_after_s)}) from exc
     if user is None:
         raise HTTPException(status_code=401, detail="wrong e-mail or password")
     return user
+
+
+def remember_device(response: Response, user: User) -> None:
+    """Marks the browser as one `user` logs in from, so that strangers' failed guesses on the account
+    do not delay this browser's logins (app/services/logins.py)."""
+    response.set_cookie(DEVICE_COOKIE.format(user_id=user.id), device_token(user),
+                        max_age=int(DEVICE_LIFETIME.total_seconds()), httponly=True, samesite="lax",
+                        secure=get_settings().env == "production")

@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
-from fastapi import APIRouter, Depends, HTTPException, Request
+from fastapi import APIRouter, Depends, HTTPException, Request, Response
 from pydantic import BaseModel, Field
 
-from app.api.deps import CurrentUser, SessionDep, check_csrf, login_or_raise
+from app.api.deps import CurrentUser, SessionDep, check_csrf, login_or_raise, remember_device
 from app.api.schemas import Me, Ok
 from app.core.fields import NAME_MAX, PASSWORD_MAX
 from app.models import UserPublic
@@ -25,9 +25,10 @@ class PasswordChange(BaseModel):
 
 
 @router.post("/login", response_model=Me)
-def login(body: LoginBody, request: Request, session: SessionDep) -> Me:
+def login(body: LoginBody, request: Request, response: Response, session: SessionDep) -> Me:
     user = login_or_raise(request, session, body.email, body.password)
     token = start_session(request, session, user)
+    remember_device(response, user)
     return Me(user=UserPublic.model_validate(user), csrf_token=token)
 
 
@@ -38,11 +39,14 @@ def logout(request: Request, session: SessionDep, user: CurrentUser) -> Ok:
 
 
 @router.post("/me/password", response_model=Me, dependencies=[Depends(check_csrf)])
-def set_password(body: PasswordChange, request: Request, session: SessionDep, user: CurrentUser) -> Me:
-    """Every other session of the user ends; this one continues under a new cookie and CSRF token."""
+def set_password(body: PasswordChange, request: Request, response: Response, session: SessionDep,
+                 user: CurrentUser) -> Me:
+    """Every other session of the user ends, and every device cookie (it is signed with the password);
+    this one continues under a new cookie and CSRF token, and stays a known device."""
     token = change_password(request, session, user, body.current_password, body.new_password)
     if token is None:
         raise HTTPException(status_code=403, detail="the current password is wrong")
+    remember_device(response, user)
     return Me(user=UserPublic.model_validate(user), csrf_token=token)
 
 

@@ -7,7 +7,7 @@ from typing import Annotated
 from fastapi import APIRouter, Depends, Form, HTTPException, Request
 from fastapi.responses import HTMLResponse, RedirectResponse
 
-from app.api.deps import CurrentUser, ProcedureDep, SessionDep, check_csrf, login_or_raise
+from app.api.deps import CurrentUser, ProcedureDep, SessionDep, check_csrf, login_or_raise, remember_device
 from app.core.config import get_settings
 from app.core.fields import NAME_MAX, PASSWORD_MAX
 from app.core.security import csrf_matches, new_csrf_token
@@ -45,7 +45,9 @@ def login_form(request: Request, session: SessionDep, email: Annotated[str, Form
         return templates.TemplateResponse(request, "login.html", {"next": _safe_next(next), "error": words},
                                           status_code=exc.status_code, headers=exc.headers)
     start_session(request, session, user)
-    return RedirectResponse(_safe_next(next), status_code=303)
+    response = RedirectResponse(_safe_next(next), status_code=303)
+    remember_device(response, user)
+    return response
 
 
 @router.post("/logout", dependencies=[Depends(check_csrf)])
