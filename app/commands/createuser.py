@@ -22,6 +22,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from app.core.migrate import upgrade
+    from app.services.audit import cli_actor
     from app.services.users import create_user
 
     upgrade()
@@ -32,7 +33,7 @@ def run(args: argparse.Namespace) -> int:
         if getpass.getpass("again: ") != password:
             raise ValueError("the passwords differ")
     try:
-        user_id = create_user(args.email, password, args.role, args.name, args.update)
+        user_id = create_user(args.email, password, args.role, args.name, args.update, by=cli_actor())
     except ValidationError as exc:
         raise ValueError("; ".join(e["msg"] for e in exc.errors())) from exc
     print(f"user {args.email} ({args.role}) has id {user_id}")

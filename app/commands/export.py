@@ -24,7 +24,7 @@ def run(args: argparse.Namespace) -> int:
     from app.core.migrate import upgrade
     from app.models import Procedure
     from app.pipeline.record import validate_record
-    from app.services.audit import audit_read
+    from app.services.audit import audit_now, cli_actor
     from app.services.record import record_for
 
     upgrade()
@@ -35,7 +35,7 @@ def run(args: argparse.Namespace) -> int:
         if procedure.deleted_at is not None:
             raise ValueError(f"procedure {args.procedure_id} was deleted; its decision log is in the archive")
         record = record_for(session, procedure, get_settings(), args.images)
-    audit_read(None, "export_record", "procedure", procedure.id, via="cli", out=str(args.out or "stdout"))
+    audit_now(None, "export_record", "procedure", procedure.id, **cli_actor(), out=str(args.out or "stdout"))
     problems = validate_record(record)
     if problems:
         raise ValueError("the record does not match its schema:\n  " + "\n  ".join(problems))

@@ -145,9 +145,11 @@ def session_user(request, session: Session) -> User | None:  # noqa: ANN001
 
 def end_session(request, session: Session) -> None:  # noqa: ANN001
     token = request.session.get("sid")
-    if isinstance(token, str):
-        session.exec(update(UserSession).where(UserSession.token_hash == _digest(token))
-                     .values(revoked_at=utcnow()))
+    row = session.get(UserSession, _digest(token)) if isinstance(token, str) else None
+    if row is not None and row.revoked_at is None:
+        row.revoked_at = utcnow()
+        session.add(row)
+        session.add(AuditEvent(user_id=row.user_id, action="logout", target_type="user", target_id=row.user_id))
         session.commit()
     request.session.clear()
 

@@ -17,7 +17,7 @@ from app.models import (
     RegistryFrame,
 )
 from app.services import procedures
-from app.services.audit import audit_read
+from app.services.audit import audit_now
 from app.services.procedures import live, may_delete
 
 router = APIRouter(prefix="/api", tags=["procedures"])
@@ -71,5 +71,5 @@ async def read_video(procedure: ProcedureDep, settings: SettingsDep, user: Curre
     if not path.is_file():
         raise HTTPException(status_code=404, detail="the video file is missing from the data directory")
     if request.headers.get("range", "bytes=0-").startswith("bytes=0-"):  # an opening, not a seek
-        await run_in_threadpool(audit_read, user.id, "read_video", "procedure", procedure.id)
+        await run_in_threadpool(audit_now, user.id, "read_video", "procedure", procedure.id)
     return FileResponse(path, filename=procedure.original_filename or path.name)

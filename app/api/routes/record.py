@@ -10,7 +10,7 @@ from fastapi.responses import JSONResponse
 
 from app.api.deps import CurrentUser, ProcedureDep, SessionDep, SettingsDep
 from app.api.schemas import record_schema
-from app.services.audit import audit_read
+from app.services.audit import audit_now
 from app.services.record import record_for
 
 router = APIRouter(prefix="/api", tags=["record"])
@@ -24,6 +24,6 @@ async def read_record(procedure: ProcedureDep, session: SessionDep, settings: Se
     """The lesion record (schema lesionmap.record/1, app/schemas/record.schema.json). `images` chooses
     how representative frames appear: API URLs, embedded data URIs, or not at all."""
     record = await run_in_threadpool(record_for, session, procedure, settings, images)
-    await run_in_threadpool(audit_read, user.id, "export_record", "procedure", procedure.id, images=images)
+    await run_in_threadpool(audit_now, user.id, "export_record", "procedure", procedure.id, images=images)
     headers = {"Content-Disposition": f'attachment; filename="lesion-record-{procedure.id}.json"'} if download else {}
     return JSONResponse(record, headers=headers)

@@ -12,7 +12,7 @@ from starlette.requests import ClientDisconnect
 from app.api.deps import CurrentUser, SessionDep, SettingsDep, WriterUser
 from app.api.schemas import UploadResult, UploadState
 from app.core.fields import NAME_MAX, Name
-from app.models import JobPublic, ProcedurePublic
+from app.models import AuditEvent, JobPublic, ProcedurePublic, User
 from app.services.procedures import register_video
 from app.services.uploads import ResumableUploads, StoredVideo, UploadError, store_stream
 
@@ -37,6 +37,12 @@ def _gone() -> HTTPException:
     return HTTPException(status_code=400, detail="the connection closed before the end of the body")
 
 
+def audit(session: SessionDep, user: User, action: str, **detail: object) -> None:
+    """A resumable upload lives in files, not rows: its start and discard are audited on their own."""
+    session.add(AuditEvent(user_id=user.id, action=action, target_type="upload", target_id=None, detail=detail))
+    session.commit()
+
+
 def _register(session: SessionDep, user: WriterUser, stored: StoredVideo, filename: str,
               name: str | None) -> UploadResult:
     procedure, job = register_video(session, user.id, stored, filename, name)
@@ -59,12 +65,13 @@ async def upload_procedure(request: Request, session: SessionDep, user: WriterUs
 
 
 @router.post("/uploads", response_model=UploadState, status_code=status.HTTP_201_CREATED)
-def create_upload(body: UploadCreate, user: WriterUser, settings: SettingsDep) -> UploadState:
+def create_upload(body: UploadCreate, session: SessionDep, user: WriterUser, settings: SettingsDep) -> UploadState:
     """Start a resumable upload; then PUT chunks with Content-Range and POST .../complete."""
     try:
         upload = ResumableUploads(settings).create(user.id, body.filename, body.name or "", body.size)
     except UploadError as exc:
         raise _upload_error(exc) from exc
+    audit(session, user, "upload_start", upload=upload.id, size=upload.size)
     return UploadState(id=upload.id, filename=upload.filename, size=upload.size, offset=0)
 
 
@@ -123,7 +130,7 @@ def complete_upload(upload_id: str, session: SessionDep, user: WriterUser, setti
 
 
 @router.delete("/uploads/{upload_id}", status_code=status.HTTP_204_NO_CONTENT)
-def discard_upload(upload_id: str, user: WriterUser, settings: SettingsDep) -> None:
+def discard_upload(upload_id: str, session: SessionDep, user: WriterUser, settings: SettingsDep) -> None:
     """Cancel an unfinished upload of yours: the bytes the server holds are deleted, and a chunk or a
     completion still under way finds no upload. 404 for an unknown, expired, completed or another
     user's upload (a completed one is a procedure, deleted as one)."""
@@ -132,3 +139,4 @@ def discard_upload(upload_id: str, user: WriterUser, settings: SettingsDep) -> N
         uploads.discard(uploads.get(upload_id, user.id))
     except UploadError as exc:
         raise _upload_error(exc) from exc
+    audit(session, user, "upload_discard", upload=upload_id)
