@@ -35,6 +35,12 @@ def topology_summary(doc: dict[str, Any] | None) -> dict[str, Any] | None:
     }
 
 
+# What a track entry keeps of its prompt and engine: what both stores hold. A VOC prompt's unique_id
+# (in REAL-Colon, the annotators' lesion id) stays out: ground truth never rides in a record.
+PROMPT_KEYS = ("id", "frame", "box", "label", "source")
+ENGINE_KEYS = ("name", "version")
+
+
 def _intervals(frames: list[int], stride: int) -> list[list[int]]:
     """Runs of consecutive visible frames (on the stride grid) as [first, last] video frames."""
     out: list[list[int]] = []
@@ -57,7 +63,7 @@ def _track_entry(track: dict[str, Any], cloud: dict[str, Any] | None, image: str
     first, last = track["first"], track["last"]
     return {
         "track_id": track["id"],
-        "prompt": track["prompt"],
+        "prompt": track["prompt"] and {k: track["prompt"][k] for k in PROMPT_KEYS if k in track["prompt"]},
         "first_frame": first, "last_frame": last, "representative_frame": track["representative"],
         "first_time_s": None if first is None else round(time_of(first), 4),
         "last_time_s": None if last is None else round(time_of(last), 4),
@@ -69,7 +75,7 @@ def _track_entry(track: dict[str, Any], cloud: dict[str, Any] | None, image: str
                     "drift": track["quality"].get("drift")},
         "representative_image": image,
         "local3d": local3d,
-        "engine": track.get("engine", {}),
+        "engine": {k: v for k, v in track.get("engine", {}).items() if k in ENGINE_KEYS},
     }
 
 

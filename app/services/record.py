@@ -64,9 +64,10 @@ def _provenance(session: Session, procedure: Procedure, settings: Settings) -> d
 def record_for(session: Session, procedure: Procedure, settings: Settings, images: Images = "url") -> dict[str, Any]:
     topology = DatabaseStore(settings, procedure.id).topology()
     tracks, rep_rows = tracks_of(session, procedure.id)
+    # The facts as LocalCloud.summary() gave them (rounded), as `analyze` reads them from local3d.json.
     clouds = {c.track_id: {"ply": f"/api/tracks/{c.track_id}/local3d/cloud.ply",
-                           "viser": f"/api/tracks/{c.track_id}/local3d/cloud.viser", "point_count": c.point_count,
-                           "extent": c.extent, "score": c.score, "feasible": c.feasible}
+                           "viser": f"/api/tracks/{c.track_id}/local3d/cloud.viser",
+                           **{k: c.summary[k] for k in ("point_count", "extent", "score", "feasible")}}
               for c in session.exec(select(LocalCloudRow).where(LocalCloudRow.procedure_id == procedure.id)).all()}
     identity = current(session, procedure.id, settings)
     decisions = [{"a": d.a, "b": d.b, "a_key": d.a_key, "b_key": d.b_key, "action": d.action, "user": d.user,

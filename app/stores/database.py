@@ -174,8 +174,7 @@ class DatabaseStore:
             raise ValueError(f"prompt {prompt_id} is gone")
         columns = _track_row(self.procedure_id, prompt_id, track).model_dump(
             mode="json", exclude={"id", "created_at", "job_id"})
-        frames = [{"frame": f.frame, "x0": f.box[0], "y0": f.box[1], "x1": f.box[2], "y1": f.box[3],
-                   "score": f.score, "outside": f.outside, "mask_rle": f.mask_rle} for f in track.frames]
+        frames = [_frame_row(f.to_json(), f.mask_rle) for f in track.frames]
         path = self._kept(key)
         path.parent.mkdir(parents=True, exist_ok=True)
         partial = path.with_name(path.name + ".partial")
@@ -317,6 +316,14 @@ def _track_row(procedure_id: int, prompt_id: int | None, track: PipelineTrack) -
         work_width=track.work_size[0], work_height=track.work_size[1], quality=track.quality, nodes=track.nodes,
         ended=track.ended, engine_name=str(track.engine.get("name", "")),
         engine_version=str(track.engine.get("version", "")))
+
+
+def _frame_row(frame: dict[str, Any], mask_rle: dict | None) -> dict[str, Any]:
+    """A TrackFrameRow's columns from a frame as tracks.json holds it (TrackFrame.to_json's rounding), so
+    that Layers 3 and 4 read the same boxes from either store."""
+    x0, y0, x1, y1 = frame["box"]
+    return {"frame": frame["frame"], "x0": x0, "y0": y0, "x1": x1, "y1": y1, "score": frame["score"],
+            "outside": frame["outside"], "mask_rle": mask_rle}
 
 
 def _refresh_node_context(session: Session, procedure_id: int, doc: dict[str, Any]) -> None:
