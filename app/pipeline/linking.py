@@ -42,6 +42,11 @@ class FrameNodes:
         return self.mapping[r], self.localized[r]
 
 
+def frame_nodes_of(topology: dict[str, Any] | None) -> FrameNodes | None:
+    """The node lookup of a topology document; None before Layer 1 saved one."""
+    return None if topology is None else FrameNodes.from_topology(topology)
+
+
 def node_context(frame_nodes: FrameNodes | None, video_frames: list[int]) -> dict[str, Any]:
     """Which nodes a track's frames belong to: by mapping membership and by localization."""
     if frame_nodes is None or not video_frames:

@@ -1,5 +1,7 @@
-"""Layer 2 stage: track prompts (the given ones, or every prompt without a track) and attach node
-context from Layer 1. A prompt's earlier track is replaced, with what was derived from it.
+"""Layer 2 stage: track prompts (the given ones, or every prompt without a track). A prompt's earlier
+track is replaced, with what was derived from it. Node context is the store's to attach, from the
+topology it holds when it saves the tracks (and again whenever Layer 1 is saved): a part that reads
+Layer 1 itself may run before Layer 1 finishes, and its join after.
 It fans out: one `tracking.prompt` part per prompt; each keeps its track in the store, and the join
 saves them all at once (in prompt frame order, so track ids follow the prompts however the parts
 were shared out)."""
@@ -9,7 +11,6 @@ from __future__ import annotations
 from pydantic import Field
 
 from app.engines.load import load_engine
-from app.pipeline.linking import FrameNodes, node_context
 from app.pipeline.tracking import track_prompt
 from app.stages.base import MAX_IDS, Followups, Part, RowId, Stage, StageContext, StageParams
 
@@ -47,9 +48,6 @@ def run_prompt(ctx: StageContext) -> None:
     track = track_prompt(ctx.store.video_path(), prompt, tracker, stride=ctx.store.facts().stride, progress=report,
                          cancelled=ctx.cancelled)
     ctx.check_cancel()
-    topology = ctx.store.topology()
-    track.nodes = node_context(None if topology is None else FrameNodes.from_topology(topology),
-                               [f.frame for f in track.tracked])
     ctx.store.keep_track(ctx.job_id, prompt_id, track)
     ctx.progress(1.0, f"prompt at frame {prompt.frame}: {len(track.tracked)} frames tracked")
 

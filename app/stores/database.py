@@ -33,7 +33,7 @@ from app.models import (
 )
 from app.pipeline.assemble import FrameBox, quality_with_local3d, write_cloud_dir
 from app.pipeline.identity import IdentityParams, PairScore
-from app.pipeline.linking import FrameNodes, node_context
+from app.pipeline.linking import frame_nodes_of, node_context
 from app.pipeline.local3d import LocalCloud
 from app.pipeline.record import config_hash
 from app.pipeline.topology import TopologyResult
@@ -92,6 +92,14 @@ class DatabaseStore:
 
     def topology(self) -> dict[str, Any] | None:
         return read_document(self._topology_dir())
+
+    def _topology_now(self) -> dict[str, Any] | None:
+        """The topology, or None while a Layer 1 run swaps its folder in (save_topology removes the old
+        one first; that run's transaction then refreshes every track)."""
+        try:
+            return self.topology()
+        except FileNotFoundError:
+            return None
 
     def descriptors_path(self) -> Path:
         return self._topology_dir() / DESCRIPTORS
@@ -172,8 +180,9 @@ class DatabaseStore:
             prompt = session.get(LesionPrompt, prompt_id)
         if prompt is None or prompt.procedure_id != self.procedure_id:
             raise ValueError(f"prompt {prompt_id} is gone")
+        # Node context is derived when the track is saved (save_tracks), from the topology of that moment.
         columns = _track_row(self.procedure_id, prompt_id, track).model_dump(
-            mode="json", exclude={"id", "created_at", "job_id"})
+            mode="json", exclude={"id", "created_at", "job_id", "nodes"})
         frames = [_frame_row(f.to_json(), f.mask_rle) for f in track.frames]
         path = self._kept(key)
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -184,17 +193,23 @@ class DatabaseStore:
 
     def save_tracks(self, keys: Sequence[int], job_id: int | None) -> int:
         """Every kept track in one transaction, replacing the prompts' earlier tracks (and what was
-        derived from them). A prompt deleted while it was tracked is skipped."""
+        derived from them), with its node context from the topology saved now. A prompt deleted while
+        it was tracked is skipped."""
         unpack = zstandard.ZstdDecompressor()
         results = [json.loads(unpack.decompress(self._kept(key).read_bytes())) for key in keys]
         with session_scope() as session:
             prompt_ids = [r["track"]["prompt_id"] for r in results]
             alive = set(session.exec(select(LesionPrompt.id).where(col(LesionPrompt.id).in_(prompt_ids))).all())
+            # Read under the write lock (taken by the statement above): a Layer 1 saved beside this either
+            # has its files in place already, or its transaction comes after this one and refreshes these
+            # tracks (_topology_rows). Either way no track keeps a context older than the topology.
+            frame_nodes = frame_nodes_of(self._topology_now())
             session.exec(delete(Track).where(col(Track.prompt_id).in_(prompt_ids)))
             for result in results:
                 if result["track"]["prompt_id"] not in alive:
                     continue
-                row = Track(**result["track"], job_id=job_id)
+                visible = [f["frame"] for f in result["frames"] if not f["outside"]]
+                row = Track(**{**result["track"], "nodes": node_context(frame_nodes, visible)}, job_id=job_id)
                 session.add(row)
                 session.flush()
                 session.bulk_insert_mappings(TrackFrameRow, [{"track_id": row.id, **f} for f in result["frames"]])
@@ -327,8 +342,9 @@ def _frame_row(frame: dict[str, Any], mask_rle: dict | None) -> dict[str, Any]:
 
 
 def _refresh_node_context(session: Session, procedure_id: int, doc: dict[str, Any]) -> None:
-    """Tracks keep their node context in step with the topology they were linked to."""
-    frame_nodes = FrameNodes.from_topology(doc)
+    """Every track's node context from the topology being saved (tracks saved later derive theirs when
+    they are saved: save_tracks)."""
+    frame_nodes = frame_nodes_of(doc)
     for track in session.exec(select(Track).where(Track.procedure_id == procedure_id)).all():
         frames = session.exec(select(TrackFrameRow.frame).where(TrackFrameRow.track_id == track.id,
                                                                 TrackFrameRow.outside == False)).all()  # noqa: E712

@@ -19,7 +19,7 @@ import numpy as np
 from app.core.config import Settings
 from app.pipeline.assemble import FrameBox, quality_with_local3d, write_cloud_dir
 from app.pipeline.identity import IdentityParams, PairScore, apply_decisions
-from app.pipeline.linking import FrameNodes, node_context
+from app.pipeline.linking import FrameNodes, frame_nodes_of, node_context
 from app.pipeline.local3d import LocalCloud
 from app.pipeline.record import config_hash
 from app.pipeline.topology import TopologyResult
@@ -39,6 +39,10 @@ def _write(path: Path, doc: Any) -> None:
 
 def _read(path: Path) -> dict[str, Any] | None:
     return json.loads(path.read_text()) if path.is_file() else None
+
+
+def _node_context(frame_nodes: FrameNodes | None, track: dict[str, Any]) -> dict[str, Any]:
+    return node_context(frame_nodes, [f["frame"] for f in track["frames"] if not f["outside"]])
 
 
 class RunDirStore:
@@ -124,9 +128,9 @@ class RunDirStore:
     def _refresh_node_context(self, doc: dict[str, Any]) -> None:
         if not self._tracks:
             return
-        frame_nodes = FrameNodes.from_topology(doc)
+        frame_nodes = frame_nodes_of(doc)
         for track in self._tracks:
-            track["nodes"] = node_context(frame_nodes, [f["frame"] for f in track["frames"] if not f["outside"]])
+            track["nodes"] = _node_context(frame_nodes, track)
         self._write_tracks()
 
     # Layer 2 --------------------------------------------------------------------------------------------
@@ -141,14 +145,17 @@ class RunDirStore:
 
     def save_tracks(self, keys: Sequence[int], job_id: int | None) -> int:
         """The kept tracks, each replacing its prompt's earlier track (and that track's cloud), under a
-        new id, as the database does."""
+        new id, with its node context from the topology saved now, as the database does."""
         (self.out / "masks").mkdir(exist_ok=True)
+        frame_nodes = frame_nodes_of(self.topology())
         for key in keys:
             prompt_id, track = self._kept[key]
             self._forget([t for t, p in self._prompt_of.items() if p == prompt_id])
             self._last_id += 1
             track_id = self._last_id  # never an id a forgotten track had
-            self._tracks.append(track.to_json(track_id))
+            doc = track.to_json(track_id)
+            doc["nodes"] = _node_context(frame_nodes, doc)
+            self._tracks.append(doc)
             self._prompt_of[track_id], self._job_of[track_id] = prompt_id, job_id
             self._masks[track_id] = track.masks_json()
             _write(self.out / "masks" / f"track_{track_id}.json", self._masks[track_id])

@@ -58,7 +58,7 @@ class Track:
     source_size: tuple[int, int] = (0, 0)  # (width, height) of the video
     work_size: tuple[int, int] = (0, 0)  # (width, height) the tracker saw; masks are this size
     ended: dict = field(default_factory=dict)  # direction -> lost reason | max_frames | video_bounds
-    nodes: Any = None  # Layer 1 node context, attached by the caller
+    nodes: Any = None  # Layer 1 node context, attached by the store that saves the track
 
     @property
     def tracked(self) -> list[TrackFrame]:
