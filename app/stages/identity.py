@@ -40,4 +40,4 @@ def run(ctx: StageContext) -> None:
     ctx.progress(1.0, f"{len(pairs)} pairs: " + ", ".join(f"{v} {k}" for k, v in counts.items()))
 
 
-STAGE = Stage("identity", run, waits_for=("topology", "localize", "tracking"))
+STAGE = Stage("identity", run, waits_for=("ingest", "topology", "localize", "tracking"))

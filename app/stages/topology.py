@@ -56,5 +56,7 @@ def then_identity(ctx: StageContext) -> Followups:
     return [("identity", {})] if ctx.store.has_tracks() else []
 
 
-STAGE = Stage("topology", run, then_identity, params=TopologyStageParams, whole_video=True)
-LOCALIZE = Stage("localize", run_localize, then_identity, params=LocalizeParams, whole_video=True)
+# Both read ingest's stride; a new cut applies to the topology being built, not to the one it replaces.
+STAGE = Stage("topology", run, then_identity, params=TopologyStageParams, whole_video=True, waits_for=("ingest",))
+LOCALIZE = Stage("localize", run_localize, then_identity, params=LocalizeParams, whole_video=True,
+                 waits_for=("ingest", "topology"))

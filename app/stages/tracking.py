@@ -70,4 +70,6 @@ def then(ctx: StageContext) -> Followups:
 
 
 PART = Stage("tracking.prompt", run_prompt, params=PromptPartParams)
-STAGE = Stage("tracking", then=then, params=TrackingParams, parts=parts, part=PART.name, join=join)
+# Its parts track at ingest's stride: before ingest saves it, a procedure's stride is a placeholder.
+STAGE = Stage("tracking", then=then, params=TrackingParams, parts=parts, part=PART.name, join=join,
+              waits_for=("ingest",))
