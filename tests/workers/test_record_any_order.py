@@ -13,6 +13,7 @@ from __future__ import annotations
 import re
 import signal
 import time
+from pathlib import Path
 from typing import Any
 
 import pytest
@@ -32,29 +33,29 @@ ENDED = (JobStatus.done, JobStatus.failed, JobStatus.cancelled)
 # Where tracking races ingest, a registry stride of 2 (a real procedure's, above 5,000 frames) on this short video:
 # a stage that reads ingest's stride before ingest saved it sees the placeholder 1. (Layer 1 finds no nodes at
 # that stride here, so the other orders keep stride 1.)
-LONG_PROCEDURE_FRAMES = {"tracking before ingest": 100}
+STRIDE_2 = {"tracking before ingest": {"long_procedure_frames": 100}}
 
 
 @pytest.fixture(scope="module")
 def case(tmp_path_factory: pytest.TempPathFactory):
     """A procedure with two lesions, each seen twice (four VOC prompts), and `analyze`'s record of it with
-    `long_procedure_frames` (made once each)."""
+    some settings changed (made once each)."""
     from app.stages.in_process import analyze
     from app.synth import SynthConfig, generate
 
     root = tmp_path_factory.mktemp("procedure")
     truth = generate(SynthConfig(speed="fast", frames=160, width=160, height=144, lesions=2, seed=7), root)
-    records: dict[int, dict[str, Any]] = {}
+    records: dict[str, dict[str, Any]] = {}
 
-    def reference(long_procedure_frames: int) -> dict[str, Any]:
-        if long_procedure_frames not in records:
-            settings = get_settings().model_copy(update={"long_procedure_frames": long_procedure_frames})
-            records[long_procedure_frames] = analyze(truth.video_path, root / f"run-{long_procedure_frames}",
-                                                     settings, report=lambda *_: None, done=lambda *_: None,
-                                                     voc=truth.voc_dir)
-        return records[long_procedure_frames]
+    def reference(**changed: Any) -> dict[str, Any]:
+        key = ",".join(f"{k}={v}" for k, v in sorted(changed.items()))
+        if key not in records:
+            records[key] = analyze(truth.video_path, root / f"run-{len(records)}",
+                                   get_settings().model_copy(update=changed), report=lambda *_: None,
+                                   done=lambda *_: None, voc=truth.voc_dir)
+        return records[key]
 
-    default = reference(get_settings().long_procedure_frames)
+    default = reference()
     assert all(lesion["nodes"] for lesion in default["lesions"]) and len(default["lesions"]) == 2
     assert default["procedure"]["stride"] == 1
     return truth.video_path, truth.voc_dir, reference
@@ -118,11 +119,12 @@ def order(request: pytest.FixtureRequest, monkeypatch: pytest.MonkeyPatch) -> st
     return request.param
 
 
-def _wait_until_settled(procedure_id: int, timeout_s: float = 180) -> list[Job]:
+def _wait_until_settled(procedure_id: int, after: int = 0, timeout_s: float = 180) -> list[Job]:
+    """The procedure's jobs once all ended, an identity job asked for after job `after` among them."""
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
         jobs = _jobs(procedure_id)
-        if any(j.stage == "identity" for j in jobs) and all(j.status in ENDED for j in jobs):
+        if any(j.stage == "identity" and j.id > after for j in jobs) and all(j.status in ENDED for j in jobs):
             return jobs
         time.sleep(0.1)
     raise AssertionError("jobs did not settle: " + ", ".join(f"{j.id} {j.stage} {j.status}" for j in _jobs(procedure_id)))
@@ -166,30 +168,65 @@ ORDERS = ["parts, layer 1, join", pytest.param("tracking before ingest", marks=p
 @pytest.mark.parametrize("consumer", [1, 2], indirect=True, ids=["1-thread", "2-threads"])
 def test_the_server_gives_analyzes_record_whatever_order_its_jobs_ran_in(case, consumer, order, app, monkeypatch):
     video, voc, reference = case
-    settings = get_settings()
-    monkeypatch.setattr(settings, "long_procedure_frames", LONG_PROCEDURE_FRAMES.get(order,
-                                                                                    settings.long_procedure_frames))
-    expected = reference(settings.long_procedure_frames)
+    changed = STRIDE_2.get(order, {})
+    for name, value in changed.items():
+        monkeypatch.setattr(get_settings(), name, value)
+    expected = reference(**changed)
     with TestClient(app, follow_redirects=False) as client:
         login(client, new_user("physician"))
-        upload = client.post("/api/procedures", params={"filename": video.name, "name": video.name},
-                             content=video.read_bytes())
-        assert upload.status_code == 201, upload.text
-        pid, ingest_id = upload.json()["procedure"]["id"], upload.json()["job"]["id"]
-        deadline = time.monotonic() + 60
-        while order != "tracking before ingest" and client.get(f"/api/jobs/{ingest_id}").json()["status"] != "done":
-            assert time.monotonic() < deadline, "ingest did not finish"
-            time.sleep(0.05)
-        files = [("files", (p.name, p.read_bytes(), "application/xml")) for p in sorted(voc.glob("*.xml"))]
-        imported = client.post(f"/api/procedures/{pid}/prompts/voc", files=files)
-        assert imported.status_code == 201, imported.text
-        tracking = client.post(f"/api/procedures/{pid}/tracking", json={})
-        assert tracking.status_code == 202, tracking.text
+        pid = _upload_and_track(client, video, voc, wait_for_ingest=order != "tracking before ingest")
         jobs = _wait_until_settled(pid)
         assert all(j.status == JobStatus.done for j in jobs), [(j.stage, j.status, j.error) for j in jobs]
         _assert_order(jobs, order)
         record = client.get(f"/api/procedures/{pid}/record").json()
     assert comparable(record) == comparable(expected)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("consumer", [2], indirect=True, ids=["2-threads"])
+def test_a_new_entry_cut_gives_analyzes_record_at_that_cut(case, consumer, app):
+    """Layer 1 saved again after every layer was built: node contexts, identity and lesions follow it."""
+    video, voc, reference = case
+    cut = 50  # the median is 80
+    expected = reference(entry_cut=cut)
+    with TestClient(app, follow_redirects=False) as client:
+        login(client, new_user("physician"))
+        pid = _upload_and_track(client, video, voc, wait_for_ingest=True)
+        _wait_until_settled(pid)
+        moved = client.post(f"/api/procedures/{pid}/topology/cut", json={"video_frame": cut})
+        assert moved.status_code == 202, moved.text
+        jobs = _wait_until_settled(pid, after=moved.json()["id"])
+        assert all(j.status == JobStatus.done for j in jobs), [(j.stage, j.status, j.error) for j in jobs]
+        record = client.get(f"/api/procedures/{pid}/record").json()
+    assert record["topology"]["entry_cut"] == {**expected["topology"]["entry_cut"], "source": "physician"}
+
+    def cut_apart(doc: dict[str, Any]) -> dict[str, Any]:
+        """A physician's cut is no setting: the config and where the cut came from differ, as they should."""
+        doc = comparable(doc)
+        provenance = {k: v for k, v in doc["provenance"].items() if k not in ("config", "config_hash")}
+        return {**doc, "provenance": provenance,
+                "topology": {**doc["topology"], "entry_cut": {**doc["topology"]["entry_cut"], "source": None}}}
+
+    assert cut_apart(record) == cut_apart(expected)
+    assert cut_apart(record) != cut_apart(reference())  # the cut changed what was compared
+
+
+def _upload_and_track(client: TestClient, video: Path, voc: Path, wait_for_ingest: bool) -> int:
+    """The documented flow: upload, import the VOC files, start tracking. Returns the procedure id."""
+    upload = client.post("/api/procedures", params={"filename": video.name, "name": video.name},
+                         content=video.read_bytes())
+    assert upload.status_code == 201, upload.text
+    pid, ingest_id = upload.json()["procedure"]["id"], upload.json()["job"]["id"]
+    deadline = time.monotonic() + 60
+    while wait_for_ingest and client.get(f"/api/jobs/{ingest_id}").json()["status"] != "done":
+        assert time.monotonic() < deadline, "ingest did not finish"
+        time.sleep(0.05)
+    files = [("files", (p.name, p.read_bytes(), "application/xml")) for p in sorted(voc.glob("*.xml"))]
+    imported = client.post(f"/api/procedures/{pid}/prompts/voc", files=files)
+    assert imported.status_code == 201, imported.text
+    tracking = client.post(f"/api/procedures/{pid}/tracking", json={})
+    assert tracking.status_code == 202, tracking.text
+    return pid
 
 
 def _assert_order(jobs: list[Job], order: str) -> None:
