@@ -1,14 +1,17 @@
 """Limits and text types shared by every entry point (JSON bodies, forms, imports, the pipeline's prompt
 parser), so that a label, a note or a name is checked the same way wherever it comes in, and the one
-datetime type of every answer. Pydantic only: the pure pipeline imports it too. Path-parameter types are
+datetime type of every answer. Every text a client sends is one of these types: none holds a control
+character (PostgreSQL refuses U+0000 in text and JSON, so a NUL that got in would be a 500 there and a
+stored oddity on SQLite), and no JSON number field takes `true`/`false`. Pydantic only: the pure pipeline imports it too. Path-parameter types are
 in app/api/fields.py."""
 
 from __future__ import annotations
 
+import re
 from datetime import UTC, datetime
-from typing import Annotated
+from typing import Annotated, Any
 
-from pydantic import AfterValidator, PlainSerializer, StringConstraints
+from pydantic import AfterValidator, PlainSerializer, Strict, StringConstraints
 
 # The database's integer columns are signed 64-bit; a larger id cannot name a row.
 INT64_MAX = 2**63 - 1
@@ -19,9 +22,46 @@ NAME_MAX = 255
 PASSWORD_MAX = 128  # checked before hashing, so that a huge body costs nothing
 MAX_PROMPTS_PER_REQUEST = 1000  # one seed box per lesion appearance; a procedure has tens
 
-Label = Annotated[str, StringConstraints(strip_whitespace=True, max_length=LABEL_MAX)]
-Note = Annotated[str, StringConstraints(max_length=NOTE_MAX)]
-Name = Annotated[str, StringConstraints(strip_whitespace=True, max_length=NAME_MAX)]
+# C0 and C1 controls and DEL. (A lone surrogate, which no encoding can write, pydantic's str refuses.)
+_CONTROL = re.compile("[\x00-\x1f\x7f-\x9f]")
+_CONTROL_BUT_LINES = re.compile("[\x00-\x08\x0b\x0c\x0e-\x1f\x7f-\x9f]")
+
+
+def _refuse(pattern: re.Pattern[str], value: str) -> str:
+    found = pattern.search(value)
+    if found:
+        raise ValueError(f"holds the control character U+{ord(found.group()):04X} at position {found.start()}; "
+                         "text may not hold control characters")
+    return value
+
+
+def no_control(value: str) -> str:
+    """`value`, or ValueError naming its first control character (tab and line breaks included)."""
+    return _refuse(_CONTROL, value)
+
+
+def _no_control_but_lines(value: str) -> str:
+    return _refuse(_CONTROL_BUT_LINES, value)
+
+
+def Text(max_length: int, *, min_length: int = 0, strip: bool = False, lines: bool = False) -> Any:  # noqa: N802
+    """A text field of at most `max_length` characters and no control character (`lines`: tab and line
+    breaks allowed, as in a note). The length is checked first, so a huge value costs nothing more."""
+    return Annotated[str, StringConstraints(strip_whitespace=strip, min_length=min_length, max_length=max_length),
+                     AfterValidator(_no_control_but_lines if lines else no_control)]
+
+
+Label = Text(LABEL_MAX, strip=True)
+Note = Text(NOTE_MAX, lines=True)
+Name = Text(NAME_MAX, strip=True)
+Filename = Text(NAME_MAX, min_length=1)
+Email = Text(NAME_MAX)
+Password = Text(PASSWORD_MAX)
+
+# JSON's true and false are not numbers, but pydantic's lax mode reads false as 0 and true as 1 (a cut
+# "at frame false"). Strict refuses them (and a string of digits) while still taking 3 for a float.
+JsonInt = Annotated[int, Strict()]
+JsonFloat = Annotated[float, Strict()]
 
 
 def as_utc(value: datetime) -> datetime:

@@ -10,7 +10,7 @@ from typing import Any
 from sqlalchemy import JSON, Column, Index, UniqueConstraint
 from sqlmodel import Field, SQLModel
 
-from app.core.fields import UTCDatetime
+from app.core.fields import PASSWORD_MAX, Email, Name, Text, UTCDatetime
 
 # Named constraints so that Alembic batch migrations on SQLite can drop and alter them.
 SQLModel.metadata.naming_convention = {
@@ -57,7 +57,9 @@ class User(UserBase, table=True):
 
 
 class UserCreate(UserBase):
-    password: str = Field(min_length=8, max_length=128)
+    email: Email
+    full_name: Name = ""
+    password: Text(PASSWORD_MAX, min_length=8)
 
 
 class UserPublic(UserBase):

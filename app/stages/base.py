@@ -19,7 +19,7 @@ from typing import Annotated, Any, Protocol
 from pydantic import BaseModel, ConfigDict, Field
 
 from app.core.config import Settings
-from app.core.fields import INT64_MAX
+from app.core.fields import INT64_MAX, JsonInt
 from app.stores.base import RunStore
 
 
@@ -50,8 +50,8 @@ class StageContext(Protocol):
 
 # Row ids a stage may be given: every prompt or track of one procedure fits many times over.
 MAX_IDS = 100_000
-RowId = Annotated[int, Field(ge=1, le=INT64_MAX)]
-VideoFrame = Annotated[int, Field(ge=0, le=INT64_MAX, description="a video frame index")]
+RowId = Annotated[JsonInt, Field(ge=1, le=INT64_MAX)]
+VideoFrame = Annotated[JsonInt, Field(ge=0, le=INT64_MAX, description="a video frame index")]
 
 
 class StageParams(BaseModel):

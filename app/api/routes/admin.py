@@ -3,13 +3,15 @@
 
 from __future__ import annotations
 
+from typing import Annotated
+
 from fastapi import APIRouter, HTTPException, Query
 from sqlmodel import col, select
 
 from app.api.deps import AdminUser, SessionDep, get_or_404
 from app.api.fields import DbId
 from app.api.schemas import ArchivedProcedure, ArchivedRecord, AuditEventPublic
-from app.core.fields import INT64_MAX
+from app.core.fields import INT64_MAX, Text
 from app.models import AuditEvent, Procedure
 from app.services.identity_state import decision_log
 
@@ -33,8 +35,8 @@ def read_archived(procedure_id: DbId, session: SessionDep, admin: AdminUser) -> 
 
 
 @router.get("/audit", response_model=list[AuditEventPublic])
-def read_audit(session: SessionDep, admin: AdminUser, action: str | None = Query(None, max_length=64),
-               target_type: str | None = Query(None, max_length=32),
+def read_audit(session: SessionDep, admin: AdminUser, action: Annotated[Text(64) | None, Query()] = None,
+               target_type: Annotated[Text(32) | None, Query()] = None,
                target_id: int | None = Query(None, ge=0, le=INT64_MAX), user_id: int | None = Query(None, ge=0,
                                                                                          le=INT64_MAX),
                offset: int = Query(0, ge=0, le=INT64_MAX), limit: int = Query(200, ge=1, le=1000)) -> list[AuditEvent]:

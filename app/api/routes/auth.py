@@ -3,11 +3,11 @@
 from __future__ import annotations
 
 from fastapi import APIRouter, Depends, HTTPException, Request, Response
-from pydantic import BaseModel, Field
+from pydantic import BaseModel
 
 from app.api.deps import CurrentUser, SessionDep, check_csrf, login_or_raise, remember_device
 from app.api.schemas import Me, Ok
-from app.core.fields import NAME_MAX, PASSWORD_MAX
+from app.core.fields import PASSWORD_MAX, Email, Password, Text
 from app.models import UserPublic
 from app.services.logins import change_password, end_session, start_session
 
@@ -15,13 +15,13 @@ router = APIRouter(prefix="/api", tags=["auth"])
 
 
 class LoginBody(BaseModel):
-    email: str = Field(max_length=NAME_MAX)
-    password: str = Field(max_length=PASSWORD_MAX)
+    email: Email
+    password: Password
 
 
 class PasswordChange(BaseModel):
-    current_password: str = Field(max_length=PASSWORD_MAX)
-    new_password: str = Field(min_length=8, max_length=PASSWORD_MAX)
+    current_password: Password
+    new_password: Text(PASSWORD_MAX, min_length=8)
 
 
 @router.post("/login", response_model=Me)

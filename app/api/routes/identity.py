@@ -11,7 +11,7 @@ from sqlmodel import select
 
 from app.api.deps import ProcedureDep, SessionDep, SettingsDep, WriterUser
 from app.api.schemas import DecisionResult, IdentitySummary, LesionPublic, PairPublic, QueuePublic
-from app.core.fields import INT64_MAX, Note
+from app.core.fields import INT64_MAX, JsonInt, Note, Text
 from app.models import AuditEvent, Decision, DecisionPublic, IdentityPair, IdentityRun
 from app.pipeline.identity import pair_key
 from app.services.identity_state import current, decision_log, track_keys
@@ -84,15 +84,15 @@ def read_queue(procedure: ProcedureDep, session: SessionDep, settings: SettingsD
 
 
 class DecisionCreate(BaseModel):
-    a: int = Field(ge=1, le=INT64_MAX)
-    b: int = Field(ge=1, le=INT64_MAX)
+    a: JsonInt = Field(ge=1, le=INT64_MAX)
+    b: JsonInt = Field(ge=1, le=INT64_MAX)
     action: Literal["confirm", "reject", "undo"]
     note: Note = ""
     # The keys of the two tracks as the physician's page showed them (GET .../identity/pairs or queue).
     # When given and the tracks have changed since, the decision is refused rather than bound to tracks
     # the physician never saw.
-    a_key: str | None = Field(default=None, max_length=80)
-    b_key: str | None = Field(default=None, max_length=80)
+    a_key: Text(80) | None = None
+    b_key: Text(80) | None = None
 
 
 @router.post("/identity/decisions", response_model=DecisionResult, status_code=status.HTTP_201_CREATED)

@@ -10,6 +10,7 @@ from sqlmodel import func, select
 
 from app.api.deps import CurrentUser, ProcedureDep, SessionDep, WriterUser, get_live_or_404
 from app.api.fields import DbId
+from app.core.fields import Text
 from app.models import AuditEvent, Job, JobPublic, JobsPublic
 from app.stages import STAGES
 from app.workers import runner
@@ -18,7 +19,7 @@ router = APIRouter(prefix="/api", tags=["jobs"])
 
 
 class JobCreate(BaseModel):
-    stage: str = Field(min_length=1, max_length=32)
+    stage: Text(32, min_length=1)
     params: dict[str, Any] = Field(default_factory=dict, description="the stage's params (see each stage's "
                                    "model in app/stages); a key the stage does not read is refused")
 

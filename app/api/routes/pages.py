@@ -6,10 +6,11 @@ from typing import Annotated
 
 from fastapi import APIRouter, Depends, Form, HTTPException, Request
 from fastapi.responses import HTMLResponse, RedirectResponse
+from pydantic import AfterValidator
 
 from app.api.deps import CurrentUser, ProcedureDep, SessionDep, check_csrf, login_or_raise, remember_device
 from app.core.config import get_settings
-from app.core.fields import NAME_MAX, PASSWORD_MAX
+from app.core.fields import NAME_MAX, PASSWORD_MAX, no_control
 from app.core.security import csrf_matches, new_csrf_token
 from app.core.templating import templates
 from app.media.frame_pack import is_complete, pack_folder
@@ -20,7 +21,12 @@ router = APIRouter(include_in_schema=False)
 
 
 def _safe_next(target: str | None) -> str:
-    return target if target and target.startswith("/") and not target.startswith("//") else "/"
+    if not target or not target.startswith("/") or target.startswith("//"):
+        return "/"
+    try:
+        return no_control(target)
+    except ValueError:
+        return "/"
 
 
 @router.get("/login", response_class=HTMLResponse)
@@ -30,8 +36,9 @@ def login_page(request: Request, next: str | None = None) -> HTMLResponse:
 
 
 @router.post("/login", response_class=HTMLResponse)
-def login_form(request: Request, session: SessionDep, email: Annotated[str, Form()],
-               password: Annotated[str, Form()], csrf_token: Annotated[str, Form()] = "",
+def login_form(request: Request, session: SessionDep, email: Annotated[str, Form(), AfterValidator(no_control)],
+               password: Annotated[str, Form(), AfterValidator(no_control)],
+               csrf_token: Annotated[str, Form(), AfterValidator(no_control)] = "",
                next: Annotated[str, Form()] = "/"):
     if not csrf_matches(request.session.get("csrf"), csrf_token):
         request.session["csrf"] = new_csrf_token()

@@ -12,7 +12,7 @@ from sqlmodel import col, select
 from app.api.deps import CurrentUser, ProcedureDep, SessionDep, WriterUser, get_live_or_404
 from app.api.fields import DbId
 from app.api.schemas import ImportResult
-from app.core.fields import INT64_MAX, MAX_PROMPTS_PER_REQUEST, Label
+from app.core.fields import INT64_MAX, MAX_PROMPTS_PER_REQUEST, JsonFloat, JsonInt, Label
 from app.models import AuditEvent, LesionPrompt, Procedure, PromptPublic, Track
 from app.pipeline.tracking.prompts import (
     MAX_XML_BYTES,
@@ -31,18 +31,18 @@ MAX_VOC_FILES = 100_000
 # Each prompt becomes a track, and tracking one reads its whole stretch of video: a batch beyond
 # MAX_PROMPTS_PER_REQUEST is a mistake (every box of a VOC folder instead of one seed per appearance).
 
-Frame = Annotated[int, Field(ge=0, le=INT64_MAX, description="video frame index")]
+Frame = Annotated[JsonInt, Field(ge=0, le=INT64_MAX, description="video frame index")]
 
 
 class PromptCreate(BaseModel):
     frame: Frame
-    box: list[float] = Field(min_length=4, max_length=4, description="x0, y0, x1, y1 in source pixels")
+    box: list[JsonFloat] = Field(min_length=4, max_length=4, description="x0, y0, x1, y1 in source pixels")
     label: Label | None = None
 
 
 class PromptUpdate(BaseModel):
     frame: Frame | None = None
-    box: list[float] | None = Field(default=None, min_length=4, max_length=4)
+    box: list[JsonFloat] | None = Field(default=None, min_length=4, max_length=4)
     label: Label | None = None
 
 

@@ -15,7 +15,7 @@ from sqlmodel import func, select
 
 from app.api.deps import ProcedureDep, SessionDep, SettingsDep, WriterUser
 from app.api.schemas import Assignments, NodeGrowth, RevisitPublic, RevisitsPublic, TopologySummary
-from app.core.fields import INT64_MAX
+from app.core.fields import INT64_MAX, JsonInt, Text
 from app.models import AuditEvent, JobPublic, NodePublic, RevisitEvent, TopologyRun, TopoNode
 from app.pipeline.topology.result import DOCUMENT
 from app.workers.runner import enqueue
@@ -64,7 +64,7 @@ def read_growth(procedure: ProcedureDep, session: SessionDep, settings: Settings
 
 @router.get("/assignments", response_model=Assignments)
 def read_assignments(procedure: ProcedureDep, session: SessionDep, settings: SettingsDep,
-                     variant: str | None = None) -> Assignments:
+                     variant: Text(64) | None = None) -> Assignments:
     """Every query frame of a variant: video_frame[i], node[i] (null = not localized), mass[i]."""
     run = _run(session, procedure.id)
     doc = document(settings, run)
@@ -77,7 +77,7 @@ def read_assignments(procedure: ProcedureDep, session: SessionDep, settings: Set
 
 
 @router.get("/revisits", response_model=RevisitsPublic)
-def read_revisits(procedure: ProcedureDep, session: SessionDep, variant: str | None = None,
+def read_revisits(procedure: ProcedureDep, session: SessionDep, variant: Text(64) | None = None,
                   offset: int = Query(0, ge=0, le=INT64_MAX), limit: int = Query(500, ge=1, le=5000)) -> RevisitsPublic:
     run = _run(session, procedure.id)
     name = variant or run.adopted_variant
@@ -91,7 +91,7 @@ def read_revisits(procedure: ProcedureDep, session: SessionDep, variant: str | N
 
 
 class CutBody(BaseModel):
-    video_frame: int = Field(ge=0, le=INT64_MAX, description="the video frame at which insertion ends")
+    video_frame: JsonInt = Field(ge=0, le=INT64_MAX, description="the video frame at which insertion ends")
 
 
 @router.post("/cut", response_model=JobPublic, status_code=status.HTTP_202_ACCEPTED)

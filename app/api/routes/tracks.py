@@ -12,7 +12,7 @@ from sqlmodel import col, func, select
 from app.api.deps import CurrentUser, ProcedureDep, SessionDep, SettingsDep, WriterUser, get_live_or_404
 from app.api.fields import DbId, FrameIndex
 from app.api.schemas import TrackDetail, TrackFrames, binary
-from app.core.fields import INT64_MAX, MAX_PROMPTS_PER_REQUEST
+from app.core.fields import INT64_MAX, MAX_PROMPTS_PER_REQUEST, JsonInt
 from app.media.thumbnails import frame_outline
 from app.models import AuditEvent, Job, JobPublic, LesionPrompt, Procedure, Track, TrackFrameRow, TrackPublic
 from app.pipeline.tracking.masks import mask_to_png, rle_decode
@@ -22,7 +22,7 @@ router = APIRouter(prefix="/api", tags=["tracks"])
 
 
 class TrackingRequest(BaseModel):
-    prompt_ids: list[Annotated[int, Field(ge=1, le=INT64_MAX)]] | None = Field(
+    prompt_ids: list[Annotated[JsonInt, Field(ge=1, le=INT64_MAX)]] | None = Field(
         default=None, max_length=MAX_PROMPTS_PER_REQUEST, description="default: every prompt without a track")
 
 

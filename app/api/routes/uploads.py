@@ -4,6 +4,7 @@ as a procedure whose ingest job starts at once."""
 from __future__ import annotations
 
 import re
+from typing import Annotated
 
 from fastapi import APIRouter, HTTPException, Query, Request, status
 from pydantic import BaseModel, Field
@@ -11,7 +12,7 @@ from starlette.requests import ClientDisconnect
 
 from app.api.deps import CurrentUser, SessionDep, SettingsDep, WriterUser
 from app.api.schemas import UploadResult, UploadState
-from app.core.fields import NAME_MAX, Name
+from app.core.fields import Filename, JsonInt, Name
 from app.models import AuditEvent, JobPublic, ProcedurePublic, User
 from app.services.procedures import register_video
 from app.services.uploads import ResumableUploads, StoredVideo, UploadError, store_stream
@@ -20,8 +21,8 @@ router = APIRouter(prefix="/api", tags=["procedures"])
 
 
 class UploadCreate(BaseModel):
-    filename: str = Field(min_length=1, max_length=NAME_MAX)
-    size: int = Field(gt=0)
+    filename: Filename
+    size: JsonInt = Field(gt=0)
     name: Name | None = None
 
 
@@ -51,8 +52,8 @@ def _register(session: SessionDep, user: WriterUser, stored: StoredVideo, filena
 
 @router.post("/procedures", response_model=UploadResult, status_code=status.HTTP_201_CREATED)
 async def upload_procedure(request: Request, session: SessionDep, user: WriterUser, settings: SettingsDep,
-                           filename: str = Query(min_length=1, max_length=255),
-                           name: str | None = Query(default=None, max_length=255)) -> UploadResult:
+                           filename: Annotated[Filename, Query()],
+                           name: Annotated[Name | None, Query()] = None) -> UploadResult:
     """Upload a video as the raw request body (streamed to disk; sha256 computed while writing)."""
     length = request.headers.get("content-length")
     try:

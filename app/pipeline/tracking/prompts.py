@@ -63,7 +63,10 @@ def check_label(value: object, what: str = "label") -> str | None:
     try:
         return _LABEL.validate_python(value)
     except ValidationError as exc:
-        raise ValueError(f"{what} is {len(value)} characters long; at most {LABEL_MAX} are allowed") from exc
+        error = exc.errors()[0]
+        if error["type"] == "string_too_long":
+            raise ValueError(f"{what} is {len(value)} characters long; at most {LABEL_MAX} are allowed") from exc
+        raise ValueError(f"{what} {error['msg'].removeprefix('Value error, ')}") from exc
 
 
 def validate_box(box: object, width: int | None = None, height: int | None = None) -> Box:
@@ -191,6 +194,24 @@ def check_part_name(name: str) -> str:
     return base
 
 
+def _frame_size(size, width: int | None, height: int | None) -> tuple[int | None, int | None]:
+    """The frame size the boxes are checked against: the video's when known, else the file's <size>.
+    A <size> that names another size than the video's is refused, not rescaled: boxes drawn on another
+    rendition of the video (a proxy, a crop) would land somewhere a physician never drew them."""
+    if size is None:
+        return width, height
+    try:
+        declared = int(_text(size, "width") or 0) or None, int(_text(size, "height") or 0) or None
+    except ValueError as exc:
+        raise ValueError(f"bad <size> ({exc})") from exc
+    if width is None:
+        return declared
+    if None not in declared and declared != (width, height):
+        raise ValueError(f"<size> is {declared[0]}x{declared[1]} but the video is {width}x{height}; boxes "
+                         "are not rescaled: export them for this video's frame size")
+    return width, height
+
+
 def parse_voc_bytes(data: bytes, name: str, width: int | None = None, height: int | None = None,
                     frame_count: int | None = None) -> list[Prompt]:
     """parse_voc_file on a file's bytes; `name` stands for its file name (the frame number's fallback)."""
@@ -212,13 +233,7 @@ def parse_voc_bytes(data: bytes, name: str, width: int | None = None, height: in
         frame = _frame_from_name(name)
     if frame is None:
         raise ValueError("no frame number: neither <filename> nor the file name ends in digits")
-    size = root.find("size")
-    if size is not None and width is None:
-        try:
-            width = int(_text(size, "width") or 0) or None
-            height = int(_text(size, "height") or 0) or None
-        except ValueError as exc:
-            raise ValueError(f"bad <size> ({exc})") from exc
+    width, height = _frame_size(root.find("size"), width, height)
     prompts = []
     for k, obj in enumerate(root.findall("object")):
         bnd = obj.find("bndbox")
