@@ -103,6 +103,19 @@ def test_voc_part_names_that_are_not_file_names_are_refused(client, procedure, n
     _nothing_stored(client, pid)
 
 
+def test_a_voc_file_for_another_frame_size_is_refused_not_rescaled(client, procedure):
+    """1920x1080 boxes on a 160x120 video: the import says both sizes and stores nothing."""
+    pid = procedure["id"]
+    other = VOC.replace("<width>160</width><height>120</height>", "<width>1920</width><height>1080</height>")
+    text = other.format(name="frame_00004.jpg", label="lesion", x0=10, y0=10, x1=40, y1=40).encode()
+    files = [("files", _voc("frame_00003.xml", 3)), ("files", ("frame_00004.xml", text, "application/xml"))]
+    response = client.post(f"/api/procedures/{pid}/prompts/voc", files=files)
+    assert response.status_code == 422, response.text
+    [[where, why]] = response.json()["detail"]["problems"]
+    assert where == "frame_00004.xml" and "1920x1080 but the video is 160x120" in why and "not rescaled" in why
+    _nothing_stored(client, pid)
+
+
 def test_voc_folder_upload_keeps_working(client, procedure):
     """A browser's folder upload names parts `folder/file.xml` and may carry non-XML files."""
     pid = procedure["id"]
