@@ -44,6 +44,14 @@ class Settings(BaseSettings):
     # separated; "*" for any). Empty: the headers are ignored and the client is the TCP peer, so that
     # nobody can rename themselves past the per-client login limit by sending the header.
     trusted_proxies: str = ""
+    # The frame sizes an upload may have (each side, pixels). Below the minimum there is too little image
+    # for Layer 1's local features (a 16-pixel-wide video has none); above the maximum one decoded frame
+    # alone takes hundreds of MB at every stage. 4096 admits 4K UHD (3840x2160).
+    video_min_side: int = Field(default=32, ge=2)
+    video_max_side: int = Field(default=4096, ge=2)
+    # A request body that stops arriving (a client that sent half and went quiet) gets a 408 after this
+    # many seconds without a byte, instead of holding its connection and upload slot forever.
+    body_timeout_s: float = Field(default=60.0, gt=0)
 
     queue_backend: Literal["sqlite", "redis", "immediate"] = "sqlite"
     redis_url: str = "redis://127.0.0.1:6379/0"
@@ -132,6 +140,9 @@ class Settings(BaseSettings):
         except ValueError as exc:
             problems.append(f"LESIONMAP_IDENTITY_ settings: {exc}")
         problems += _proxy_problems(self.trusted_proxies)
+        if self.video_min_side > self.video_max_side:
+            problems.append(f"LESIONMAP_VIDEO_MIN_SIDE={self.video_min_side} is above "
+                            f"LESIONMAP_VIDEO_MAX_SIDE={self.video_max_side}")
         if self.queue_backend == "redis" and not self.redis_url.startswith(("redis://", "rediss://", "unix://")):
             problems.append("LESIONMAP_REDIS_URL must be a redis:// URL when the queue backend is redis")
         if problems:
@@ -166,6 +177,7 @@ class Settings(BaseSettings):
         skip = {"secret_key", "database_url", "data_dir", "redis_url", "queue_backend", "job_max_attempts",
                 "job_max_deaths", "job_death_backoff_s",
                 "body_max_bytes", "import_max_bytes", "upload_expiry_hours", "uploads_per_user_max",
+                "video_min_side", "video_max_side", "body_timeout_s",
                 "worker_nice", "worker_threads", "frame_pack"}
         return json.loads(self.model_dump_json(exclude=skip))
 

@@ -43,6 +43,14 @@ def _open(path: Path) -> av.container.InputContainer:
     return container
 
 
+def damaged(frame: int, exc: BaseException) -> VideoError:
+    """A decode failure part-way through, in words: where, and what to do about it. The raw FFmpeg
+    message (`avcodec_send_packet()`) tells a physician nothing; the frame tells where the file broke."""
+    reason = getattr(exc, "strerror", None) or exc.__class__.__name__
+    return VideoError(f"the video is damaged near frame {frame}: its data there cannot be decoded ({reason}); "
+                      "re-export or re-encode the video and upload it again")
+
+
 def _fps(stream: av.video.stream.VideoStream) -> float:
     rate = stream.average_rate or stream.guessed_rate
     return float(rate) if rate else 0.0
@@ -138,6 +146,7 @@ def iter_frames(path: Path, stride: int = 1, width: int | None = None,
                 start: int = 0, stop: int | None = None) -> Iterator[tuple[int, np.ndarray]]:
     """Sequential decode of frames start, start+stride, ... < stop as (video frame index, rgb)."""
     container = _open(path)
+    index = -1
     try:
         stream = container.streams.video[0]
         stream.thread_type = "AUTO"
@@ -146,6 +155,8 @@ def iter_frames(path: Path, stride: int = 1, width: int | None = None,
                 break
             if index >= start and (index - start) % stride == 0:
                 yield index, _resized(frame, width)
+    except av.error.FFmpegError as exc:
+        raise damaged(index + 1, exc) from exc
     finally:
         container.close()
 
@@ -168,6 +179,7 @@ def iter_decoded(path: Path, stride: int = 1, width: int | None = None,
     path = Path(path)
     packets = _packet_index(str(path.resolve()), *_identity(path)) if stride > 1 else None
     container = _open(path)
+    index = -1
     try:
         stream = container.streams.video[0]
         stream.thread_type = "AUTO"
@@ -179,6 +191,8 @@ def iter_decoded(path: Path, stride: int = 1, width: int | None = None,
                 if full is not None:
                     full(index, _planes(frame))
                 yield DecodedFrame(index, time_s, _resized(frame, width), frame.width, frame.height)
+    except av.error.FFmpegError as exc:
+        raise damaged(index + 1, exc) from exc
     finally:
         container.close()
 
@@ -363,14 +377,16 @@ class VideoFrames:
         def needed(at: int) -> bool:
             return start <= at < stop and (at - start) % stride == 0
 
+        reached = start
         try:
             for index, frame in _decoded(self._container, stream, self._index, needed):
                 if index >= stop:
                     return
+                reached = max(reached, index + 1)
                 if needed(index):
                     yield index, _resized(frame, self.width)
-        except (av.error.InvalidDataError, av.error.FFmpegError) as exc:
-            raise VideoError(f"decoding failed near frame {start}: {exc}") from exc
+        except av.error.FFmpegError as exc:
+            raise damaged(reached, exc) from exc
 
     def read(self, index: int, fmt: str = "rgb24") -> np.ndarray | None:
         """Frame `index` in `fmt` (rgb24 or bgr24), or None past the end. The decoder keeps its place
@@ -411,9 +427,9 @@ class VideoFrames:
         except VideoError:
             self._decoder = None
             raise
-        except (av.error.InvalidDataError, av.error.FFmpegError) as exc:
+        except av.error.FFmpegError as exc:
             self._decoder = None
-            raise VideoError(f"decoding failed near frame {index}: {exc}") from exc
+            raise damaged(index, exc) from exc
         self._decoder = None
         return None
 

@@ -83,6 +83,11 @@ def _finalise(settings: Settings, part: Path, suffix: str, digest: str, size: in
     except VideoError as exc:
         part.unlink(missing_ok=True)
         raise UploadError(422, f"the file is not a usable video: {exc}") from exc
+    low, high = settings.video_min_side, settings.video_max_side
+    if not (low <= info.width <= high and low <= info.height <= high):
+        part.unlink(missing_ok=True)
+        raise UploadError(422, f"the video is {info.width}x{info.height} pixels; each side must be between "
+                               f"{low} and {high} (LESIONMAP_VIDEO_MIN_SIDE / _MAX_SIDE)")
     settings.videos_dir.mkdir(parents=True, exist_ok=True)
     final = settings.videos_dir / f"{digest}{suffix}"
     os.replace(part, final)

@@ -79,3 +79,13 @@ def write_blob_video(path: Path, frames: int = 30, size: tuple[int, int] = (160,
 def blob_box(i: int) -> list[float]:
     cx, cy = 40 + 2 * i, 60
     return [cx - 14.0, cy - 14.0, cx + 14.0, cy + 14.0]
+
+
+def damage(path: Path, out: Path, at: float = 0.5, length: int = 2000) -> Path:
+    """A copy of the video with `length` bytes zeroed `at` (a share of the file) into it: the container
+    and its start still read, the frames whose data lay there do not decode."""
+    data = bytearray(path.read_bytes())
+    start = int(len(data) * at)
+    data[start:start + length] = bytes(min(length, len(data) - start))
+    out.write_bytes(bytes(data))
+    return out

@@ -231,7 +231,9 @@ class ClassicalDescriptor(Descriptor):
         counts = np.array([f.sift.shape[0] for f in features])
         total = int(counts.sum())
         if total < p.clusters * 4:
-            raise ValueError(f"too few local features ({total}) to learn a {p.clusters}-word codebook")
+            raise ValueError(f"too few local features ({total}) in the whole video to learn a {p.clusters}-word "
+                             "codebook: its frames show almost no texture to recognise places by (blank, dark "
+                             "or very narrow frames)")
         per_frame = max(1, int(np.ceil(p.codebook_descriptors / max(len(features), 1))))
         sample = []
         for f in features:
