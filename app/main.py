@@ -1,5 +1,5 @@
 """create_app(): FastAPI with routers, static files, templates, the login redirect, the request body
-cap (app/api/body_limit.py) and the security headers (app/api/security_headers.py)."""
+cap (app/api/body_limit.py) and timeout (app/api/body_timeout.py) and the security headers (app/api/security_headers.py)."""
 
 from __future__ import annotations
 
@@ -12,6 +12,7 @@ from starlette.middleware.sessions import SessionMiddleware
 
 from app import __version__
 from app.api.body_limit import BodyLimit, body_limit_for
+from app.api.body_timeout import BodyTimeout
 from app.api.deps import LoginRequired, get_current_user
 from app.api.routes import (
     admin,
@@ -44,6 +45,7 @@ def create_app() -> FastAPI:
     # Added last, so outermost: the cap stops a body before anything reads it, and the headers go on
     # every response, the cap's 413 included.
     app.add_middleware(BodyLimit, limit_for=body_limit_for(settings))
+    app.add_middleware(BodyTimeout, timeout_s=settings.body_timeout_s)
     app.add_middleware(SecurityHeaders, production=settings.env == "production", docs_policy=docs_csp())
 
     @app.exception_handler(LoginRequired)

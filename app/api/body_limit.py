@@ -42,9 +42,9 @@ class BodyLimit:
             try:
                 too_large = int(declared) > limit
             except ValueError:
-                return await _reply(send, 400, "Content-Length is not a number")
+                return await reply(send, 400, "Content-Length is not a number")
             if too_large:
-                return await _reply(send, 413, BodyTooLarge(limit).detail)
+                return await reply(send, 413, BodyTooLarge(limit).detail)
         received, started = 0, False
 
         async def counted() -> Message:
@@ -66,10 +66,10 @@ class BodyLimit:
         except BodyTooLarge as exc:
             if started:
                 raise
-            await _reply(send, 413, exc.detail)
+            await reply(send, 413, exc.detail)
 
 
-async def _reply(send: Send, status: int, detail: str) -> None:
+async def reply(send: Send, status: int, detail: str) -> None:
     body = json.dumps({"detail": detail}).encode()
     await send({"type": "http.response.start", "status": status,
                 "headers": [(b"content-type", b"application/json"), (b"content-length", str(len(body)).encode()),
