@@ -85,11 +85,13 @@ def prepare(args: argparse.Namespace) -> int:
     stored = store_file(settings, truth.video_path)
     with session_scope() as session:
         if session.exec(live(select(Procedure)).where(Procedure.sha256 == stored.sha256)).first():
+            stored.staged.unlink()  # the copy made to check; the procedure holds the video already
             print("demo: the demo procedure is already analysed", flush=True)
             return 0
         user = session.exec(select(User).where(User.email == DEMO_EMAIL)).one()
         print("demo: ingest and Layer 1 (topology, revisits)…", flush=True)
-        procedure, _ = register_video(session, user.id, stored, truth.video_path.name, "Demo procedure (synthetic)")
+        procedure, _ = register_video(session, settings, user.id, stored, truth.video_path.name,
+                                      "Demo procedure (synthetic)")
         # The dataset's boxes are the prompts, as the paper used REAL-Colon's: the first box of each
         # appearance seeds a track (the ids in the files are never read by a stage).
         prompts = seed_prompts(load_voc_dir(truth.voc_dir, procedure.width, procedure.height,

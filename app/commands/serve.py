@@ -1,5 +1,5 @@
-"""`lesionmap serve`: migrate, start one worker process (restarted when it dies), and serve the web
-app on loopback."""
+"""`lesionmap serve`: migrate, remove orphaned files (`lesionmap sweep`), start one worker process
+(restarted when it dies), and serve the web app on loopback."""
 
 from __future__ import annotations
 
@@ -38,11 +38,15 @@ def uvicorn_config(settings: Settings, host: str, port: int, app: object = "app.
 def serve(host: str, port: int, start_worker: bool) -> int:
     import uvicorn
 
+    from app.commands.sweep import sweep
     from app.core.migrate import upgrade
     from app.workers.supervisor import Supervisor
 
     settings = get_settings()
     upgrade()
+    swept = sweep(dry_run=False)
+    if len(swept) > 1:  # the last line is the total; alone, nothing was found
+        print("\n".join(f"sweep: {line}" for line in swept), flush=True)
     worker = None
     if start_worker and settings.queue_backend != "immediate":
         worker = Supervisor(worker_argv()).start()

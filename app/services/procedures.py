@@ -15,7 +15,7 @@ from sqlmodel import Session, SQLModel, col, func, select
 from app.core.config import Settings
 from app.models import AuditEvent, Job, JobStatus, LocalCloudRow, Procedure, User, utcnow
 from app.services.artifacts import artifacts_of
-from app.services.uploads import StoredVideo, safe_name
+from app.services.uploads import StoredVideo, place, safe_name
 from app.workers.runner import enqueue, request_cancel
 
 # Kept when a procedure is deleted: the tombstone, the decision log (an archive of what physicians
@@ -23,23 +23,44 @@ from app.workers.runner import enqueue, request_cancel
 _KEPT_ON_DELETE = {"procedure", "decision", "job"}
 
 
-def register_video(session: Session, user_id: int, stored: StoredVideo, filename: str,
+def register_video(session: Session, settings: Settings, user_id: int, stored: StoredVideo, filename: str,
                    name: str | None = None) -> tuple[Procedure, Job]:
+    """The procedure row first, then the video into place, then the commit: a row the database refuses
+    fails before the file moves (the staged file is dropped), and a commit that fails after the move
+    takes the file back unless another procedure holds the same bytes. No video is left unowned."""
     info = stored.info
-    procedure = Procedure(
-        name=(name or filename).strip()[:255] or filename, owner_id=user_id, video_file=stored.relative_path,
-        original_filename=safe_name(filename), sha256=stored.sha256, size_bytes=stored.size_bytes,
-        fps=info.fps, frame_count=info.frame_count, width=info.width, height=info.height, codec=info.codec,
-    )
-    session.add(procedure)
-    session.flush()
-    session.add(AuditEvent(user_id=user_id, action="upload", target_type="procedure", target_id=procedure.id,
-                           detail={"sha256": stored.sha256, "size": stored.size_bytes}))
-    session.commit()
+    try:
+        procedure = Procedure(
+            name=(name or filename).strip()[:255] or filename, owner_id=user_id, video_file=stored.relative_path,
+            original_filename=safe_name(filename), sha256=stored.sha256, size_bytes=stored.size_bytes,
+            fps=info.fps, frame_count=info.frame_count, width=info.width, height=info.height, codec=info.codec,
+        )
+        session.add(procedure)
+        session.flush()
+        session.add(AuditEvent(user_id=user_id, action="upload", target_type="procedure", target_id=procedure.id,
+                               detail={"sha256": stored.sha256, "size": stored.size_bytes}))
+        session.flush()
+    except BaseException:
+        session.rollback()
+        stored.staged.unlink(missing_ok=True)
+        raise
+    final = place(settings, stored)
+    try:
+        session.commit()
+    except BaseException:
+        session.rollback()
+        if not _holders(session, stored.relative_path):
+            final.unlink(missing_ok=True)
+        raise
     job = enqueue(session, procedure.id, "ingest")
     session.refresh(procedure)
     session.refresh(job)
     return procedure, job
+
+
+def _holders(session: Session, video_file: str) -> int:
+    """Live procedures whose video is this file (videos are stored once per content)."""
+    return session.exec(live(select(func.count()).select_from(Procedure)).where(Procedure.video_file == video_file)).one()
 
 
 def live(query):  # noqa: ANN001, ANN201 - a select() over Procedure
@@ -65,9 +86,7 @@ def delete_procedure(session: Session, settings: Settings, procedure: Procedure,
                            detail={"sha256": procedure.sha256, "owner_id": procedure.owner_id}))
     session.commit()
     shutil.rmtree(artifacts_of(settings, procedure), ignore_errors=True)
-    sharing = session.exec(live(select(func.count()).select_from(Procedure))
-                           .where(Procedure.video_file == procedure.video_file)).one()
-    if not sharing:  # videos are stored once per content; another live procedure may hold the same file
+    if not _holders(session, procedure.video_file):  # another live procedure may hold the same file
         (settings.data_dir / procedure.video_file).unlink(missing_ok=True)
 
 

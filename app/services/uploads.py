@@ -2,8 +2,9 @@
 
 Two ways in: one streaming request (the whole file as the body), or a resumable upload (create,
 PUT chunks at the current offset, complete) that survives a dropped connection. Either way the
-file is hashed while written, validated by decoding, and atomically renamed into place; a file that
-fails validation leaves nothing behind. Disk writes, hashing and decoding run in a worker thread, off
+file is hashed while written and validated by decoding; a file that fails validation leaves nothing
+behind. A valid one waits under uploads/ until its procedure row is written, and is then atomically
+renamed into place (`place`, from register_video): a file under videos/ always has a row. Disk writes, hashing and decoding run in a worker thread, off
 the event loop that serves every other request.
 
 A resumable upload nobody touched for `upload_expiry_hours` is deleted (swept whenever one is created
@@ -45,10 +46,22 @@ class UploadError(Exception):
 
 @dataclass
 class StoredVideo:
-    relative_path: str
+    relative_path: str  # where it goes, under the data directory: videos/<sha256><suffix>
     sha256: str
     size_bytes: int
     info: VideoInfo
+    staged: Path  # where it waits, validated, until a row owns it
+
+
+def place(settings: Settings, stored: StoredVideo) -> Path:
+    """Move a validated video to its content-addressed place (replacing the same bytes if another
+    procedure holds them). Its time is set to now: the orphan sweep spares files this young, so a video
+    placed a moment before its row commits is not taken for an orphan."""
+    final = settings.data_dir / stored.relative_path
+    final.parent.mkdir(parents=True, exist_ok=True)
+    os.replace(stored.staged, final)
+    os.utime(final)
+    return final
 
 
 @dataclass
@@ -74,7 +87,7 @@ def safe_name(filename: str) -> str:
 
 
 def _finalise(settings: Settings, part: Path, suffix: str, digest: str, size: int) -> StoredVideo:
-    """Validate by decoding, then atomically move the file under videos/<sha256><suffix>."""
+    """Validate by decoding; the file stays where it is until `place`."""
     if size == 0:
         part.unlink(missing_ok=True)
         raise UploadError(422, "the file is empty")
@@ -88,10 +101,8 @@ def _finalise(settings: Settings, part: Path, suffix: str, digest: str, size: in
         part.unlink(missing_ok=True)
         raise UploadError(422, f"the video is {info.width}x{info.height} pixels; each side must be between "
                                f"{low} and {high} (LESIONMAP_VIDEO_MIN_SIDE / _MAX_SIDE)")
-    settings.videos_dir.mkdir(parents=True, exist_ok=True)
     final = settings.videos_dir / f"{digest}{suffix}"
-    os.replace(part, final)
-    return StoredVideo(str(final.relative_to(settings.data_dir)), digest, size, info)
+    return StoredVideo(final.relative_to(settings.data_dir).as_posix(), digest, size, info, part)
 
 
 async def store_stream(settings: Settings, chunks: AsyncIterator[bytes], filename: str,
@@ -158,9 +169,9 @@ class ResumableUploads:
     def _part(self, upload_id: str) -> Path:
         return self.root / f"{upload_id}.part"
 
-    def sweep(self) -> list[str]:
-        """Delete every pending upload (and any stray .part, e.g. of a streamed upload cut off by a
-        crash) untouched for longer than the expiry. Returns the ids deleted."""
+    def expired(self) -> list[str]:
+        """The pending uploads (and stray .part files, e.g. of a streamed upload cut off by a crash, or
+        a validated video whose registration never finished) untouched for longer than the expiry."""
         cutoff = time.time() - self.settings.upload_expiry_hours * 3600
         newest: dict[str, float] = {}
         for path in self.root.iterdir():
@@ -170,7 +181,14 @@ class ResumableUploads:
                 except FileNotFoundError:
                     continue  # taken by a concurrent sweep or complete
                 newest[path.stem] = max(newest.get(path.stem, 0.0), mtime)
-        gone = [stem for stem, mtime in newest.items() if mtime < cutoff]
+        return [stem for stem, mtime in newest.items() if mtime < cutoff]
+
+    def files_of(self, stem: str) -> list[Path]:
+        return [p for p in (self._part(stem), self.root / f"{stem}.json") if p.exists()]
+
+    def sweep(self) -> list[str]:
+        """Delete the expired uploads; returns their ids."""
+        gone = self.expired()
         for stem in gone:
             self._part(stem).unlink(missing_ok=True)
             (self.root / f"{stem}.json").unlink(missing_ok=True)
@@ -279,7 +297,8 @@ class ResumableUploads:
 
 
 def store_file(settings: Settings, source: Path) -> StoredVideo:
-    """Copy a local video into the data directory the way an upload is stored (hash, validate, rename)."""
+    """Copy a local video into the data directory the way an upload is stored (hash, validate; register_video
+    moves it into place)."""
     suffix = _suffix(source.name)
     tmp_dir = settings.data_dir / "uploads"
     tmp_dir.mkdir(parents=True, exist_ok=True)

@@ -44,9 +44,9 @@ def audit(session: SessionDep, user: User, action: str, **detail: object) -> Non
     session.commit()
 
 
-def _register(session: SessionDep, user: WriterUser, stored: StoredVideo, filename: str,
+def _register(session: SessionDep, settings: SettingsDep, user: WriterUser, stored: StoredVideo, filename: str,
               name: str | None) -> UploadResult:
-    procedure, job = register_video(session, user.id, stored, filename, name)
+    procedure, job = register_video(session, settings, user.id, stored, filename, name)
     return UploadResult(procedure=ProcedurePublic.model_validate(procedure), job=JobPublic.model_validate(job))
 
 
@@ -62,7 +62,7 @@ async def upload_procedure(request: Request, session: SessionDep, user: WriterUs
         raise _upload_error(exc) from exc
     except ClientDisconnect:
         raise _gone() from None
-    return _register(session, user, stored, filename, name)
+    return _register(session, settings, user, stored, filename, name)
 
 
 @router.post("/uploads", response_model=UploadState, status_code=status.HTTP_201_CREATED)
@@ -127,7 +127,7 @@ def complete_upload(upload_id: str, session: SessionDep, user: WriterUser, setti
         stored = uploads.complete(upload)
     except UploadError as exc:
         raise _upload_error(exc) from exc
-    return _register(session, user, stored, upload.filename, upload.name or None)
+    return _register(session, settings, user, stored, upload.filename, upload.name or None)
 
 
 @router.delete("/uploads/{upload_id}", status_code=status.HTTP_204_NO_CONTENT)
