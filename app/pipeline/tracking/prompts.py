@@ -16,7 +16,7 @@ from defusedxml import DefusedXmlException
 from defusedxml import ElementTree as SafeET
 from pydantic import TypeAdapter, ValidationError
 
-from app.core.fields import INT64_MAX, LABEL_MAX, NAME_MAX, Label
+from app.core.fields import INT64_MAX, LABEL_MAX, NAME_MAX, Label, no_control
 
 Box = tuple[float, float, float, float]
 SOURCES = ("api", "voc", "json")
@@ -187,8 +187,10 @@ def check_part_name(name: str) -> str:
     base = name.replace("\\", "/").rsplit("/", 1)[-1]
     if base in ("", ".", ".."):
         raise ValueError("not a file name")
-    if any(ord(c) < 32 or ord(c) == 127 for c in base):
-        raise ValueError("the file name holds a NUL or control character")
+    try:
+        no_control(base)
+    except ValueError:
+        raise ValueError("the file name holds a NUL or control character") from None
     if len(base) > NAME_MAX:
         raise ValueError(f"the file name is {len(base)} characters long; at most {NAME_MAX} are allowed")
     return base
