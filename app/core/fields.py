@@ -2,8 +2,8 @@
 parser), so that a label, a note or a name is checked the same way wherever it comes in, and the one
 datetime type of every answer. Every text a client sends is one of these types: none holds a control
 character (PostgreSQL refuses U+0000 in text and JSON, so a NUL that got in would be a 500 there and a
-stored oddity on SQLite), and no JSON number field takes `true`/`false`. Pydantic only: the pure pipeline imports it too. Path-parameter types are
-in app/api/fields.py."""
+stored oddity on SQLite), and no JSON number field takes `true`/`false`. Pydantic only: the pure
+pipeline imports it too. Path-parameter types are in app/api/fields.py."""
 
 from __future__ import annotations
 

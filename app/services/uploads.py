@@ -4,8 +4,8 @@ Two ways in: one streaming request (the whole file as the body), or a resumable 
 PUT chunks at the current offset, complete) that survives a dropped connection. Either way the
 file is hashed while written and validated by decoding; a file that fails validation leaves nothing
 behind. A valid one waits under uploads/ until its procedure row is written, and is then atomically
-renamed into place (`place`, from register_video): a file under videos/ always has a row. Disk writes, hashing and decoding run in a worker thread, off
-the event loop that serves every other request.
+renamed into place (`place`, from register_video): a file under videos/ always has a row. Disk writes,
+hashing and decoding run in a worker thread, off the event loop that serves every other request.
 
 A resumable upload nobody touched for `upload_expiry_hours` is deleted (swept whenever one is created
 or read), and a user holds at most `uploads_per_user_max` at a time: each may claim up to the upload
@@ -278,6 +278,7 @@ class ResumableUploads:
             raise UploadError(409, f"upload incomplete: {upload.offset} of {upload.size} bytes received")
         part = self._part(upload.id)
         try:
+            os.utime(part)  # the expiry sweep goes by time: the last chunk may be hours old
             digest = sha256_of(part)
             # The claim: once its description is gone, a discard finds no upload and cannot take the
             # file from under the procedure about to be registered.
