@@ -62,7 +62,7 @@ def test_a_stalled_upload_is_a_408_and_leaves_no_file(server, video, data_dir):
     conn.request("POST", "/api/login", json.dumps({"email": new_user(), "password": PASSWORD}),
                  {"Content-Type": "application/json"})
     login = conn.getresponse()
-    cookie = login.getheader("set-cookie").split(";")[0]
+    cookie = "; ".join(c.split(";")[0] for c in login.headers.get_all("set-cookie"))
     csrf = json.loads(login.read())["csrf_token"]
     conn.close()
     uploads = data_dir / "uploads"
