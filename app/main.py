@@ -1,5 +1,7 @@
 """create_app(): FastAPI with routers, static files, templates, the login redirect, the request body
-cap (app/api/body_limit.py) and timeout (app/api/body_timeout.py) and the security headers (app/api/security_headers.py)."""
+cap (app/api/body_limit.py) and timeout (app/api/body_timeout.py), the security headers
+(app/api/security_headers.py), `Allow` on every 405 (app/api/allow.py), and an OpenAPI document that
+declares every error (app/api/responses.py)."""
 
 from __future__ import annotations
 
@@ -11,9 +13,11 @@ from fastapi.staticfiles import StaticFiles
 from starlette.middleware.sessions import SessionMiddleware
 
 from app import __version__
+from app.api.allow import AllowHeader
 from app.api.body_limit import BodyLimit, body_limit_for
 from app.api.body_timeout import BodyTimeout
 from app.api.deps import LoginRequired, get_current_user
+from app.api.responses import contract_openapi
 from app.api.routes import (
     admin,
     auth,
@@ -42,6 +46,7 @@ def create_app() -> FastAPI:
     app = FastAPI(title="lesionmap", version=__version__, docs_url=None, redoc_url=None, openapi_url=None)
     app.add_middleware(SessionMiddleware, secret_key=settings.secret_key, session_cookie="lesionmap_session",
                        same_site="lax", https_only=settings.env == "production", max_age=12 * 3600)
+    app.add_middleware(AllowHeader)
     # Added last, so outermost: the cap stops a body before anything reads it, and the headers go on
     # every response, the cap's 413 included.
     app.add_middleware(BodyLimit, limit_for=body_limit_for(settings))
@@ -67,4 +72,5 @@ def create_app() -> FastAPI:
                    prompts.router, tracks.router, local3d.router, identity.router, record.router,
                    reports.router, admin.router):
         app.include_router(router, dependencies=[Depends(get_current_user)])
+    app.openapi = lambda: contract_openapi(app)
     return app

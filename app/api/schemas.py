@@ -45,6 +45,29 @@ class Ok(Document):
     ok: bool
 
 
+# --- errors -----------------------------------------------------------------------------------------
+# One model for every error answer, whatever raised it (a route, a dependency, request validation, the
+# body cap): `detail` is a sentence, FastAPI's list of validation issues, or a message with the
+# problems of a refused batch (stage params, an import). app/api/responses.py declares it for every
+# status code each route answers.
+
+class ValidationIssue(Open):
+    """One problem of a request that failed validation (FastAPI's shape; `input` and `ctx` may follow)."""
+
+    loc: list[str | int] = Field(description="where: body, query, path, header or cookie, then the field")
+    msg: str
+    type: str
+
+
+class Problems(Open):
+    message: str
+    problems: list[dict[str, Any] | list[Any]] = Field(description="each refused item, and why")
+
+
+class ErrorResponse(BaseModel):
+    detail: str | list[ValidationIssue] | Problems
+
+
 # --- auth, admin, uploads ---------------------------------------------------------------------------
 
 class Me(BaseModel):

@@ -1,27 +1,56 @@
-"""Schemathesis over the OpenAPI spec, in process against the ASGI app, logged in as a physician
-(session cookie + X-CSRF-Token): no request may answer a 5xx (66 of 14,430 requests once did), and
-every successful answer must match the response schema that the spec declares for it.
+"""Schemathesis over the OpenAPI document, in process against the ASGI app, logged in as a physician
+(session cookie + X-CSRF-Token), with every check it has but the ones turned off below (each with its
+reason). Phases: the explicit examples, coverage (boundary values, each constraint broken in turn,
+methods the path does not serve) and fuzzing, with positive and negative data. It fails on a 5xx, an
+answer outside its declared schema or status codes, an OPTIONS or other unserved method without a
+correct `Allow`, or schema-breaking data that is accepted.
 
-Path ids are drawn half the time from a real procedure with prompts, tracks, a local cloud and
-identity pairs, so that the routes get past their 404s; deletes run last so that they do not take
-those rows from the others. Bounded by examples per operation and a wall-clock budget:
-LESIONMAP_FUZZ_EXAMPLES (default 30) and LESIONMAP_FUZZ_BUDGET_S (default 300)."""
+Path ids are drawn half the time from a real procedure with prompts, tracks, a local cloud and identity
+pairs, so that the routes get past their 404s; deletes never borrow them, so they cannot take those rows
+from the other operations. Bounded by examples per operation (LESIONMAP_FUZZ_EXAMPLES, default 10);
+runs on SQLite in `pytest -m slow` and on PostgreSQL in scripts/test-scaleout.sh."""
 
 from __future__ import annotations
 
 import os
-import time
-from collections import Counter
+from dataclasses import dataclass
 
 import pytest
+import schemathesis
+from hypothesis import HealthCheck, settings
+from hypothesis import strategies as st
+from schemathesis.config import SchemathesisConfig
+from schemathesis.python import asgi
 
 from tests.utils.users import PASSWORD, new_user
 from tests.utils.videos import blob_box, write_blob_video
 
-EXAMPLES = int(os.environ.get("LESIONMAP_FUZZ_EXAMPLES", "30"))
-BUDGET_S = float(os.environ.get("LESIONMAP_FUZZ_BUDGET_S", "300"))
-# Ending or changing the fuzzer's own session would turn every later request into a 401.
-SKIPPED = {"POST /api/login", "POST /api/logout", "POST /api/me/password"}
+EXAMPLES = int(os.environ.get("LESIONMAP_FUZZ_EXAMPLES", "10"))
+# Ending or changing the fuzzer's own session would turn every later request into a 401; a login it
+# sent would count failures against its own client until the throttle answered 429.
+SKIPPED = "^/api/(login|logout|me/password)$"
+CHECKS_OFF = {
+    # Schema-valid data is refused on purpose where the schema cannot say why: an id that names no
+    # row (404), a frame past the procedure's end or a box outside its frame (422), a stage already
+    # running (409), a body over its cap (413). The other checks still hold each of those answers to
+    # its declared code and error model.
+    "positive_data_acceptance": {"enabled": False},
+    # Stateful checks that follow links between operations; the document declares no links, and the
+    # seeded procedure (not the fuzzer's own creations) is what the ids come from.
+    "use_after_free": {"enabled": False},
+    "ensure_resource_availability": {"enabled": False},
+}
+CONFIG = {
+    "generation": {"mode": "all", "max-examples": EXAMPLES, "deterministic": True},
+    "phases": {"stateful": {"enabled": False}},
+    "checks": CHECKS_OFF,
+}
+
+
+@dataclass
+class Fuzzer:
+    client: object
+    token: str
 
 
 def _seed(client, host: str, token: str, tmp_path) -> dict[str, object]:
@@ -42,71 +71,39 @@ def _seed(client, host: str, token: str, tmp_path) -> dict[str, object]:
             "upload_id": upload["id"], "registry_index": 3, "frame": 10, "kind": "viser"}
 
 
-@pytest.mark.slow
-def test_no_request_from_the_spec_is_a_server_error(app, tmp_path):
-    import schemathesis
-    from hypothesis import HealthCheck, given, settings
-    from hypothesis import strategies as st
-    from schemathesis.core import NotSet
-    from schemathesis.python import asgi
-    from schemathesis.specs.openapi.checks import response_schema_conformance
+def _app():
+    from app.main import create_app
 
-    schema = schemathesis.openapi.from_dict(app.openapi())
-    schema.app = app
-    operations = [r.ok() for r in schema.get_all_operations()]
-    # Deletes last, the procedure's the very last: each takes rows that the operations before it use.
-    operations = sorted((op for op in operations if op.label not in SKIPPED),
-                        key=lambda op: (op.method.upper() == "DELETE", op.path == "/api/procedures/{procedure_id}"))
-    assert len(operations) > 40
+    return create_app()
 
-    sent: Counter[str] = Counter()
-    statuses: Counter[int] = Counter()
-    errors: list[str] = []
-    violations: list[str] = []
-    deadline = time.monotonic() + BUDGET_S
-    with asgi.get_client(app) as client:
+
+APP = _app()
+KNOWN: dict[str, object] = {}  # the seeded procedure's ids, once the fixture made them
+schema = schemathesis.openapi.from_dict(APP.openapi(), config=SchemathesisConfig.from_dict(CONFIG)).exclude(
+    path_regex=SKIPPED)
+schema.app = APP
+
+
+@schema.hook
+def flatmap_path_parameters(context, path_parameters):
+    if context.operation.method.upper() == "DELETE":
+        return st.just(path_parameters)
+    real = {k: KNOWN[k] for k in path_parameters or {} if k in KNOWN}
+    return st.sampled_from([path_parameters, {**path_parameters, **real}]) if real else st.just(path_parameters)
+
+
+@pytest.fixture(scope="module")
+def fuzzer(tmp_path_factory):
+    with asgi.get_client(APP) as client:
         host = f"http://{asgi.HOST}"
         token = client.post(f"{host}/api/login", json={"email": new_user("physician"), "password": PASSWORD}
                             ).json()["csrf_token"]
-        known = _seed(client, host, token, tmp_path)
+        KNOWN.update(_seed(client, host, token, tmp_path_factory.mktemp("fuzz")))
+        yield Fuzzer(client, token)
 
-        @schema.hook
-        def flatmap_path_parameters(context, path_parameters):
-            real = {k: known[k] for k in path_parameters or {} if k in known}
-            return st.sampled_from([path_parameters, {**path_parameters, **real}]) if real else st.just(path_parameters)
 
-        def fuzzer(operation):
-            @given(case=operation.as_strategy())
-            @settings(max_examples=EXAMPLES, deadline=None, database=None, derandomize=True,
-                      suppress_health_check=list(HealthCheck))
-            def fuzz(case):
-                if time.monotonic() > deadline:
-                    return
-                sent[operation.label] += 1
-                body = "-" if isinstance(case.body, NotSet) else str(case.body)[:300]
-                what = f"{case.method} {case.formatted_path} query={case.query} body={body}"
-                try:
-                    response = case.call(session=client, headers={"x-csrf-token": token})
-                except Exception as exc:  # noqa: BLE001 - the in-process client re-raises what the app raised
-                    statuses[500] += 1
-                    errors.append(f"{what} -> raised {exc.__class__.__name__}: {str(exc)[:300]}")
-                    return
-                statuses[response.status_code] += 1
-                if response.status_code >= 500:
-                    errors.append(f"{what} -> {response.status_code} {response.text[:300]}")
-                elif response.status_code < 300:  # error answers share FastAPI's generic models
-                    try:
-                        case.validate_response(response, checks=[response_schema_conformance])
-                    except Exception as exc:  # noqa: BLE001 - schemathesis raises a group of failures
-                        violations.append(f"{what} -> {response.status_code}: {str(exc)[:600]}")
-            return fuzz
-
-        for operation in operations:
-            fuzzer(operation)()
-
-    summary = (f"{len(sent)} of {len(operations)} operations checked, {sum(sent.values())} requests, "
-               f"{sum(n for s, n in statuses.items() if s >= 500)} server errors; statuses {dict(sorted(statuses.items()))}")
-    print(summary)
-    assert len(sent) == len(operations), f"the time budget ran out: {summary}"
-    assert errors == [], summary + "\n" + "\n".join(errors[:50])
-    assert violations == [], f"{len(violations)} answers outside the spec\n" + "\n".join(violations[:20])
+@pytest.mark.slow
+@schema.parametrize()
+@settings(deadline=None, database=None, suppress_health_check=list(HealthCheck))
+def test_the_api_keeps_its_contract(case, fuzzer):
+    case.call_and_validate(session=fuzzer.client, headers={"x-csrf-token": fuzzer.token})

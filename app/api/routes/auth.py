@@ -6,6 +6,7 @@ from fastapi import APIRouter, Depends, HTTPException, Request, Response
 from pydantic import BaseModel
 
 from app.api.deps import CurrentUser, SessionDep, check_csrf, login_or_raise, remember_device
+from app.api.responses import errors
 from app.api.schemas import Me, Ok
 from app.core.fields import PASSWORD_MAX, Email, Password, Text
 from app.models import UserPublic
@@ -24,7 +25,7 @@ class PasswordChange(BaseModel):
     new_password: Text(PASSWORD_MAX, min_length=8)
 
 
-@router.post("/login", response_model=Me)
+@router.post("/login", response_model=Me, responses=errors(401, 429))
 def login(body: LoginBody, request: Request, response: Response, session: SessionDep) -> Me:
     user = login_or_raise(request, session, body.email, body.password)
     token = start_session(request, session, user)

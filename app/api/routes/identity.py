@@ -10,6 +10,7 @@ from pydantic import BaseModel, Field
 from sqlmodel import select
 
 from app.api.deps import ProcedureDep, SessionDep, SettingsDep, WriterUser
+from app.api.responses import errors
 from app.api.schemas import DecisionResult, IdentitySummary, LesionPublic, PairPublic, QueuePublic
 from app.core.fields import INT64_MAX, JsonInt, Note, Text
 from app.models import AuditEvent, Decision, DecisionPublic, IdentityPair, IdentityRun
@@ -95,7 +96,8 @@ class DecisionCreate(BaseModel):
     b_key: Text(80) | None = None
 
 
-@router.post("/identity/decisions", response_model=DecisionResult, status_code=status.HTTP_201_CREATED)
+@router.post("/identity/decisions", response_model=DecisionResult, status_code=status.HTTP_201_CREATED,
+             responses=errors(409))
 def create_decision(procedure: ProcedureDep, body: DecisionCreate, session: SessionDep, user: WriterUser,
                     settings: SettingsDep) -> DecisionResult:
     """Append a decision on a pair of this procedure; answers with the decision and the new lesions."""

@@ -10,6 +10,7 @@ from sqlmodel import func, select
 
 from app.api.deps import CurrentUser, ProcedureDep, SessionDep, WriterUser, get_live_or_404
 from app.api.fields import DbId
+from app.api.responses import errors
 from app.core.fields import Text
 from app.models import AuditEvent, Job, JobPublic, JobsPublic
 from app.stages import STAGES
@@ -46,7 +47,8 @@ def read_procedure_jobs(procedure: ProcedureDep, session: SessionDep) -> JobsPub
     return JobsPublic(data=[JobPublic.model_validate(j) for j in rows], count=len(rows))
 
 
-@router.post("/procedures/{procedure_id}/jobs", response_model=JobPublic, status_code=status.HTTP_201_CREATED)
+@router.post("/procedures/{procedure_id}/jobs", response_model=JobPublic, status_code=status.HTTP_201_CREATED,
+             responses=errors(409))
 def create_job(procedure: ProcedureDep, body: JobCreate, session: SessionDep, user: WriterUser) -> Job:
     if body.stage not in STAGES:
         raise HTTPException(status_code=422, detail=f"unknown stage {body.stage!r}; one of {sorted(STAGES)}")
@@ -67,7 +69,7 @@ def read_job(job_id: DbId, session: SessionDep, user: CurrentUser) -> Job:
     return get_live_or_404(session, Job, job_id)
 
 
-@router.post("/jobs/{job_id}/cancel", response_model=JobPublic)
+@router.post("/jobs/{job_id}/cancel", response_model=JobPublic, responses=errors(409))
 def cancel_job(job_id: DbId, session: SessionDep, user: WriterUser) -> Job:
     job = get_live_or_404(session, Job, job_id)
     if job.status in ("done", "failed", "cancelled"):
@@ -76,7 +78,7 @@ def cancel_job(job_id: DbId, session: SessionDep, user: WriterUser) -> Job:
     return runner.request_cancel(session, job)
 
 
-@router.post("/jobs/{job_id}/retry", response_model=JobPublic)
+@router.post("/jobs/{job_id}/retry", response_model=JobPublic, responses=errors(409))
 def retry_job(job_id: DbId, session: SessionDep, user: WriterUser) -> Job:
     job = get_live_or_404(session, Job, job_id)
     try:

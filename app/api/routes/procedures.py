@@ -8,6 +8,7 @@ from fastapi.responses import FileResponse
 from sqlmodel import func, select
 
 from app.api.deps import CurrentUser, ProcedureDep, SessionDep, SettingsDep, WriterUser
+from app.api.responses import errors
 from app.api.schemas import RegistryPublic, binary
 from app.core.fields import INT64_MAX
 from app.models import (
@@ -62,7 +63,7 @@ def read_registry(procedure: ProcedureDep, session: SessionDep, offset: int = Qu
 @router.get("/procedures/{procedure_id}/video", response_class=FileResponse,
             responses={**binary("video/*", "the uploaded video, typed by its file name (video/mp4, ...)"),
                        206: {**binary("video/*", "")[200], "description": "the byte range a Range header asked for"},
-                       416: {"description": "the Range lies beyond the end of the file"}})
+                       **errors(400, 416)})
 async def read_video(procedure: ProcedureDep, settings: SettingsDep, user: CurrentUser,
                request: Request) -> FileResponse:
     """The uploaded file, with Range support for the browser's player. Each opening (no Range, or a

@@ -11,6 +11,7 @@ from sqlmodel import col, select
 
 from app.api.deps import CurrentUser, ProcedureDep, SessionDep, WriterUser, get_live_or_404
 from app.api.fields import DbId
+from app.api.responses import errors
 from app.api.schemas import ImportResult
 from app.core.fields import INT64_MAX, MAX_PROMPTS_PER_REQUEST, JsonFloat, JsonInt, Label
 from app.models import AuditEvent, LesionPrompt, Procedure, PromptPublic, Track
@@ -143,7 +144,7 @@ def import_prompts_json(procedure: ProcedureDep, session: SessionDep, user: Writ
 
 
 @router.post("/procedures/{procedure_id}/prompts/voc", response_model=ImportResult,
-             status_code=status.HTTP_201_CREATED,
+             status_code=status.HTTP_201_CREATED, responses=errors(400),
              # Starlette's multipart default stops at 1,000 files (400); a procedure has one per frame.
              form_limits={"max_files": MAX_VOC_FILES + 1})
 async def import_prompts_voc(procedure: ProcedureDep, files: list[UploadFile], session: SessionDep,

@@ -11,6 +11,7 @@ from sqlmodel import col, func, select
 
 from app.api.deps import CurrentUser, ProcedureDep, SessionDep, SettingsDep, WriterUser, get_live_or_404
 from app.api.fields import DbId, FrameIndex
+from app.api.responses import errors
 from app.api.schemas import TrackDetail, TrackFrames, binary
 from app.core.fields import INT64_MAX, MAX_PROMPTS_PER_REQUEST, JsonInt
 from app.media.thumbnails import frame_outline
@@ -26,7 +27,8 @@ class TrackingRequest(BaseModel):
         default=None, max_length=MAX_PROMPTS_PER_REQUEST, description="default: every prompt without a track")
 
 
-@router.post("/procedures/{procedure_id}/tracking", response_model=JobPublic, status_code=status.HTTP_202_ACCEPTED)
+@router.post("/procedures/{procedure_id}/tracking", response_model=JobPublic, status_code=status.HTTP_202_ACCEPTED,
+             responses=errors(409))
 def start_tracking(procedure: ProcedureDep, body: TrackingRequest, session: SessionDep, user: WriterUser):
     busy = session.exec(select(func.count()).select_from(Job).where(
         Job.procedure_id == procedure.id, Job.stage == "tracking", col(Job.status).in_(["queued", "running", "waiting"]))).one()

@@ -11,6 +11,7 @@ from pydantic import BaseModel, Field
 from starlette.requests import ClientDisconnect
 
 from app.api.deps import CurrentUser, SessionDep, SettingsDep, WriterUser
+from app.api.responses import errors
 from app.api.schemas import UploadResult, UploadState
 from app.core.fields import Filename, JsonInt, Name
 from app.models import AuditEvent, JobPublic, ProcedurePublic, User
@@ -50,7 +51,8 @@ def _register(session: SessionDep, settings: SettingsDep, user: WriterUser, stor
     return UploadResult(procedure=ProcedurePublic.model_validate(procedure), job=JobPublic.model_validate(job))
 
 
-@router.post("/procedures", response_model=UploadResult, status_code=status.HTTP_201_CREATED)
+@router.post("/procedures", response_model=UploadResult, status_code=status.HTTP_201_CREATED,
+             responses=errors(400, 507))
 async def upload_procedure(request: Request, session: SessionDep, user: WriterUser, settings: SettingsDep,
                            filename: Annotated[Filename, Query()],
                            name: Annotated[Name | None, Query()] = None) -> UploadResult:
@@ -65,7 +67,8 @@ async def upload_procedure(request: Request, session: SessionDep, user: WriterUs
     return _register(session, settings, user, stored, filename, name)
 
 
-@router.post("/uploads", response_model=UploadState, status_code=status.HTTP_201_CREATED)
+@router.post("/uploads", response_model=UploadState, status_code=status.HTTP_201_CREATED,
+             responses=errors(409, 507))
 def create_upload(body: UploadCreate, session: SessionDep, user: WriterUser, settings: SettingsDep) -> UploadState:
     """Start a resumable upload; then PUT chunks with Content-Range and POST .../complete."""
     try:
@@ -103,7 +106,7 @@ def _content_range(header: str | None, size: int) -> tuple[int, int]:
     return start, end
 
 
-@router.put("/uploads/{upload_id}", response_model=UploadState)
+@router.put("/uploads/{upload_id}", response_model=UploadState, responses=errors(400, 409, 416))
 async def append_upload(upload_id: str, request: Request, user: WriterUser, settings: SettingsDep) -> UploadState:
     """One chunk, with `Content-Range: bytes START-END/TOTAL`: START is the server's offset, the body
     holds exactly END-START+1 bytes, TOTAL is the size given at creation."""
@@ -119,7 +122,8 @@ async def append_upload(upload_id: str, request: Request, user: WriterUser, sett
     return UploadState(id=upload.id, filename=upload.filename, size=upload.size, offset=offset)
 
 
-@router.post("/uploads/{upload_id}/complete", response_model=UploadResult, status_code=status.HTTP_201_CREATED)
+@router.post("/uploads/{upload_id}/complete", response_model=UploadResult, status_code=status.HTTP_201_CREATED,
+             responses=errors(409))
 def complete_upload(upload_id: str, session: SessionDep, user: WriterUser, settings: SettingsDep) -> UploadResult:
     uploads = ResumableUploads(settings)
     try:
