@@ -13,6 +13,7 @@ runs on SQLite in `pytest -m slow` and on PostgreSQL in scripts/test-scaleout.sh
 from __future__ import annotations
 
 import os
+from collections import Counter
 from dataclasses import dataclass
 
 import pytest
@@ -41,7 +42,10 @@ CHECKS_OFF = {
     "ensure_resource_availability": {"enabled": False},
 }
 CONFIG = {
-    "generation": {"mode": "all", "max-examples": EXAMPLES, "deterministic": True},
+    # allow-extra-parameters off: the API ignores query parameters it does not name, as HTTP APIs do (a
+    # proxy's or a browser's cache-buster must not break a request), and the document does not promise
+    # otherwise; schemathesis would take an unnamed parameter for schema-breaking data.
+    "generation": {"mode": "all", "max-examples": EXAMPLES, "deterministic": True, "allow-extra-parameters": False},
     "phases": {"stateful": {"enabled": False}},
     "checks": CHECKS_OFF,
 }
@@ -77,33 +81,90 @@ def _app():
     return create_app()
 
 
+def SQL_BACKEND() -> str:  # noqa: N802 - read when the run ends, as the tests' database is known then
+    from app.core.db import get_engine
+
+    return get_engine().dialect.name
+
+
 APP = _app()
 KNOWN: dict[str, object] = {}  # the seeded procedure's ids, once the fixture made them
-schema = schemathesis.openapi.from_dict(APP.openapi(), config=SchemathesisConfig.from_dict(CONFIG)).exclude(
+SENT: Counter[tuple[str, int]] = Counter()  # (operation, status) of every answer
+everything = schemathesis.openapi.from_dict(APP.openapi(), config=SchemathesisConfig.from_dict(CONFIG)).exclude(
     path_regex=SKIPPED)
-schema.app = APP
+everything.app = APP
 
 
-@schema.hook
+@everything.hook
 def flatmap_path_parameters(context, path_parameters):
-    if context.operation.method.upper() == "DELETE":
-        return st.just(path_parameters)
     real = {k: KNOWN[k] for k in path_parameters or {} if k in KNOWN}
     return st.sampled_from([path_parameters, {**path_parameters, **real}]) if real else st.just(path_parameters)
 
 
+# Deletes run after everything else, the procedure's last: each takes rows that the others use (the
+# coverage phase's boundary ids, 1 and up, name the seeded rows too).
+PROCEDURE = "^/api/procedures/{procedure_id}$"
+schema = everything.exclude(method="DELETE")
+deletes = everything.include(method="DELETE").exclude(path_regex=PROCEDURE)
+last = everything.include(method="DELETE", path_regex=PROCEDURE)
+
+
 @pytest.fixture(scope="module")
 def fuzzer(tmp_path_factory):
+    """An admin (a physician's rights and the admin routes), logged in, and the seeded procedure."""
     with asgi.get_client(APP) as client:
         host = f"http://{asgi.HOST}"
-        token = client.post(f"{host}/api/login", json={"email": new_user("physician"), "password": PASSWORD}
+        token = client.post(f"{host}/api/login", json={"email": new_user("admin"), "password": PASSWORD}
                             ).json()["csrf_token"]
         KNOWN.update(_seed(client, host, token, tmp_path_factory.mktemp("fuzz")))
         yield Fuzzer(client, token)
 
 
+def _check(case, fuzzer: Fuzzer) -> None:
+    response = case.call(session=fuzzer.client, headers={"x-csrf-token": fuzzer.token})
+    SENT[(case.operation.label, response.status_code)] += 1
+    if case.method.upper() == "POST" and response.status_code < 300:  # a re-run replaces the seed's tracks
+        tracks = fuzzer.client.get(f"http://{asgi.HOST}/api/procedures/{KNOWN['procedure_id']}/tracks").json()
+        KNOWN["track_id"] = tracks[0]["id"] if tracks else KNOWN["track_id"]
+    case.validate_response(response, headers={"x-csrf-token": fuzzer.token})
+
+
+HYPOTHESIS = settings(deadline=None, database=None, suppress_health_check=list(HealthCheck))
+
+
 @pytest.mark.slow
 @schema.parametrize()
-@settings(deadline=None, database=None, suppress_health_check=list(HealthCheck))
+@HYPOTHESIS
 def test_the_api_keeps_its_contract(case, fuzzer):
-    case.call_and_validate(session=fuzzer.client, headers={"x-csrf-token": fuzzer.token})
+    _check(case, fuzzer)
+
+
+@pytest.mark.slow
+@deletes.parametrize()
+@HYPOTHESIS
+def test_deletes_keep_the_contract(case, fuzzer):
+    _check(case, fuzzer)
+
+
+@pytest.mark.slow
+@last.parametrize()
+@HYPOTHESIS
+def test_deleting_a_procedure_keeps_the_contract(case, fuzzer):
+    _check(case, fuzzer)
+
+
+@pytest.mark.slow
+def test_every_operation_was_reached(fuzzer):
+    """Runs after the contract tests: each operation was sent requests, and most got past validation
+    and lookups to a success (a run that only ever met 404s and 422s would prove little). Random data
+    seldom makes a playable video, a box inside the frame or a scored pair, so not every one does."""
+    operations = {op.label for op in (r.ok() for r in everything.get_all_operations())}
+    statuses = Counter()
+    for (_, status), n in SENT.items():
+        statuses[status] += n
+    print(f"schemathesis on {SQL_BACKEND()}: {sum(SENT.values())} requests to {len({op for op, _ in SENT})} "
+          f"operations; statuses {dict(sorted(statuses.items()))}")
+    assert {op for op, _ in SENT} == operations, sorted(operations - {op for op, _ in SENT})
+    succeeded = {op for op, status in SENT if status < 300}
+    print(f"never a success: {sorted(operations - succeeded)}")
+    assert len(succeeded) >= 2 / 3 * len(operations), sorted(operations - succeeded)
