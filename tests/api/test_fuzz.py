@@ -1,13 +1,13 @@
-"""Schemathesis over the OpenAPI document, in process against the ASGI app, logged in as a physician
-(session cookie + X-CSRF-Token), with every check it has but the ones turned off below (each with its
-reason). Phases: the explicit examples, coverage (boundary values, each constraint broken in turn,
-methods the path does not serve) and fuzzing, with positive and negative data. It fails on a 5xx, an
-answer outside its declared schema or status codes, an OPTIONS or other unserved method without a
-correct `Allow`, or schema-breaking data that is accepted.
+"""Schemathesis over the OpenAPI document, in process against the ASGI app, logged in as an admin (a
+physician's rights and the admin routes; session cookie + X-CSRF-Token), with every check it has but
+the ones turned off below (each with its reason). Phases: the explicit examples, coverage (boundary
+values, each constraint broken in turn, methods the path does not serve) and fuzzing, with positive
+and negative data. It fails on a 5xx, an answer outside its declared schema or status codes, an
+OPTIONS or other unserved method without a correct `Allow`, or schema-breaking data that is accepted.
 
 Path ids are drawn half the time from a real procedure with prompts, tracks, a local cloud and identity
-pairs, so that the routes get past their 404s; deletes never borrow them, so they cannot take those rows
-from the other operations. Bounded by examples per operation (LESIONMAP_FUZZ_EXAMPLES, default 10);
+pairs, so that the routes get past their 404s; deletes run after everything else. Bounded by examples
+per operation (LESIONMAP_FUZZ_EXAMPLES, default 30; deterministic, so every run sends the same cases);
 runs on SQLite in `pytest -m slow` and on PostgreSQL in scripts/test-scaleout.sh."""
 
 from __future__ import annotations
@@ -22,14 +22,16 @@ from hypothesis import HealthCheck, settings
 from hypothesis import strategies as st
 from schemathesis.config import SchemathesisConfig
 from schemathesis.python import asgi
+from sqlmodel import delete
 
+from app.core.db import session_scope
+from app.models import LoginFailure
 from tests.utils.users import PASSWORD, new_user
 from tests.utils.videos import blob_box, write_blob_video
 
-EXAMPLES = int(os.environ.get("LESIONMAP_FUZZ_EXAMPLES", "10"))
-# Ending or changing the fuzzer's own session would turn every later request into a 401; a login it
-# sent would count failures against its own client until the throttle answered 429.
-SKIPPED = "^/api/(login|logout|me/password)$"
+EXAMPLES = int(os.environ.get("LESIONMAP_FUZZ_EXAMPLES", "30"))
+# Ending or changing the fuzzer's own session would turn every later request into a 401.
+SKIPPED = "^/api/(logout|me/password)$"
 CHECKS_OFF = {
     # Schema-valid data is refused on purpose where the schema cannot say why: an id that names no
     # row (404), a frame past the procedure's end or a box outside its frame (422), a stage already
@@ -118,6 +120,8 @@ def fuzzer(tmp_path_factory):
                             ).json()["csrf_token"]
         KNOWN.update(_seed(client, host, token, tmp_path_factory.mktemp("fuzz")))
         yield Fuzzer(client, token)
+    with session_scope() as session:  # its failed logins would throttle the other tests' client
+        session.exec(delete(LoginFailure).where(LoginFailure.client == "testclient"))
 
 
 def _check(case, fuzzer: Fuzzer) -> None:
