@@ -2,7 +2,7 @@
 
 The codes that a route's dependencies and parameters bring are added for it here, so that no route can
 forget one: 401 where a user is needed, 403 behind the CSRF check or the admin check, 404 where a path
-names a row or a file, 422 where anything is validated, 400 and 413 where a body is read. Codes that only a
+names a row or a file, 422 where anything is validated, 400, 408 and 413 where a body is read. Codes that only a
 route's own logic answers (409 for a conflict, 400 for a bad Content-Range, 416, 429, ...) the route
 names itself with `responses=errors(...)`. tests/api/test_openapi.py checks that every declared error
 uses the model; tests/api/test_fuzz.py that no answer has a code its operation does not declare."""
@@ -26,6 +26,7 @@ WHY = {
     401: "not logged in (or the session ended)",
     403: "the CSRF token is missing or wrong, or the user's role may not do this",
     404: "what the path names does not exist, or was deleted",
+    408: "the request body stopped arriving (nothing for LESIONMAP_BODY_TIMEOUT_S); the connection is closed",
     409: "the request conflicts with the current state (something already running, done or changed)",
     413: "the request body, or the file it declares, is over its limit",
     416: "the byte range lies outside the file",
@@ -68,7 +69,7 @@ def implied_errors(dependant: Dependant, method: str) -> set[int]:
     if any(d.body_params for d in (dependant, *_subs(dependant))):
         codes.add(400)  # FastAPI's answer to a body it cannot parse
     if method in _BODY_METHODS:
-        codes.add(413)  # app/api/body_limit.py, before the route runs
+        codes |= {408, 413}  # app/api/body_timeout.py and body_limit.py, around the route
     return codes
 
 

@@ -108,8 +108,8 @@ def test_every_error_answer_is_declared_with_the_one_error_model(app):
         must = {422} if operation.get("parameters") or "requestBody" in operation else set()
         if path.startswith("/api/") and path != "/api/login":
             must.add(401)
-        if method in ("POST", "PUT", "PATCH", "DELETE") and path != "/api/login":
-            must |= {403, 413}
+        if method in ("POST", "PUT", "PATCH", "DELETE"):
+            must |= {408, 413} if path == "/api/login" else {403, 408, 413}
         if "{" in path:
             must.add(404)
         if "requestBody" in operation:
