@@ -2,10 +2,11 @@
 
 The codes that a route's dependencies and parameters bring are added for it here, so that no route can
 forget one: 401 where a user is needed, 403 behind the CSRF check or the admin check, 404 where a path
-names a row or a file, 422 where anything is validated, 400, 408 and 413 where a body is read. Codes that only a
-route's own logic answers (409 for a conflict, 400 for a bad Content-Range, 416, 429, ...) the route
-names itself with `responses=errors(...)`. tests/api/test_openapi.py checks that every declared error
-uses the model; tests/api/test_fuzz.py that no answer has a code its operation does not declare."""
+names a row or a file, 422 where anything is validated, 400, 408 and 413 where a body is read. Codes
+that only a route's own logic answers (409 for a conflict, 400 for a bad Content-Range, 416, 429, ...)
+the route names itself with `responses=errors(...)`. tests/api/test_openapi.py checks that every
+declared error uses the model; tests/api/test_fuzz.py that no answer has a code its operation does not
+declare."""
 
 from __future__ import annotations
 
