@@ -29,8 +29,11 @@ class MaskletFrame:
     box: Box
     mask: np.ndarray | None
     score: float
-    lost: bool = False
+    lost: bool = False  # the track ends here: nothing follows this frame
     reason: str | None = None  # why it was lost (out_of_view, appearance, flow, washed, ...)
+    # The track goes on, but the lesion is not confidently seen in this frame (bridged between frames
+    # where it is): no box is claimed for it, and `box` is only where the tracker looked.
+    missing: bool = False
 
 
 

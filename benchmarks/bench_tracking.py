@@ -1,4 +1,4 @@
-"""Layer 2 benchmark: tracking speed of the classical engine, and accuracy on synthetic procedures.
+"""Layer 2 benchmark: tracking speed of the default engine, accuracy on synthetic procedures, and both real sets.
 
     python benchmarks/bench_tracking.py speed [--frames 150] [--width 1240 --height 1080]
         tracked frames per second (decode + track, one prompt, both directions) against a
@@ -9,12 +9,12 @@
         first box of every appearance; tracks evaluated against the ground-truth boxes (evaluation
         only). Prints mean IoU over tracked frames, the share of tracked frames outside every GT box,
         and per appearance the share of its visible frames covered by the track seeded on it.
-    python benchmarks/bench_tracking.py real [--data ~/.cache/lesionmap/cvc-dev]
-        the real development set (built by benchmarks/real_devset.py from a git copy of CVC-ClinicDB
-        sequences 1-14), side by side in one run: this tracker, OpenCV TrackerMIL, TrackerCSRT (when
-        the contrib build is installed) and a box held still. Prompt = the largest GT region's box on
-        each sequence's first frame; per later frame the IoU with the best-matching GT region, 0 after
-        a track ended. Prints mean IoU, the share of frames at IoU >= 0.5, and where and why tracks ended.
+    python benchmarks/bench_tracking.py real [--data ~/.cache/lesionmap/cvc-dev] [--kumc ~/.cache/lesionmap/kumc-dev]
+        both real development sets (CVC-ClinicDB sequences 1-14, built by benchmarks/real_devset.py;
+        the KUMC clip, built by benchmarks/kumc_devset.py), side by side in one run: the project's
+        engine (the settings' default), the classical engine, NanoTrack v2 alone, OpenCV TrackerCSRT
+        and TrackerMIL, a box held still, and the one-frame-late GT reference. Prompt = the lesion's
+        first GT box. Per set: mean IoU, the share of frames at IoU >= 0.5, and the wrong-box rate.
 """
 
 from __future__ import annotations
@@ -46,6 +46,7 @@ from app.pipeline.tracking.prompts import Prompt, load_voc_dir, seed_prompts  # 
 from app.pipeline.video import VideoFrames  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+import kumc_devset  # noqa: E402
 import real_devset  # noqa: E402
 
 MIN_APPEARANCE = 10  # shorter appearances (a lesion glimpsed for a few frames) are listed, not scored
@@ -93,8 +94,16 @@ def _speed_video(path: Path, n: int, w: int, h: int) -> tuple:
     return first_box
 
 
+def default_tracker():
+    """The engine a procedure runs with (settings' LESIONMAP_TRACKER_ENGINE, nanotrack by default)."""
+    from app.core.config import Settings
+    from app.engines.load import load_engine
+
+    return load_engine("tracker", Settings())
+
+
 def bench_speed(args: argparse.Namespace) -> None:
-    tracker = ClassicalTracker()
+    tracker = default_tracker()
     with tempfile.TemporaryDirectory() as tmp:
         video = Path(tmp) / "speed.mp4"
         box = _speed_video(video, args.frames, args.width, args.height)
@@ -112,7 +121,7 @@ def bench_speed(args: argparse.Namespace) -> None:
           f"one prompt at frame {prompt.frame}, tracked {len(track.tracked)} frames ({track.ended})")
     print(f"{'stage':<28}{'frames':>8}{'seconds':>10}{'frames/s':>10}")
     print(f"{'decode only (baseline)':<28}{n_dec:>8}{t_dec:>10.2f}{n_dec / t_dec:>10.1f}")
-    print(f"{'decode + classical track':<28}{n:>8}{t_trk:>10.2f}{n / t_trk:>10.1f}")
+    print(f"{'decode + ' + tracker.name + ' track':<28}{n:>8}{t_trk:>10.2f}{n / t_trk:>10.1f}")
 
 
 # --- accuracy --------------------------------------------------------------------------------------
@@ -152,7 +161,7 @@ def _share(covs: list[float]) -> str:
 def bench_accuracy(args: argparse.Namespace) -> dict:
     from app.synth import load_truth
 
-    tracker = ClassicalTracker(ClassicalParams(**json.loads(args.params)) if args.params else None)
+    tracker = ClassicalTracker(ClassicalParams(**json.loads(args.params))) if args.params else default_tracker()
     rows, all_tracks_report, seeded = [], [], []
     with tempfile.TemporaryDirectory() as tmp:
         for root in _procedures(args, Path(tmp)):
@@ -198,7 +207,7 @@ def bench_accuracy(args: argparse.Namespace) -> dict:
     firsts = [s["covered"] for s in seeded if s["first"]]
     firsts_8 = [s["covered_8px"] for s in seeded if s["first"] and s["covered_8px"] is not None]
     all_8 = [s["covered_8px"] for s in seeded if s["covered_8px"] is not None]
-    print(f"# bench_tracking accuracy — {machine()} — classical tracker, stride {args.stride}, seeds: {args.seed}")
+    print(f"# bench_tracking accuracy — {machine()} — {tracker.name} tracker, stride {args.stride}, seeds: {args.seed}")
     print(f"{'procedure':<14}{'frames':>7}{'tracks':>7}{'tracked':>8}{'meanIoU':>8}{'outside':>8}"
           f"{'drift':>6}{'cov>=.8':>9}{'8px':>7}{'sec':>7}")
     for name, frames, k, r, sec in rows:
@@ -238,8 +247,8 @@ def bench_accuracy(args: argparse.Namespace) -> dict:
 
 
 class StockTracker:
-    """An OpenCV box tracker as a user would run it: it follows to the end of the sequence and never
-    says the target is gone (a failed update leaves no box for that frame)."""
+    """A box tracker as a user would run it (OpenCV's CSRT or MIL, or NanoTrack v2 alone): it follows
+    to the end of the clip and never says the target is gone (a failed update leaves no box)."""
 
     def __init__(self, kind: str):
         self.name = kind
@@ -248,10 +257,23 @@ class StockTracker:
         from app.values import MaskletFrame
 
         it = iter(frames)
-        tracker = BoxProposer(self.name, next(it), prompt_box)
+        first = next(it)
+        if self.name == "nanotrack":
+            from app.engines.tracker.nanotrack_files import SHIPPED_DIR, create_tracker
+
+            tracker = create_tracker(SHIPPED_DIR)
+            x0, y0, x1, y1 = prompt_box
+            tracker.init(cv2.cvtColor(first, cv2.COLOR_RGB2BGR),
+                         (int(round(x0)), int(round(y0)), max(1, int(round(x1 - x0))), max(1, int(round(y1 - y0)))))
+
+            def update(rgb):
+                ok, (x, y, w, h) = tracker.update(cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR))
+                return (float(x), float(y), float(x + w), float(y + h)) if ok and w > 0 and h > 0 else None
+        else:
+            update = BoxProposer(self.name, first, prompt_box).update
         yield MaskletFrame(prompt_box, None, 1.0)
         for rgb in it:
-            box = tracker.update(rgb)
+            box = update(rgb)
             yield MaskletFrame(box, None, 0.0 if box is None else 1.0)
 
 
@@ -266,12 +288,17 @@ class HeldStill:
 
 
 def real_trackers(args: argparse.Namespace) -> dict:
-    out = {"classical": ClassicalTracker(ClassicalParams(**json.loads(args.params)) if args.params else None),
-           "mil": StockTracker("mil")}
+    """The project's engine first (the settings' default), then the others it is measured beside."""
+    project = default_tracker()
+    out = {f"lesionmap ({project.name})": project}
+    if project.name != "classical":
+        out["classical"] = ClassicalTracker()
+    out["nanotrack"] = StockTracker("nanotrack")
     if stock_available("csrt"):
         out["csrt"] = StockTracker("csrt")
     else:
         print("# CSRT not installed (it needs opencv-contrib-python-headless): left out")
+    out["mil"] = StockTracker("mil")
     out["still"] = HeldStill()
     return out
 
@@ -282,88 +309,152 @@ def _best_iou(box, gt_boxes) -> float:
     return max((box_iou(box, g) for g in gt_boxes), default=0.0) if box is not None else 0.0
 
 
+WRONG_IOU = 0.1  # a box reported as the lesion that overlaps it less than this is a wrong box
+
+
 def run_real_sequence(tracker, frames: list[np.ndarray], gt: list[list]) -> dict:
-    """Prompt = the largest GT region's box on the first frame; per later frame, the IoU of the
-    tracker's box with the best-matching GT region (0 once the track has ended or gave no box)."""
-    ious, ended, reason = [], None, None
+    """Prompt = gt[0][0]; per later frame k, gt[k] lists the boxes that count as the lesion (several
+    where the set cannot tell the polyps apart, none where the lesion is out of view).
+
+    ious: per later frame where the lesion is in view, the IoU of the reported box with the best
+    matching GT box (0 where the track reported no box: it ended, or marked the frame missing).
+    wrong: per later frame, whether the track reported a box there that is not the lesion (IoU below
+    WRONG_IOU, or any box where the lesion is out of view)."""
+    ious, wrong, ended, reason, missing = [], [], None, None, 0
     results = tracker.propagate_iter(iter(frames), tuple(float(v) for v in gt[0][0]), "forward")
     next(results)
+    k = 0
     for k, result in enumerate(results, start=1):
         if result.lost:
             ended, reason = k, result.reason or "lost"
             break
-        ious.append(_best_iou(result.box, gt[k]))
-    ious += [0.0] * (len(frames) - 1 - len(ious))
-    return {"ious": ious, "ended_at": ended, "reason": reason}
+        reported = result.box is not None and not result.missing
+        missing += int(result.missing)
+        iou = _best_iou(result.box, gt[k]) if reported else 0.0
+        if gt[k]:
+            ious.append(iou)
+        wrong.append(reported and iou < WRONG_IOU)
+    rest = range((ended if ended is not None else k + 1), len(frames))
+    ious += [0.0 for j in rest if gt[j]]
+    wrong += [False for _ in rest]
+    return {"ious": ious, "wrong": wrong, "ended_at": ended, "reason": reason, "missing": missing}
 
 
 def one_frame_late(gt: list[list]) -> list[float]:
-    """A reference, not a tracker (it reads the ground truth): per frame after the prompt, the IoU of
-    the previous frame's GT box with this frame's. A tracker that follows the lesion from one frame to
-    the next, without finding it afresh in each, scores about this at best."""
-    return [_best_iou(tuple(gt[k - 1][0]), gt[k]) for k in range(1, len(gt))]
+    """A reference, not a tracker (it reads the ground truth): per frame after the prompt where the
+    lesion is in view, the IoU of the last GT box before it with this frame's. A tracker that follows
+    the lesion from one frame to the next, without finding it afresh in each, scores about this at best."""
+    out, last = [], tuple(gt[0][0])
+    for k in range(1, len(gt)):
+        if gt[k]:
+            out.append(_best_iou(last, gt[k]))
+            last = tuple(gt[k][0])
+    return out
+
+
+def _scaled(bgr: np.ndarray, width: int) -> tuple[np.ndarray, float]:
+    s = width / bgr.shape[1]
+    rgb = cv2.cvtColor(cv2.resize(bgr, (width, round(bgr.shape[0] * s)), interpolation=cv2.INTER_AREA),
+                       cv2.COLOR_BGR2RGB)
+    return rgb, s
 
 
 def load_real_set(root: Path, width: int) -> list[tuple[str, list[np.ndarray], list[list]]]:
+    """CVC-ClinicDB sequences (benchmarks/real_devset.py): per frame every polyp region's box counts
+    as the lesion (the set does not say which region is which polyp)."""
     manifest = json.loads((root / "manifest.json").read_text())
     out = []
     for seq in manifest["sequences"]:
         frames, gt = [], []
         for f in seq["frames"]:
-            bgr = cv2.imread(str(root / f["image"]), cv2.IMREAD_COLOR)
-            s = width / bgr.shape[1]
-            frames.append(cv2.cvtColor(cv2.resize(bgr, (width, round(bgr.shape[0] * s)),
-                                                  interpolation=cv2.INTER_AREA), cv2.COLOR_BGR2RGB))
+            rgb, s = _scaled(cv2.imread(str(root / f["image"]), cv2.IMREAD_COLOR), width)
+            frames.append(rgb)
             gt.append([[v * s for v in b] for b in f["boxes"]])
         if gt and gt[0]:
             out.append((seq["name"], frames, gt))
     return out
 
 
+def load_kumc_set(root: Path, width: int) -> list[tuple[str, list[np.ndarray], list[list]]]:
+    """The KUMC clip (benchmarks/kumc_devset.py), one case per lesion, prompted on the lesion's first
+    box; frames where it is out of view have no GT box."""
+    manifest = json.loads((root / "manifest.json").read_text())
+    frames, scale = [], 1.0
+    for f in manifest["frames"]:
+        rgb, scale = _scaled(cv2.imread(str(root / f["image"]), cv2.IMREAD_COLOR), width)
+        frames.append(rgb)
+    out = []
+    for lesion in manifest["lesions"]:
+        gt = [[[v * scale for v in f["boxes"][lesion]]] if f["boxes"].get(lesion) else [] for f in manifest["frames"]]
+        start = next(i for i, g in enumerate(gt) if g)
+        out.append((f"lesion {lesion}", frames[start:], gt[start:]))
+    return out
+
+
+def _real_sets(args: argparse.Namespace, width: int) -> list[tuple[str, list]]:
+    sets = []
+    for name, root, builder, loader in (("CVC-ClinicDB 1-14", args.data, "real_devset.py", load_real_set),
+                                        ("KUMC clip", args.kumc, "kumc_devset.py", load_kumc_set)):
+        root = Path(root)
+        if not (root / "manifest.json").exists():
+            print(f"# {name}: {root}/manifest.json not found, left out: build it with "
+                  f"`python benchmarks/{builder} --git-dir DIR --out {root}`")
+            continue
+        sets.append((name, loader(root, width)))
+    if not sets:
+        raise SystemExit("no real development set found (see shared/reference/real-data.md)")
+    return sets
+
+
+def _summary(cases: dict[str, dict]) -> dict:
+    ious = [v for c in cases.values() for v in c["ious"]]
+    wrong = [v for c in cases.values() for v in c["wrong"]]
+    return {"mean_iou": float(np.mean(ious)) if ious else 0.0,
+            "covered_05": float(np.mean(np.array(ious) >= 0.5)) if ious else 0.0,
+            "wrong_box_rate": float(np.mean(wrong)) if wrong else 0.0,
+            "ended": sum(c["ended_at"] is not None for c in cases.values()),
+            "missing": sum(c["missing"] for c in cases.values()),
+            "per_case": {k: {"mean_iou": float(np.mean(c["ious"])) if c["ious"] else 0.0,
+                             "wrong_box_rate": float(np.mean(c["wrong"])) if c["wrong"] else 0.0,
+                             "ended_at": c["ended_at"], "reason": c["reason"]} for k, c in cases.items()}}
+
+
 def bench_real(args: argparse.Namespace) -> dict:
-    root = Path(args.data)
-    if not (root / "manifest.json").exists():
-        raise SystemExit(f"{root}/manifest.json not found: build the set first with "
-                         "`python benchmarks/real_devset.py --git-dir DIR --out {root}`")
     trackers = real_trackers(args)
-    sequences = load_real_set(root, ClassicalParams().work_width)
-    results: dict[str, dict] = {}
-    for name, tracker in trackers.items():
-        per_seq, t0 = {}, time.perf_counter()
-        for seq, frames, gt in sequences:
-            per_seq[seq] = run_real_sequence(tracker, frames, gt)
-        results[name] = {"sequences": per_seq, "seconds": time.perf_counter() - t0}
-    n_frames = sum(len(f) - 1 for _, f, _ in sequences)
+    # every tracker sees the frames at the project engine's working width
+    width = getattr(next(iter(trackers.values())), "work_width", ClassicalParams().work_width)
+    sets = _real_sets(args, width)
     print(f"# bench_tracking real — {machine()}")
-    print(f"# {root}: {len(sequences)} sequences, {n_frames} frames after the prompts, at width "
-          f"{ClassicalParams().work_width}; prompt = the largest GT region's box on each first frame")
-    print(f"{'tracker':<11}{'meanIoU':>8}{'seqIoU':>8}{'IoU>=.5':>8}{'ended':>7}{'fps':>7}  where tracks ended (frame/len: reason)")
-    summary = {}
-    for name, r in results.items():
-        ious = [v for s in r["sequences"].values() for v in s["ious"]]
-        seq_means = [float(np.mean(s["ious"])) for s in r["sequences"].values() if s["ious"]]
-        ends = [(seq, s["ended_at"], s["reason"]) for seq, s in r["sequences"].items() if s["ended_at"]]
-        lens = {seq: len(f) for seq, f, _ in sequences}
-        where = ", ".join(f"{seq[3:]}@{k}/{lens[seq]}:{why}" for seq, k, why in ends) or "-"
-        summary[name] = {"mean_iou": float(np.mean(ious)), "mean_seq_iou": float(np.mean(seq_means)),
-                         "covered_05": float(np.mean(np.array(ious) >= 0.5)), "ended": len(ends),
-                         "ends": ends, "per_sequence": {k: float(np.mean(v["ious"])) for k, v in r["sequences"].items()}}
-        fps = (n_frames + len(sequences)) / r["seconds"]
-        print(f"{name:<11}{summary[name]['mean_iou']:>8.3f}{summary[name]['mean_seq_iou']:>8.3f}"
-              f"{summary[name]['covered_05']:>8.3f}{len(ends):>7}{fps:>7.0f}  {where}")
-    print("\n# per sequence, mean IoU over the frames after the prompt")
-    print(f"{'seq':<7}{'frames':>7}" + "".join(f"{n:>10}" for n in results))
-    for seq, frames, _ in sequences:
-        print(f"{seq:<7}{len(frames):>7}" + "".join(f"{summary[n]['per_sequence'][seq]:>10.3f}" for n in results))
-    late = [v for _, _, gt in sequences for v in one_frame_late(gt)]
-    print(f"\n# reference (reads the GT, not a tracker): the previous frame's GT box, one frame late: mean IoU "
-          f"{np.mean(late):.3f}, IoU>=.5 {np.mean(np.array(late) >= 0.5):.3f}. Following from frame to frame "
-          "scores about this at best; above it, a tracker must find the lesion afresh in each frame.")
-    summary["one_frame_late"] = {"mean_iou": float(np.mean(late)), "covered_05": float(np.mean(np.array(late) >= 0.5))}
-    stock = max((summary[n]["mean_iou"] for n in ("mil", "csrt") if n in summary), default=0.0)
-    c = summary["classical"]["mean_iou"]
-    print(f"\ntargets: classical mean IoU >= 0.55: {c >= 0.55} ({c:.3f}); >= best stock + 0.10: "
-          f"{c >= stock + 0.10} (best stock {stock:.3f})")
+    print(f"# frames at width {width}; prompt = the lesion's first GT box (the largest region's on CVC); "
+          f"mean IoU over the later frames where the lesion is in view (0 where no box was reported); "
+          f"wrong = the share of later frames with a reported box of IoU < {WRONG_IOU} (any box while the "
+          "lesion is out of view)")
+    summary: dict = {}
+    for set_name, cases in sets:
+        n_frames = sum(len(f) - 1 for _, f, _ in cases)
+        print(f"\n## {set_name}: {len(cases)} cases, {n_frames} frames after the prompts")
+        print(f"{'tracker':<24}{'meanIoU':>8}{'IoU>=.5':>8}{'wrong':>7}{'ended':>6}{'lost':>5}{'fps':>6}")
+        rows: dict[str, dict] = {}
+        for name, tracker in trackers.items():
+            t0 = time.perf_counter()
+            per = {case: run_real_sequence(tracker, frames, gt) for case, frames, gt in cases}
+            fps = (n_frames + len(cases)) / (time.perf_counter() - t0)
+            rows[name] = _summary(per)
+            r = rows[name]
+            print(f"{name:<24}{r['mean_iou']:>8.3f}{r['covered_05']:>8.3f}{r['wrong_box_rate']:>7.3f}"
+                  f"{r['ended']:>6}{r['missing']:>5}{fps:>6.0f}")
+        late = [v for _, _, gt in cases for v in one_frame_late(gt)]
+        rows["one_frame_late"] = {"mean_iou": float(np.mean(late)), "covered_05": float(np.mean(np.array(late) >= 0.5))}
+        print(f"{'one frame late (GT ref)':<24}{rows['one_frame_late']['mean_iou']:>8.3f}"
+              f"{rows['one_frame_late']['covered_05']:>8.3f}")
+        print(f"{'case':<12}" + "".join(f"{n.split(' ')[0][:10]:>11}" for n in trackers) + "   (mean IoU / wrong; end)")
+        for case, _, _ in cases:
+            cells = []
+            for n in trackers:
+                c = rows[n]["per_case"][case]
+                cells.append(f"{c['mean_iou']:.2f}/{c['wrong_box_rate']:.2f}{'e' if c['ended_at'] else ' '}")
+            print(f"{case:<12}" + "".join(f"{c:>11}" for c in cells))
+        summary[set_name] = rows
     if args.json:
         Path(args.json).write_text(json.dumps(summary, indent=1))
     return summary
@@ -388,12 +479,14 @@ def main() -> None:
                     help="import: the seeds `lesionmap analyze --voc` uses (prompts.seed_prompts); "
                          "first: the first box of each appearance")
     ac.add_argument("--json", help="write the figures here")
-    ac.add_argument("--params", help='ClassicalParams overrides as JSON, e.g. \'{"weak_patience": 2}\'')
+    ac.add_argument("--params", help='run the classical tracker with these ClassicalParams overrides (JSON), '
+                                     'e.g. \'{"patience": 2}\'')
     rl = sub.add_parser("real")
     rl.add_argument("--data", default=str(real_devset.DEFAULT_OUT),
-                    help="the development set built by benchmarks/real_devset.py")
+                    help="CVC-ClinicDB sequences 1-14, built by benchmarks/real_devset.py")
+    rl.add_argument("--kumc", default=str(kumc_devset.DEFAULT_OUT),
+                    help="the KUMC clip, built by benchmarks/kumc_devset.py")
     rl.add_argument("--json", help="write the figures here")
-    rl.add_argument("--params", help="ClassicalParams overrides as JSON")
     args = ap.parse_args()
     {"speed": bench_speed, "accuracy": bench_accuracy, "real": bench_real}[args.mode](args)
 

@@ -71,13 +71,15 @@ class Settings(BaseSettings):
 
     # Engines per role; deep ones need a local checkpoint (never downloaded).
     descriptor_engine: str = "classical"
-    tracker_engine: str = "classical"
+    tracker_engine: str = "nanotrack"  # shipped with the package: no checkpoint to configure
     depth_engine: str = "classical"
     embedder_engine: str = "classical"
     device: Literal["auto", "cpu", "cuda"] = "auto"
     netvlad_checkpoint: Path | None = None
     sam2_checkpoint: Path | None = None
     sam2_config: str = "configs/sam2.1/sam2.1_hiera_t.yaml"
+    # The NanoTrack v2 files' folder; None: the copy shipped in the package (checked by SHA-256).
+    nanotrack_dir: Path | None = None
     vggt_checkpoint: Path | None = None
     endo3r_checkpoint: Path | None = None
     endofm_checkpoint: Path | None = None
@@ -129,6 +131,13 @@ class Settings(BaseSettings):
                 )
             elif field and not Path(getattr(self, field)).is_file():
                 problems.append(f"LESIONMAP_{field.upper()}={getattr(self, field)} is not a file")
+        if self.tracker_engine == "nanotrack":
+            from app.engines.tracker.nanotrack_files import SHIPPED_DIR, ModelFileError, verified_files
+
+            try:  # a missing or damaged model stops the program at start, not at the first track
+                verified_files(self.nanotrack_dir or SHIPPED_DIR)
+            except ModelFileError as exc:
+                problems.append(str(exc))
         if self.env != "development" and self.secret_key == DEV_SECRET:
             problems.append("LESIONMAP_SECRET_KEY must be set to a long random value outside development")
         elif self.env != "development" and len(self.secret_key) < SECRET_MIN_LENGTH:

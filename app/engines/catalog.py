@@ -11,6 +11,7 @@ ENGINES: dict[str, dict[str, tuple[str, str | None]]] = {
         "netvlad": ("app.engines.descriptor.netvlad:NetVLADDescriptor", "netvlad_checkpoint"),
     },
     "tracker": {
+        "nanotrack": ("app.engines.tracker.nanotrack:NanoTracker", None),  # its model ships in the package
         "classical": ("app.engines.tracker.classical:ClassicalTracker", None),
         "sam2": ("app.engines.tracker.sam2_adapter:SAM2Tracker", "sam2_checkpoint"),
     },
@@ -32,4 +33,5 @@ def checkpoint_field(role: str, name: str) -> str | None:
 # Further settings fields some engines take, as constructor keyword -> settings field.
 ENGINE_OPTIONS: dict[tuple[str, str], dict[str, str]] = {
     ("tracker", "sam2"): {"config": "sam2_config"},
+    ("tracker", "nanotrack"): {"model_dir": "nanotrack_dir"},
 }

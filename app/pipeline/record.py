@@ -11,6 +11,8 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from app.pipeline.tracking.track import lost_frames
+
 RECORD_SCHEMA = "lesionmap.record/1"
 SCHEMA_PATH = Path(__file__).resolve().parent.parent / "schemas" / "record.schema.json"
 SCALE_NOTE = ("Local 3D is relative scale (monocular reconstruction): units are such that the lesion's "
@@ -69,6 +71,7 @@ def _track_entry(track: dict[str, Any], cloud: dict[str, Any] | None, image: str
         "last_time_s": None if last is None else round(time_of(last), 4),
         "tracked_frames": len(visible),
         "intervals": _intervals(visible, stride),
+        "lost_intervals": _intervals(lost_frames(track["frames"]), stride),
         "node_context": track.get("nodes") or {},
         "quality": {"flags": track["quality"].get("flags", []), "local3d": track["quality"].get("local3d"),
                     "blur": track["quality"].get("blur"), "washing": track["quality"].get("washing"),

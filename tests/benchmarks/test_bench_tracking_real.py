@@ -60,7 +60,38 @@ def test_a_track_that_ends_scores_zero_on_the_rest():
     frames = [np.zeros((10, 10, 3), np.uint8)] * 4
     gt = [[[1, 1, 5, 5]]] * 4
     r = bench_tracking.run_real_sequence(EndsAtOnce(), frames, gt)
-    assert r == {"ious": [0.0, 0.0, 0.0], "ended_at": 1, "reason": "appearance"}
+    assert r == {"ious": [0.0, 0.0, 0.0], "wrong": [False] * 3, "ended_at": 1, "reason": "appearance", "missing": 0}
+
+
+def test_wrong_boxes_count_where_the_lesion_is_out_of_view_and_missing_frames_claim_none():
+    from app.values import MaskletFrame
+
+    class Scripted:
+        def propagate_iter(self, frames, box, direction):
+            yield MaskletFrame(box, None, 1.0)
+            yield MaskletFrame(box, None, 0.8)  # on the lesion
+            yield MaskletFrame((30, 30, 40, 40), None, 0.8)  # on other tissue
+            yield MaskletFrame(box, None, 0.0, missing=True)  # not claimed
+            yield MaskletFrame(box, None, 0.8)  # the lesion has left: any box is wrong
+
+    frames = [np.zeros((50, 50, 3), np.uint8)] * 5
+    gt = [[[1, 1, 5, 5]]] * 4 + [[]]
+    r = bench_tracking.run_real_sequence(Scripted(), frames, gt)
+    assert r["ious"] == [1.0, 0.0, 0.0] and r["wrong"] == [False, True, False, True] and r["missing"] == 1
+    assert bench_tracking._summary({"x": r})["wrong_box_rate"] == 0.5
+
+
+def test_the_kumc_set_is_one_case_per_lesion_prompted_on_its_first_box(tmp_path):
+    frames, boxes = render_blob(n=4, size=(560, 480))
+    entries = []
+    for i, rgb in enumerate(frames):
+        cv2.imwrite(str(tmp_path / f"{i:03d}.png"), cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR))
+        entries.append({"image": f"{i:03d}.png", "boxes": {"A": list(boxes[i]), "B": [0, 0, 20, 20] if i < 2 else None}})
+    (tmp_path / "manifest.json").write_text(json.dumps({"lesions": ["A", "B"], "frames": entries}))
+    cases = bench_tracking.load_kumc_set(tmp_path, 280)
+    assert [c[0] for c in cases] == ["lesion A", "lesion B"]
+    _, b_frames, b_gt = cases[1]
+    assert len(b_frames) == 4 and b_gt[0] == [[0, 0, 10, 10]] and b_gt[2] == [] and b_frames[0].shape[1] == 280
 
 
 def test_the_one_frame_late_reference_scores_each_gt_box_against_the_next():

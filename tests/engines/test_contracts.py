@@ -19,6 +19,7 @@ CAPABILITIES = (base.Described, base.StreamingDescriptor, base.StreamingPropagat
 # What the pipeline counts on for the engines that need no weights: the topology streams its descriptor
 # through the decode, tracking stops decoding when the target is lost, identity verifies matches.
 EXPECTED = {("descriptor", "classical"): base.StreamingDescriptor, ("tracker", "classical"): base.StreamingPropagation,
+            ("tracker", "nanotrack"): base.StreamingPropagation,
             ("tracker", "sam2"): base.StreamingPropagation, ("embedder", "classical"): base.MatchVerifier}
 
 

@@ -3,7 +3,9 @@
 Only the interval around the prompt frame is decoded (with keyframe seeking), at the tracker's working
 width; boxes go out in source pixels and frames as video frame indices. Propagation ends where the
 tracker says the target is lost; that frame is kept with `outside: true` (the CVAT convention for the
-end of a track), nothing after it. A lesion seen again later is a new track, seeded by a new prompt."""
+end of a track), nothing after it. Frames the tracker bridged without seeing the lesion (a few frames
+of blur or fluid between frames where it is confident) are `outside: true` inside the track: its lost
+frames (`lost_frames`). A lesion seen again later is a new track, seeded by a new prompt."""
 
 from __future__ import annotations
 
@@ -64,6 +66,10 @@ class Track:
     def tracked(self) -> list[TrackFrame]:
         return [f for f in self.frames if not f.outside]
 
+    @property
+    def lost(self) -> list[int]:
+        return lost_frames([f.to_json() for f in self.frames])
+
     def to_json(self, track_id: Any = None) -> dict:
         """The track as a run directory's tracks.json holds it (masks are separate: see masks_json)."""
         out = {"id": track_id, "prompt": self.prompt.to_json(),
@@ -81,7 +87,13 @@ class Track:
                 "frames": {str(f.frame): f.mask_rle for f in self.frames if f.mask_rle is not None}}
 
 
-# --- frame source ------------------------------------------------------------------------------------
+def lost_frames(frames: list[dict]) -> list[int]:
+    """The frames inside a track (between its first and last tracked frame) where the tracker did not
+    see the lesion: `outside` there can only be a bridged frame, never the track's end."""
+    seen = [f["frame"] for f in frames if not f["outside"]]
+    if not seen:
+        return []
+    return [f["frame"] for f in frames if f["outside"] and seen[0] < f["frame"] < seen[-1]]
 
 
 # --- propagation -----------------------------------------------------------------------------------
@@ -137,7 +149,8 @@ def track_prompt(video_path: Path, prompt: Prompt, tracker: Any, stride: int = 1
                 n += 1
                 if direction == "backward" and n == 1:
                     continue  # the prompt frame was recorded going forward
-                stats = None if result.lost else frame_stats(index, rgb, result.box, result.mask, quality_params)
+                seen = not (result.lost or result.missing)
+                stats = frame_stats(index, rgb, result.box, result.mask, quality_params) if seen else None
                 records[index] = (result, stats)
                 done += 1
                 if progress is not None:
@@ -153,9 +166,9 @@ def track_prompt(video_path: Path, prompt: Prompt, tracker: Any, stride: int = 1
     frames, stats = [], []
     for index in sorted(records):
         result, st = records[index]
+        unseen = bool(result.lost or result.missing)
         frames.append(TrackFrame(frame=index, box=_scaled_box(result.box, 1 / scale), score=float(result.score),
-                                 outside=bool(result.lost),
-                                 mask_rle=None if result.lost or result.mask is None else rle_encode(result.mask)))
+                                 outside=unseen, mask_rle=None if unseen or result.mask is None else rle_encode(result.mask)))
         if st is not None:
             stats.append(st)
     tracked = [f.frame for f in frames if not f.outside]

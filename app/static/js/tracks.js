@@ -43,6 +43,18 @@ export function viewer3d(trackId) {
   return box;
 }
 
+// Runs [a, b] of a track's lost frames: not seen by the tracker, between its first and last tracked frames.
+export function lostRuns(frames, first, last) {
+  const runs = [];
+  if (!frames) return runs;
+  frames.frame.forEach((f, i) => {
+    if (!frames.outside[i] || f <= first || f >= last) return;
+    const run = runs[runs.length - 1];
+    if (run && frames.frame[i - 1] === run[1] && frames.outside[i - 1]) run[1] = f; else runs.push([f, f]);
+  });
+  return runs;
+}
+
 export class Tracks {
   constructor(info, { lanes, list, detail, masks, onSeek, onBoxes }) {
     Object.assign(this, { info, lanes, list, detail, masks, onSeek, onBoxes });
@@ -74,7 +86,10 @@ export class Tracks {
         title: `Track ${t.id}: frames ${first}–${last}`, "aria-label": `Track ${t.id}, frames ${first} to ${last}`,
         onclick: () => { this.select(t.id); this.onSeek(t.representative_frame ?? first); } });
       const rep = t.representative_frame === null ? null : el("span", { class: "lane-rep", style: `left:${this.xPct(t.representative_frame)}%` });
-      return el("div", { class: "lane", "data-track": t.id }, el("span", { class: "lane-label" }, `#${t.id}`), bar, rep);
+      const lost = lostRuns(this.frames.get(t.id), first, last).map(([a, b]) => el("span", { class: "lane-lost",
+        style: `left:${this.xPct(a)}%;width:max(2px,${this.xPct(b) - this.xPct(a)}%)`,
+        title: `Track ${t.id}: lesion lost, frames ${a}–${b} (no box claimed)` }));
+      return el("div", { class: "lane", "data-track": t.id }, el("span", { class: "lane-label" }, `#${t.id}`), bar, ...lost, rep);
     });
     this.lanes.replaceChildren(...rows, this.playhead);
     this.lanes.hidden = !rows.length;
@@ -88,7 +103,8 @@ export class Tracks {
     const head = el("tr", {}, ["Track", "Frames", "Nodes", "Quality", "Thumbnails (first · representative · last)", ""].map((h) => el("th", {}, h)));
     const rows = this.tracks.map((t) => el("tr", { "data-track": t.id, class: t.id === this.selected ? "selected" : "" },
       el("td", {}, `#${t.id}`),
-      el("td", {}, `${t.first_frame}–${t.last_frame}`, el("br"), el("span", { class: "meta" }, `${t.tracked_frames} tracked`)),
+      el("td", {}, `${t.first_frame}–${t.last_frame}`, el("br"), el("span", { class: "meta" }, `${t.tracked_frames} tracked`,
+        lostRuns(this.frames.get(t.id), t.first_frame, t.last_frame).length ? ", some lost" : "")),
       el("td", {}, t.nodes?.dominant_node ?? "–", el("br"), el("span", { class: "meta" }, `${fmtNum(100 * (t.nodes?.localized_fraction ?? 0), 0)} % localized`)),
       el("td", {}, flagBadges(t), el("div", { class: "meta" }, t.quality?.local3d ? local3dText(t.quality.local3d) : "")),
       el("td", {}, thumbnails(t)),

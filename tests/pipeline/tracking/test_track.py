@@ -47,8 +47,9 @@ class Scripted(StreamingTracker):
 
     name = "scripted"
 
-    def __init__(self, lost_at=(), work_width=160):
+    def __init__(self, lost_at=(), work_width=160, missing_at=()):
         self.lost_at = set(lost_at)
+        self.missing_at = set(missing_at)
         self.work_width = work_width
         self.seen: list[tuple[str, int, tuple]] = []
 
@@ -65,6 +66,9 @@ class Scripted(StreamingTracker):
             if i in self.lost_at:
                 yield MaskletFrame(box, None, 0.0, lost=True, reason="scripted")
                 return
+            if i in self.missing_at:
+                yield MaskletFrame(box, None, 0.0, reason="scripted", missing=True)
+                continue
             yield MaskletFrame(box, mask, 0.9)
 
 
@@ -161,3 +165,23 @@ def test_json_matches_the_published_schema(video):
     bad["frames"][0]["box"] = [1, 2, 3]
     with pytest.raises(jsonschema.ValidationError):
         jsonschema.validate(bad, schema)
+
+
+def test_frames_the_tracker_did_not_see_are_lost_frames_inside_the_track(video):
+    tracker = Scripted(lost_at={34}, missing_at={23, 24, 25})
+    track = track_prompt(video, Prompt(frame=20, box=(10, 10, 50, 50)), tracker, stride=1, max_frames=16)
+    by_frame = {f.frame: f for f in track.frames}
+    assert track.lost == [23, 24, 25]  # outside between tracked frames: no box is claimed there
+    assert all(by_frame[f].outside and by_frame[f].mask_rle is None for f in (23, 24, 25))
+    assert (track.first, track.last) == (5, 33) and track.ended["forward"] == "scripted"
+    assert 34 not in track.lost and by_frame[34].outside  # the end is not a lost frame
+    assert 23 not in [f.frame for f in track.tracked]
+
+
+def test_a_track_that_ends_does_not_hide_another_prompts_track(video):
+    """Two prompts of one lesion seen twice: the first track ends where the lesion was lost; the second
+    prompt's track goes both ways from its own frame, through the frames the first one gave up on."""
+    first = track_prompt(video, Prompt(frame=10, box=(10, 10, 50, 50)), Scripted(lost_at={14, 6}), stride=1)
+    second = track_prompt(video, Prompt(frame=40, box=(10, 10, 50, 50)), Scripted(lost_at={30, 50}), stride=1)
+    assert (first.first, first.last) == (7, 13) and (second.first, second.last) == (31, 49)
+    assert second.ended == {"forward": "scripted", "backward": "scripted"}

@@ -1,0 +1,341 @@
+"""Layer 2's default engine: the NanoTrack v2 Siamese tracker (shipped, see nanotrack_files.py) held
+to account by optical flow, and a per-frame confidence that ends a track, or marks frames lost, when
+the lesion is gone.
+
+NanoTrack re-centres on the lesion through large motion and blur far better than flow or OpenCV's
+stock trackers, but it always answers: when the lesion leaves the view it settles on other tissue
+with its score still high, and its box grows and shrinks slowly, so it lags a lesion the scope
+approaches. The flow knows what NanoTrack does not: how the tissue inside the box moved (features
+followed forward and back, a similarity transform fitted to them), so it gives the box's change of
+scale and says when that tissue left the view. Per frame:
+
+- both answers agree (IoU >= agree_iou): the box takes NanoTrack's centre, pulled toward the flow's,
+  and the flow's size; NanoTrack is re-templated on it when its own size has fallen behind;
+- they disagree: the one whose contents look more like the lesion stands (colour histogram against
+  the prompt's and the running reference), and NanoTrack is restarted there if the flow won;
+- the flow says the tissue left the view (most followed points leave the frame or the scope's
+  field of view), or the box is mostly outside the field of view: the lesion is not in view.
+
+A frame's confidence is its appearance, discounted where the two trackers disagree. A frame under
+min_confidence (or out of view) is uncertain. Up to `patience - 1` uncertain frames in a row are
+bridged and reported lost (`missing`: no box is claimed for them) once the lesion is found again with
+strong evidence: reacquire_confidence, with both trackers agreeing, for confirm_frames frames in a
+row. Otherwise the track ends at the first uncertain frame. A track never reports a box it is not
+confident of."""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Iterator
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from app.engines.tracker.classical import ClassicalParams, ClassicalTracker
+from app.engines.tracker.common import Box, StreamingTracker, box_iou, clip_box
+from app.engines.tracker.nanotrack_files import SHIPPED_DIR, ModelFileError, create_tracker, verified_files
+from app.values import MaskletFrame
+
+
+@dataclass(frozen=True)
+class NanoParams:
+    work_width: int = 480
+    max_corners: int = 60  # features followed inside the box per frame
+    corner_quality: float = 0.01
+    lk_window: int = 21
+    lk_fb_px: float = 1.0  # a feature whose forward-backward round trip misses by more is dropped
+    min_flow_points: int = 6  # fewer consistent features: the flow has no answer this frame
+    min_inlier_share: float = 0.5  # of the consistent features, inliers of the fitted similarity
+    max_scale_step: float = 1.25  # the flow's change of scale in one frame is clipped to this factor
+    agree_iou: float = 0.3
+    flow_pull: float = 0.5  # where both agree, the centre is this share of the way to the flow's
+    retemplate_ratio: float = 1.2  # NanoTrack's box size this far from the fused one: re-template it
+    retemplate_confidence: float = 0.6
+    out_of_view_share: float = 0.6  # share of followed features leaving the frame or field of view
+    fov_min_share: float = 0.5  # the box needs this share inside the field of view
+    min_confidence: float = 0.25
+    disagree_discount: float = 0.9  # confidence factor where the two trackers disagree
+    reacquire_confidence: float = 0.55
+    confirm_frames: int = 2
+    patience: int = 6
+    reference_update: float = 0.1
+    min_prompt_px: int = 25
+    edge_px: float = 2.0  # a box this close to the frame's edge or the scope's surround touches it
+    exit_speed: float = 0.02  # ... and leaves through it when moving toward it this fast (share of width per frame)
+    velocity_update: float = 0.5  # running box velocity = (1 - u) * velocity + u * this frame's motion
+
+
+class NanoTracker(StreamingTracker):
+    name = "nanotrack"
+    version = "1"
+
+    def __init__(self, params: NanoParams | None = None, model_dir: Path | None = None, **_: object):
+        self.params = params or NanoParams()
+        self.work_width = self.params.work_width
+        self.model_dir = Path(model_dir) if model_dir else SHIPPED_DIR
+        verified_files(self.model_dir)  # a missing or damaged file says so now, not on the first track
+        # The mask inside the box and the colour model come from the classical engine's pieces.
+        self._pieces = ClassicalTracker(ClassicalParams(work_width=self.params.work_width))
+
+    @classmethod
+    def is_available(cls) -> tuple[bool, str]:
+        if not hasattr(cv2, "TrackerNano"):
+            return False, f"OpenCV {cv2.__version__} has no TrackerNano"
+        try:
+            verified_files(SHIPPED_DIR)
+        except ModelFileError as exc:
+            return False, str(exc)
+        return True, "ok"
+
+    def info(self) -> dict:
+        return {"name": self.name, "version": self.version, "params": asdict(self.params),
+                "model": "NanoTrack v2 (Apache-2.0)"}
+
+    def propagate_iter(self, frames: Iterable[np.ndarray], prompt_box: Box,
+                       direction: str) -> Iterator[MaskletFrame]:
+        p = self.params
+        pieces = self._pieces
+        it = iter(frames)
+        first = next(it, None)
+        if first is None:
+            return
+        h, w = first.shape[:2]
+        box = clip_box(tuple(float(v) for v in prompt_box), w, h)
+        if box[2] - box[0] < 2 or box[3] - box[1] < 2:
+            yield MaskletFrame(box, None, 0.0, lost=True, reason="empty_box")
+            return
+        gray = cv2.cvtColor(first, cv2.COLOR_RGB2GRAY)
+        hsv = cv2.cvtColor(first, cv2.COLOR_RGB2HSV)
+        pieces._surround = pieces._dark_at_edge(gray)
+        bx0, by0, bx1, by1 = (int(round(v)) for v in box)
+        lesion_v = float(np.percentile(hsv[by0:max(by0 + 1, by1), bx0:max(bx0 + 1, bx1), 2], 75))
+        pieces._dark = min(float(pieces.params.dark_value), pieces.params.dark_relative * lesion_v)
+        mask = pieces._initial_mask(first, box) & (hsv[..., 2] >= pieces._dark)
+        if mask.sum() < pieces.params.min_area_px:
+            mask = pieces._ellipse(box, h, w)
+        prompt_ref = pieces._hist(hsv, mask)
+        running_ref = prompt_ref.copy()
+        yield MaskletFrame(box, mask, 1.0)
+        if (box[2] - box[0]) * (box[3] - box[1]) < p.min_prompt_px:
+            if next(it, None) is not None:
+                yield MaskletFrame(box, None, 0.0, True, "too_small")
+            return
+
+        nano = create_tracker(self.model_dir)
+        nano.init(cv2.cvtColor(first, cv2.COLOR_RGB2BGR), _xywh(box))
+        template_size = _size(box)
+        prev_gray, prev_box, prev_mask = gray, box, mask
+        uncertain: list[MaskletFrame] = []  # bridged frames, reported once the lesion is found again
+        first_reason = None
+        confirmed = 0
+        velocity = np.zeros(2)
+        for rgb in it:
+            bgr = cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR)
+            gray = cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY)
+            hsv = cv2.cvtColor(rgb, cv2.COLOR_RGB2HSV)
+            pieces._surround &= gray < pieces.params.surround_value
+            ok, xywh = nano.update(bgr)
+            nano_box = clip_box(_box(xywh), w, h) if ok else None
+            flow_box, left = self._flow(prev_gray, gray, prev_box, w, h)
+            reason = None
+            if left >= p.out_of_view_share:
+                reason, cand, agree = "out_of_view", flow_box or nano_box or prev_box, False
+            else:
+                cand, agree = self._fuse(nano_box, flow_box, hsv, prompt_ref, running_ref)
+            if cand is None:
+                cand, reason = prev_box, reason or "no_answer"
+            appearance = self._appearance(hsv, cand, prev_box, prev_mask, prompt_ref, running_ref)
+            confidence = appearance * (1.0 if agree else p.disagree_discount)
+            # leaving is judged only where the flow followed the tissue: between frames far apart (a
+            # jump the flow cannot follow) the box's velocity says nothing about where the lesion went
+            if reason is None and (self._fov_share(cand, w, h) < p.fov_min_share
+                                   or (flow_box is not None and self._leaving(cand, velocity, w, h))):
+                reason = "out_of_view"
+            if reason is None and first_reason == "out_of_view" and self._edges(cand, w, h).any():
+                reason = "out_of_view"  # what sits at the edge the lesion left by is not the lesion coming back
+            if reason is None and confidence < p.min_confidence:
+                reason = "appearance"
+            prev_gray = gray
+            if reason is not None:
+                if not uncertain:
+                    first_reason = reason
+                uncertain.append(MaskletFrame(cand, None, 0.0, missing=True, reason=reason))
+                confirmed = 0
+                if len(uncertain) >= p.patience:
+                    yield MaskletFrame(uncertain[0].box, None, 0.0, True, first_reason)
+                    return
+                prev_box = cand  # follow the prediction through the bridged frame, without learning
+                continue
+            if uncertain:
+                # found again: it stands only on strong evidence, frames in a row, both trackers agreeing
+                strong = agree and confidence >= p.reacquire_confidence
+                confirmed = confirmed + 1 if strong else 0
+                if not strong or confirmed < p.confirm_frames:
+                    uncertain.append(MaskletFrame(cand, None, 0.0, missing=True, reason=first_reason))
+                    if len(uncertain) >= p.patience:
+                        yield MaskletFrame(uncertain[0].box, None, 0.0, True, first_reason)
+                        return
+                    prev_box = cand
+                    continue
+                # the confirming frames were the lesion after all
+                n_confirm = confirmed - 1
+                keep = uncertain[:len(uncertain) - n_confirm]
+                yield from keep
+                for f in uncertain[len(uncertain) - n_confirm:]:
+                    yield MaskletFrame(f.box, _box_mask(prev_mask, prev_box, f.box), confidence)
+                uncertain, confirmed = [], 0
+            mask = _box_mask(prev_mask, prev_box, cand)
+            if agree and confidence >= p.retemplate_confidence and not (
+                    1 / p.retemplate_ratio <= _size(cand) / template_size <= p.retemplate_ratio):
+                nano.init(bgr, _xywh(cand))  # NanoTrack's own size lags a lesion the scope approaches
+                template_size = _size(cand)
+            elif not agree and nano_box is not None and box_iou(cand, nano_box) < p.agree_iou:
+                nano.init(bgr, _xywh(cand))  # the flow stood against NanoTrack: restart it there
+                template_size = _size(cand)
+            yield MaskletFrame(cand, mask, float(np.clip(confidence, 0.0, 1.0)))
+            velocity = (1 - p.velocity_update) * velocity + p.velocity_update * (_centre(cand) - _centre(prev_box))
+            hist = pieces._hist(hsv, mask)
+            running_ref = (1 - p.reference_update) * running_ref + p.reference_update * hist
+            prev_box, prev_mask = cand, mask
+        # the frames ran out while the lesion was uncertain: nothing was found, the track ends there
+        if uncertain:
+            yield MaskletFrame(uncertain[0].box, None, 0.0, True, first_reason)
+
+    # ---- pieces ----------------------------------------------------------------------------------
+
+    def _flow(self, prev_gray: np.ndarray, gray: np.ndarray, box: Box, w: int, h: int) -> tuple[Box | None, float]:
+        """(the box moved by the similarity that the tissue inside it followed, or None without a
+        consistent answer; the share of followed features that left the frame or field of view)."""
+        p = self.params
+        x0, y0, x1, y1 = (int(round(v)) for v in clip_box(box, w, h))
+        if x1 - x0 < 4 or y1 - y0 < 4:
+            return None, 0.0
+        roi = np.zeros_like(prev_gray)
+        roi[y0:y1, x0:x1] = 255
+        if self._pieces._surround.any():
+            roi[self._pieces._surround] = 0
+        pts = cv2.goodFeaturesToTrack(prev_gray, p.max_corners, p.corner_quality, 3, mask=roi)
+        if pts is None or len(pts) < p.min_flow_points:
+            return None, 0.0
+        lk = dict(winSize=(p.lk_window, p.lk_window), maxLevel=3,
+                  criteria=(cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 20, 0.03))
+        nxt, st, _ = cv2.calcOpticalFlowPyrLK(prev_gray, gray, pts, None, **lk)
+        back, st2, _ = cv2.calcOpticalFlowPyrLK(gray, prev_gray, nxt, None, **lk)
+        good = (st[:, 0] == 1) & (st2[:, 0] == 1) & (np.linalg.norm(back - pts, axis=2)[:, 0] < p.lk_fb_px)
+        if good.sum() < p.min_flow_points:
+            return None, 0.0
+        a, b = pts[good, 0], nxt[good, 0]
+        left = float(np.mean(~self._in_view(b, w, h)))
+        matrix, inliers = cv2.estimateAffinePartial2D(a, b, method=cv2.RANSAC, ransacReprojThreshold=2.0)
+        if matrix is None or inliers is None or inliers.mean() < p.min_inlier_share:
+            return None, left
+        scale = float(np.clip(np.hypot(matrix[0, 0], matrix[1, 0]), 1 / p.max_scale_step, p.max_scale_step))
+        cx, cy = (box[0] + box[2]) / 2, (box[1] + box[3]) / 2
+        ncx, ncy = matrix @ np.array([cx, cy, 1.0])
+        hw, hh = (box[2] - box[0]) / 2 * scale, (box[3] - box[1]) / 2 * scale
+        return (ncx - hw, ncy - hh, ncx + hw, ncy + hh), left
+
+    def _in_view(self, pts: np.ndarray, w: int, h: int) -> np.ndarray:
+        inside = (pts[:, 0] >= 0) & (pts[:, 0] < w) & (pts[:, 1] >= 0) & (pts[:, 1] < h)
+        surround = self._pieces._surround
+        if surround.any():
+            xi = np.clip(pts[:, 0].astype(int), 0, w - 1)
+            yi = np.clip(pts[:, 1].astype(int), 0, h - 1)
+            inside &= ~surround[yi, xi]
+        return inside
+
+    def _edges(self, box: Box, w: int, h: int) -> np.ndarray:
+        """Which of the frame's edges (left, top, right, bottom) the box touches, the scope's black
+        surround counting as the edge it borders."""
+        m = self.params.edge_px
+        touch = np.array([box[0] <= m, box[1] <= m, box[2] >= w - m, box[3] >= h - m])
+        surround = self._pieces._surround
+        if surround.any() and not touch.any():
+            x0, y0, x1, y1 = (int(round(v)) for v in clip_box(box, w, h))
+            k = int(m) + 2
+            for i, (sl) in enumerate(((slice(y0, y1), slice(max(0, x0 - k), x0 + 1)),
+                                      (slice(max(0, y0 - k), y0 + 1), slice(x0, x1)),
+                                      (slice(y0, y1), slice(x1 - 1, min(w, x1 + k))),
+                                      (slice(y1 - 1, min(h, y1 + k)), slice(x0, x1)))):
+                touch[i] = bool(surround[sl].any())
+        return touch
+
+    def _leaving(self, box: Box, velocity: np.ndarray, w: int, h: int) -> bool:
+        """The box sits at an edge and has been moving toward it: the lesion is leaving the view (a
+        tracker that lost it there settles on the tissue along the edge, its score still high)."""
+        speed = self.params.exit_speed * w
+        toward = np.array([-velocity[0], -velocity[1], velocity[0], velocity[1]]) > speed
+        return bool((self._edges(box, w, h) & toward).any())
+
+    def _fov_share(self, box: Box, w: int, h: int) -> float:
+        """Share of the box inside the frame and outside the scope's black surround."""
+        area = max(1.0, (box[2] - box[0]) * (box[3] - box[1]))
+        x0, y0, x1, y1 = (int(round(v)) for v in clip_box(box, w, h))
+        if x1 <= x0 or y1 <= y0:
+            return 0.0
+        inside = float((x1 - x0) * (y1 - y0))
+        surround = self._pieces._surround
+        if surround.any():
+            inside -= float(surround[y0:y1, x0:x1].sum())
+        return inside / area
+
+    def _fuse(self, nano_box, flow_box, hsv, prompt_ref, running_ref) -> tuple[Box | None, bool]:
+        p = self.params
+        if nano_box is None or flow_box is None:
+            return nano_box or flow_box, False
+        if box_iou(nano_box, flow_box) >= p.agree_iou:
+            ncx, ncy = (nano_box[0] + nano_box[2]) / 2, (nano_box[1] + nano_box[3]) / 2
+            fcx, fcy = (flow_box[0] + flow_box[2]) / 2, (flow_box[1] + flow_box[3]) / 2
+            cx, cy = ncx + p.flow_pull * (fcx - ncx), ncy + p.flow_pull * (fcy - ncy)
+            hw, hh = (flow_box[2] - flow_box[0]) / 2, (flow_box[3] - flow_box[1]) / 2
+            return (cx - hw, cy - hh, cx + hw, cy + hh), True
+        a_nano = self._look(hsv, nano_box, prompt_ref, running_ref)
+        a_flow = self._look(hsv, flow_box, prompt_ref, running_ref)
+        return (flow_box if a_flow > a_nano else nano_box), False
+
+    def _look(self, hsv, box, prompt_ref, running_ref) -> float:
+        h, w = hsv.shape[:2]
+        box = clip_box(box, w, h)
+        if box[2] - box[0] < 2 or box[3] - box[1] < 2:
+            return 0.0
+        hist = self._pieces._hist(hsv, self._pieces._ellipse(box, h, w))
+        pieces = self._pieces
+        return max(pieces._appearance(prompt_ref, hist), pieces._appearance(running_ref, hist))
+
+    def _appearance(self, hsv, box, prev_box, prev_mask, prompt_ref, running_ref) -> float:
+        return self._look(hsv, box, prompt_ref, running_ref)
+
+
+def _box_mask(prev_mask: np.ndarray, prev_box: Box, box: Box) -> np.ndarray:
+    """The previous mask carried from its box onto the new one (shift and scale), kept inside it."""
+    h, w = prev_mask.shape
+    sx = (box[2] - box[0]) / max(1e-3, prev_box[2] - prev_box[0])
+    sy = (box[3] - box[1]) / max(1e-3, prev_box[3] - prev_box[1])
+    m = np.float32([[sx, 0, box[0] - sx * prev_box[0]], [0, sy, box[1] - sy * prev_box[1]]])
+    out = cv2.warpAffine(prev_mask.astype(np.uint8), m, (w, h), flags=cv2.INTER_NEAREST) > 0
+    x0, y0, x1, y1 = (int(round(v)) for v in clip_box(box, w, h))
+    keep = np.zeros_like(out)
+    keep[y0:y1, x0:x1] = True
+    out &= keep
+    if out.sum() < 4:
+        out = ClassicalTracker._ellipse(box, h, w)
+    return out
+
+
+def _xywh(box: Box) -> tuple[int, int, int, int]:
+    x0, y0, x1, y1 = box
+    return (int(round(x0)), int(round(y0)), max(1, int(round(x1 - x0))), max(1, int(round(y1 - y0))))
+
+
+def _box(xywh) -> Box:
+    x, y, bw, bh = xywh
+    return (float(x), float(y), float(x + bw), float(y + bh))
+
+
+def _centre(box: Box) -> np.ndarray:
+    return np.array([(box[0] + box[2]) / 2, (box[1] + box[3]) / 2])
+
+
+def _size(box: Box) -> float:
+    return float(np.sqrt(max(1.0, (box[2] - box[0]) * (box[3] - box[1]))))
