@@ -1,27 +1,27 @@
-"""Layer 2's default engine: the NanoTrack v2 Siamese tracker (shipped, see nanotrack_files.py) held
-to account by optical flow, and a per-frame confidence that ends a track, or marks frames lost, when
-the lesion is gone.
+"""Layer 2's default engine: the NanoTrack v2 Siamese tracker (shipped, see nanotrack_files.py),
+held to account by optical flow and by its own backbone's view of the prompt, so that a track ends,
+or marks frames lost, when the lesion is gone instead of reporting a box on other tissue.
 
-NanoTrack re-centres on the lesion through large motion and blur far better than flow or OpenCV's
-stock trackers, but it always answers: when the lesion leaves the view it settles on other tissue
-with its score still high, and its box grows and shrinks slowly, so it lags a lesion the scope
-approaches. The flow knows what NanoTrack does not: how the tissue inside the box moved (features
-followed forward and back, a similarity transform fitted to them), so it gives the box's change of
-scale and says when that tissue left the view. Per frame:
+NanoTrack re-centres on a lesion through large motion and blur better than flow or OpenCV's stock
+trackers, but it always answers: when the lesion leaves the view it settles on other tissue with its
+score still high, and its box grows slowly, so it lags a lesion the scope approaches. Per frame:
 
-- both answers agree (IoU >= agree_iou): the box takes NanoTrack's centre, pulled toward the flow's,
-  and the flow's size; NanoTrack is re-templated on it when its own size has fallen behind;
-- they disagree: the one whose contents look more like the lesion stands (colour histogram against
-  the prompt's and the running reference), and NanoTrack is restarted there if the flow won;
-- the flow says the tissue left the view (most followed points leave the frame or the scope's
-  field of view), or the box is mostly outside the field of view: the lesion is not in view.
+- the flow (features inside the box followed forward and back, a similarity transform fitted to them)
+  agreeing with NanoTrack (IoU >= agree_iou) gives the box its size and pulls its centre; NanoTrack
+  is re-templated there when its own size has fallen behind;
+- the lesion is leaving the view when the followed tissue leaves the frame or the scope's field of
+  view, when the box lies mostly outside the view, or when it sits at an edge it has been moving
+  toward (only where the flow followed the tissue, and not for a lesion filling the view);
+- the box's similarity to the prompt (cosine of NanoTrack's backbone features of the box centre,
+  nanotrack_look.py) is the frame's confidence. Under min_similarity the lesion is searched for by
+  that look around the box (Look.search, every place of NanoTrack's search window at three sizes);
+  a place at least search_accept like the prompt stands, and NanoTrack is restarted on it.
 
-A frame's confidence is its appearance, discounted where the two trackers disagree. A frame under
-min_confidence (or out of view) is uncertain. Up to `patience - 1` uncertain frames in a row are
-bridged and reported lost (`missing`: no box is claimed for them) once the lesion is found again with
-strong evidence: reacquire_confidence, with both trackers agreeing, for confirm_frames frames in a
-row. Otherwise the track ends at the first uncertain frame. A track never reports a box it is not
-confident of."""
+A frame out of view or under min_similarity is lost: no box is claimed for it (`missing`). Up to
+`patience - 1` lost frames in a row are bridged, and the track goes on once the lesion is found again
+with strong evidence: reacquire_similarity for confirm_frames frames in a row, or after an exit the
+higher reacquire_after_exit and not at the edge the lesion left by. Otherwise the track ends at the
+first lost frame."""
 
 from __future__ import annotations
 
@@ -35,6 +35,7 @@ import numpy as np
 from app.engines.tracker.classical import ClassicalParams, ClassicalTracker
 from app.engines.tracker.common import Box, StreamingTracker, box_iou, clip_box
 from app.engines.tracker.nanotrack_files import SHIPPED_DIR, ModelFileError, create_tracker, verified_files
+from app.engines.tracker.nanotrack_look import Look, centre
 from app.values import MaskletFrame
 
 
@@ -48,22 +49,29 @@ class NanoParams:
     min_flow_points: int = 6  # fewer consistent features: the flow has no answer this frame
     min_inlier_share: float = 0.5  # of the consistent features, inliers of the fitted similarity
     max_scale_step: float = 1.25  # the flow's change of scale in one frame is clipped to this factor
+    # ... and the place found stands if it is this like the prompt: a search finds the best place
+    # wherever it looks, so it needs more than a box that was followed (the best place in frames without
+    # the lesion: median 0.53, 90th percentile 0.58, on the KUMC clip)
+    search_accept: float = 0.6
     agree_iou: float = 0.3
     flow_pull: float = 0.5  # where both agree, the centre is this share of the way to the flow's
-    retemplate_ratio: float = 1.2  # NanoTrack's box size this far from the fused one: re-template it
-    retemplate_confidence: float = 0.6
+    retemplate_ratio: float = 1.2  # NanoTrack's box size this far from the fused one: re-template it ...
+    retemplate_similarity: float = 0.6  # ... if the box is this like the prompt
     out_of_view_share: float = 0.6  # share of followed features leaving the frame or field of view
     fov_min_share: float = 0.5  # the box needs this share inside the field of view
-    min_confidence: float = 0.25
-    disagree_discount: float = 0.9  # confidence factor where the two trackers disagree
-    reacquire_confidence: float = 0.55
-    confirm_frames: int = 2
-    patience: int = 6
-    reference_update: float = 0.1
-    min_prompt_px: int = 25
     edge_px: float = 2.0  # a box this close to the frame's edge or the scope's surround touches it
     exit_speed: float = 0.02  # ... and leaves through it when moving toward it this fast (share of width per frame)
+    exit_max_share: float = 0.5  # ... unless the box spans more than this share of the view
     velocity_update: float = 0.5  # running box velocity = (1 - u) * velocity + u * this frame's motion
+    # Cosine similarity of the box's backbone features to the prompt's (nanotrack_look.py). Measured on
+    # NanoTrack alone's boxes on both real development sets: 0.5 keeps 73 % / 100 % of the boxes on the
+    # lesion (CVC / KUMC) and 18 % / 4 % of those off it; 0.4 keeps 95 % / 100 % and 55 % / 36 %.
+    min_similarity: float = 0.35
+    reacquire_similarity: float = 0.45  # after lost frames, this like the prompt for confirm_frames in a row ...
+    reacquire_after_exit: float = 0.6  # ... and this after the lesion left the view (as search_accept)
+    confirm_frames: int = 2
+    patience: int = 25  # lost frames bridged (1 s at 25 fps): blur, fluid, a fold; one more ends the track
+    min_prompt_px: int = 25
 
 
 class NanoTracker(StreamingTracker):
@@ -75,7 +83,9 @@ class NanoTracker(StreamingTracker):
         self.work_width = self.params.work_width
         self.model_dir = Path(model_dir) if model_dir else SHIPPED_DIR
         verified_files(self.model_dir)  # a missing or damaged file says so now, not on the first track
-        # The mask inside the box and the colour model come from the classical engine's pieces.
+        self._look = Look(self.model_dir)
+        # The prompt's mask (GrabCut in the box) and the scope's black surround come from the classical
+        # engine's pieces.
         self._pieces = ClassicalTracker(ClassicalParams(work_width=self.params.work_width))
 
     @classmethod
@@ -114,16 +124,16 @@ class NanoTracker(StreamingTracker):
         mask = pieces._initial_mask(first, box) & (hsv[..., 2] >= pieces._dark)
         if mask.sum() < pieces.params.min_area_px:
             mask = pieces._ellipse(box, h, w)
-        prompt_ref = pieces._hist(hsv, mask)
-        running_ref = prompt_ref.copy()
         yield MaskletFrame(box, mask, 1.0)
         if (box[2] - box[0]) * (box[3] - box[1]) < p.min_prompt_px:
             if next(it, None) is not None:
                 yield MaskletFrame(box, None, 0.0, True, "too_small")
             return
 
+        bgr = cv2.cvtColor(first, cv2.COLOR_RGB2BGR)
+        prompt_look = self._look.embed(bgr, box)
         nano = create_tracker(self.model_dir)
-        nano.init(cv2.cvtColor(first, cv2.COLOR_RGB2BGR), _xywh(box))
+        nano.init(bgr, _xywh(box))
         template_size = _size(box)
         prev_gray, prev_box, prev_mask = gray, box, mask
         uncertain: list[MaskletFrame] = []  # bridged frames, reported once the lesion is found again
@@ -133,70 +143,65 @@ class NanoTracker(StreamingTracker):
         for rgb in it:
             bgr = cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR)
             gray = cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY)
-            hsv = cv2.cvtColor(rgb, cv2.COLOR_RGB2HSV)
             pieces._surround &= gray < pieces.params.surround_value
             ok, xywh = nano.update(bgr)
             nano_box = clip_box(_box(xywh), w, h) if ok else None
             flow_box, left = self._flow(prev_gray, gray, prev_box, w, h)
-            reason = None
-            if left >= p.out_of_view_share:
-                reason, cand, agree = "out_of_view", flow_box or nano_box or prev_box, False
-            else:
-                cand, agree = self._fuse(nano_box, flow_box, hsv, prompt_ref, running_ref)
+            prev_gray = gray
+            cand, agree = self._fuse(nano_box, flow_box)
+            reason, similarity = None, 0.0
             if cand is None:
-                cand, reason = prev_box, reason or "no_answer"
-            appearance = self._appearance(hsv, cand, prev_box, prev_mask, prompt_ref, running_ref)
-            confidence = appearance * (1.0 if agree else p.disagree_discount)
+                cand, reason = prev_box, "no_answer"
+            elif left >= p.out_of_view_share or self._fov_share(cand, w, h) < p.fov_min_share:
+                reason = "out_of_view"
             # leaving is judged only where the flow followed the tissue: between frames far apart (a
             # jump the flow cannot follow) the box's velocity says nothing about where the lesion went
-            if reason is None and (self._fov_share(cand, w, h) < p.fov_min_share
-                                   or (flow_box is not None and self._leaving(cand, velocity, w, h))):
+            elif flow_box is not None and self._leaving(cand, velocity, w, h):
                 reason = "out_of_view"
-            if reason is None and first_reason == "out_of_view" and self._edges(cand, w, h).any():
+            elif first_reason == "out_of_view" and self._edges(cand, w, h).any():
                 reason = "out_of_view"  # what sits at the edge the lesion left by is not the lesion coming back
-            if reason is None and confidence < p.min_confidence:
-                reason = "appearance"
-            prev_gray = gray
+            else:
+                similarity = self._similar(bgr, cand, prompt_look)
+                if similarity < p.min_similarity:
+                    # the box does not look like the lesion: look for the lesion around it by its look
+                    found, where = self._look.search(bgr, prompt_look, cand)
+                    if found >= p.search_accept and not (first_reason == "out_of_view" and self._edges(where, w, h).any()):
+                        cand, agree, similarity = clip_box(where, w, h), False, found
+                if similarity < p.min_similarity:
+                    reason = "appearance"
+            if reason is None and uncertain:
+                # found again: after an exit the lesion is known to have gone, so it needs more
+                need = p.reacquire_after_exit if first_reason == "out_of_view" else p.reacquire_similarity
+                strong = similarity >= need
+                confirmed = confirmed + 1 if strong else 0
+                if not strong or confirmed < p.confirm_frames:
+                    reason = first_reason
             if reason is not None:
                 if not uncertain:
-                    first_reason = reason
-                uncertain.append(MaskletFrame(cand, None, 0.0, missing=True, reason=reason))
-                confirmed = 0
+                    first_reason, confirmed = reason, 0
+                uncertain.append(MaskletFrame(cand, None, 0.0, reason=reason, missing=True))
                 if len(uncertain) >= p.patience:
                     yield MaskletFrame(uncertain[0].box, None, 0.0, True, first_reason)
                     return
                 prev_box = cand  # follow the prediction through the bridged frame, without learning
                 continue
             if uncertain:
-                # found again: it stands only on strong evidence, frames in a row, both trackers agreeing
-                strong = agree and confidence >= p.reacquire_confidence
-                confirmed = confirmed + 1 if strong else 0
-                if not strong or confirmed < p.confirm_frames:
-                    uncertain.append(MaskletFrame(cand, None, 0.0, missing=True, reason=first_reason))
-                    if len(uncertain) >= p.patience:
-                        yield MaskletFrame(uncertain[0].box, None, 0.0, True, first_reason)
-                        return
-                    prev_box = cand
-                    continue
-                # the confirming frames were the lesion after all
-                n_confirm = confirmed - 1
-                keep = uncertain[:len(uncertain) - n_confirm]
-                yield from keep
-                for f in uncertain[len(uncertain) - n_confirm:]:
-                    yield MaskletFrame(f.box, _box_mask(prev_mask, prev_box, f.box), confidence)
-                uncertain, confirmed = [], 0
+                # the confirming frames were the lesion after all; the ones before them stay lost
+                held = uncertain[len(uncertain) - (confirmed - 1):] if confirmed > 1 else []
+                yield from uncertain[:len(uncertain) - len(held)]
+                for f in held:
+                    yield MaskletFrame(f.box, _box_mask(prev_mask, prev_box, f.box), similarity)
+                uncertain, confirmed, first_reason = [], 0, None
             mask = _box_mask(prev_mask, prev_box, cand)
-            if agree and confidence >= p.retemplate_confidence and not (
-                    1 / p.retemplate_ratio <= _size(cand) / template_size <= p.retemplate_ratio):
-                nano.init(bgr, _xywh(cand))  # NanoTrack's own size lags a lesion the scope approaches
+            retemplate = agree and similarity >= p.retemplate_similarity and not (
+                1 / p.retemplate_ratio <= _size(cand) / template_size <= p.retemplate_ratio)
+            if retemplate or (not agree and nano_box is not None and box_iou(cand, nano_box) < p.agree_iou):
+                # NanoTrack's own size lags a lesion the scope approaches; where the search found the
+                # lesion away from NanoTrack's box, NanoTrack is restarted there
+                nano.init(bgr, _xywh(cand))
                 template_size = _size(cand)
-            elif not agree and nano_box is not None and box_iou(cand, nano_box) < p.agree_iou:
-                nano.init(bgr, _xywh(cand))  # the flow stood against NanoTrack: restart it there
-                template_size = _size(cand)
-            yield MaskletFrame(cand, mask, float(np.clip(confidence, 0.0, 1.0)))
-            velocity = (1 - p.velocity_update) * velocity + p.velocity_update * (_centre(cand) - _centre(prev_box))
-            hist = pieces._hist(hsv, mask)
-            running_ref = (1 - p.reference_update) * running_ref + p.reference_update * hist
+            yield MaskletFrame(cand, mask, float(np.clip(similarity, 0.0, 1.0)))
+            velocity = (1 - p.velocity_update) * velocity + p.velocity_update * (np.array(centre(cand)) - centre(prev_box))
             prev_box, prev_mask = cand, mask
         # the frames ran out while the lesion was uncertain: nothing was found, the track ends there
         if uncertain:
@@ -254,7 +259,7 @@ class NanoTracker(StreamingTracker):
         if surround.any() and not touch.any():
             x0, y0, x1, y1 = (int(round(v)) for v in clip_box(box, w, h))
             k = int(m) + 2
-            for i, (sl) in enumerate(((slice(y0, y1), slice(max(0, x0 - k), x0 + 1)),
+            for i, sl in enumerate(((slice(y0, y1), slice(max(0, x0 - k), x0 + 1)),
                                       (slice(max(0, y0 - k), y0 + 1), slice(x0, x1)),
                                       (slice(y0, y1), slice(x1 - 1, min(w, x1 + k))),
                                       (slice(y1 - 1, min(h, y1 + k)), slice(x0, x1)))):
@@ -264,6 +269,8 @@ class NanoTracker(StreamingTracker):
     def _leaving(self, box: Box, velocity: np.ndarray, w: int, h: int) -> bool:
         """The box sits at an edge and has been moving toward it: the lesion is leaving the view (a
         tracker that lost it there settles on the tissue along the edge, its score still high)."""
+        if box[2] - box[0] > self.params.exit_max_share * w or box[3] - box[1] > self.params.exit_max_share * h:
+            return False  # a lesion filling the view touches its edges whichever way the scope moves
         speed = self.params.exit_speed * w
         toward = np.array([-velocity[0], -velocity[1], velocity[0], velocity[1]]) > speed
         return bool((self._edges(box, w, h) & toward).any())
@@ -280,31 +287,24 @@ class NanoTracker(StreamingTracker):
             inside -= float(surround[y0:y1, x0:x1].sum())
         return inside / area
 
-    def _fuse(self, nano_box, flow_box, hsv, prompt_ref, running_ref) -> tuple[Box | None, bool]:
+    def _fuse(self, nano_box: Box | None, flow_box: Box | None) -> tuple[Box | None, bool]:
+        """(the frame's box, whether NanoTrack and the flow agreed on it). Where the flow agrees with
+        NanoTrack, it gives the box's size (NanoTrack's lags a lesion the scope approaches) and pulls
+        its centre; elsewhere NanoTrack's box stands."""
         p = self.params
-        if nano_box is None or flow_box is None:
-            return nano_box or flow_box, False
-        if box_iou(nano_box, flow_box) >= p.agree_iou:
-            ncx, ncy = (nano_box[0] + nano_box[2]) / 2, (nano_box[1] + nano_box[3]) / 2
-            fcx, fcy = (flow_box[0] + flow_box[2]) / 2, (flow_box[1] + flow_box[3]) / 2
-            cx, cy = ncx + p.flow_pull * (fcx - ncx), ncy + p.flow_pull * (fcy - ncy)
-            hw, hh = (flow_box[2] - flow_box[0]) / 2, (flow_box[3] - flow_box[1]) / 2
-            return (cx - hw, cy - hh, cx + hw, cy + hh), True
-        a_nano = self._look(hsv, nano_box, prompt_ref, running_ref)
-        a_flow = self._look(hsv, flow_box, prompt_ref, running_ref)
-        return (flow_box if a_flow > a_nano else nano_box), False
+        agree = nano_box is not None and flow_box is not None and box_iou(nano_box, flow_box) >= p.agree_iou
+        if not agree:
+            return nano_box, agree
+        ncx, ncy = centre(nano_box)
+        fcx, fcy = centre(flow_box)
+        cx, cy = ncx + p.flow_pull * (fcx - ncx), ncy + p.flow_pull * (fcy - ncy)
+        hw, hh = (flow_box[2] - flow_box[0]) / 2, (flow_box[3] - flow_box[1]) / 2
+        return (cx - hw, cy - hh, cx + hw, cy + hh), True
 
-    def _look(self, hsv, box, prompt_ref, running_ref) -> float:
-        h, w = hsv.shape[:2]
-        box = clip_box(box, w, h)
+    def _similar(self, bgr: np.ndarray, box: Box, prompt_look: np.ndarray) -> float:
         if box[2] - box[0] < 2 or box[3] - box[1] < 2:
             return 0.0
-        hist = self._pieces._hist(hsv, self._pieces._ellipse(box, h, w))
-        pieces = self._pieces
-        return max(pieces._appearance(prompt_ref, hist), pieces._appearance(running_ref, hist))
-
-    def _appearance(self, hsv, box, prev_box, prev_mask, prompt_ref, running_ref) -> float:
-        return self._look(hsv, box, prompt_ref, running_ref)
+        return self._look.similarity(prompt_look, self._look.embed(bgr, box))
 
 
 def _box_mask(prev_mask: np.ndarray, prev_box: Box, box: Box) -> np.ndarray:
@@ -331,10 +331,6 @@ def _xywh(box: Box) -> tuple[int, int, int, int]:
 def _box(xywh) -> Box:
     x, y, bw, bh = xywh
     return (float(x), float(y), float(x + bw), float(y + bh))
-
-
-def _centre(box: Box) -> np.ndarray:
-    return np.array([(box[0] + box[2]) / 2, (box[1] + box[3]) / 2])
 
 
 def _size(box: Box) -> float:
