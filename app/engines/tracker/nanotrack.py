@@ -13,9 +13,11 @@ score still high, and its box grows slowly, so it lags a lesion the scope approa
   view, when the box lies mostly outside the view, or when it sits at an edge it has been moving
   toward (only where the flow followed the tissue, and not for a lesion filling the view);
 - the box's similarity to the prompt (cosine of NanoTrack's backbone features of the box centre,
-  nanotrack_look.py) is the frame's confidence. Under min_similarity the lesion is searched for by
-  that look around the box (Look.search, every place of NanoTrack's search window at three sizes);
-  a place at least search_accept like the prompt stands, and NanoTrack is restarted on it.
+  nanotrack_look.py) is the frame's confidence; at an edge, a box that fades (its similarity falls
+  well under its running level, or its colour is unlike the prompt's) has lost a lesion sliding out.
+  Under min_similarity the lesion is searched for by that look around the box (Look.search, every
+  place of NanoTrack's search window at three sizes); a place at least search_accept like the prompt
+  stands, and NanoTrack is restarted on it.
 
 A frame out of view or under min_similarity is lost: no box is claimed for it (`missing`). Up to
 `patience - 1` lost frames in a row are bridged, and the track goes on once the lesion is found again
@@ -67,6 +69,12 @@ class NanoParams:
     # NanoTrack alone's boxes on both real development sets: 0.5 keeps 73 % / 100 % of the boxes on the
     # lesion (CVC / KUMC) and 18 % / 4 % of those off it; 0.4 keeps 95 % / 100 % and 55 % / 36 %.
     min_similarity: float = 0.35
+    # At an edge, a box whose similarity fell under edge_drop x its running level, or whose colour
+    # likeness to the prompt's mask (the classical engine's H-S histogram) is under min_colour, has
+    # lost a lesion that slid out (min_colour: 5 % of boxes on the lesion in CVC-ClinicDB are under it)
+    min_colour: float = 0.35
+    edge_drop: float = 0.6
+    level_update: float = 0.3
     reacquire_similarity: float = 0.45  # after lost frames, this like the prompt for confirm_frames in a row ...
     reacquire_after_exit: float = 0.6  # ... and this after the lesion left the view (as search_accept)
     confirm_frames: int = 2
@@ -132,6 +140,7 @@ class NanoTracker(StreamingTracker):
 
         bgr = cv2.cvtColor(first, cv2.COLOR_RGB2BGR)
         prompt_look = self._look.embed(bgr, box)
+        prompt_colour = pieces._hist(hsv, mask)
         nano = create_tracker(self.model_dir)
         nano.init(bgr, _xywh(box))
         template_size = _size(box)
@@ -140,6 +149,7 @@ class NanoTracker(StreamingTracker):
         first_reason = None
         confirmed = 0
         velocity = np.zeros(2)
+        level = None  # running similarity of the frames followed
         for rgb in it:
             bgr = cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR)
             gray = cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY)
@@ -167,7 +177,13 @@ class NanoTracker(StreamingTracker):
                     found, where = self._look.search(bgr, prompt_look, cand)
                     if found >= p.search_accept and not (first_reason == "out_of_view" and self._edges(where, w, h).any()):
                         cand, agree, similarity = clip_box(where, w, h), False, found
-                if similarity < p.min_similarity:
+                unlike = similarity < p.min_similarity
+                if self._at_edge(cand, w, h) and (unlike or (level is not None and similarity < p.edge_drop * level)
+                                                  or self._colour(rgb, cand, prompt_colour) < p.min_colour):
+                    # a lesion sliding out through an edge fades from its box as it goes (in look or in
+                    # colour), while the tracker stays on the tissue along the edge: it has left the view
+                    reason = "out_of_view"
+                elif unlike:
                     reason = "appearance"
             if reason is None and uncertain:
                 # found again: after an exit the lesion is known to have gone, so it needs more
@@ -202,6 +218,7 @@ class NanoTracker(StreamingTracker):
                 template_size = _size(cand)
             yield MaskletFrame(cand, mask, float(np.clip(similarity, 0.0, 1.0)))
             velocity = (1 - p.velocity_update) * velocity + p.velocity_update * (np.array(centre(cand)) - centre(prev_box))
+            level = similarity if level is None else (1 - p.level_update) * level + p.level_update * similarity
             prev_box, prev_mask = cand, mask
         # the frames ran out while the lesion was uncertain: nothing was found, the track ends there
         if uncertain:
@@ -266,14 +283,22 @@ class NanoTracker(StreamingTracker):
                 touch[i] = bool(surround[sl].any())
         return touch
 
+    def _exit_edges(self, box: Box, w: int, h: int) -> np.ndarray:
+        """The edges a lesion in this box could be leaving by: the ones it touches, unless it fills the
+        view (a lesion that large touches the view's edges whichever way the scope moves)."""
+        if box[2] - box[0] > self.params.exit_max_share * w or box[3] - box[1] > self.params.exit_max_share * h:
+            return np.zeros(4, bool)
+        return self._edges(box, w, h)
+
+    def _at_edge(self, box: Box, w: int, h: int) -> bool:
+        return bool(self._exit_edges(box, w, h).any())
+
     def _leaving(self, box: Box, velocity: np.ndarray, w: int, h: int) -> bool:
         """The box sits at an edge and has been moving toward it: the lesion is leaving the view (a
         tracker that lost it there settles on the tissue along the edge, its score still high)."""
-        if box[2] - box[0] > self.params.exit_max_share * w or box[3] - box[1] > self.params.exit_max_share * h:
-            return False  # a lesion filling the view touches its edges whichever way the scope moves
         speed = self.params.exit_speed * w
         toward = np.array([-velocity[0], -velocity[1], velocity[0], velocity[1]]) > speed
-        return bool((self._edges(box, w, h) & toward).any())
+        return bool((self._exit_edges(box, w, h) & toward).any())
 
     def _fov_share(self, box: Box, w: int, h: int) -> float:
         """Share of the box inside the frame and outside the scope's black surround."""
@@ -300,6 +325,16 @@ class NanoTracker(StreamingTracker):
         cx, cy = ncx + p.flow_pull * (fcx - ncx), ncy + p.flow_pull * (fcy - ncy)
         hw, hh = (flow_box[2] - flow_box[0]) / 2, (flow_box[3] - flow_box[1]) / 2
         return (cx - hw, cy - hh, cx + hw, cy + hh), True
+
+    def _colour(self, rgb: np.ndarray, box: Box, prompt_colour: np.ndarray) -> float:
+        """The classical engine's colour likeness (H-S histogram, saturation relative to the view) of
+        the ellipse inscribed in the box to the prompt's mask."""
+        h, w = rgb.shape[:2]
+        box = clip_box(box, w, h)
+        if box[2] - box[0] < 2 or box[3] - box[1] < 2:
+            return 0.0
+        hsv = cv2.cvtColor(rgb, cv2.COLOR_RGB2HSV)
+        return self._pieces._appearance(prompt_colour, self._pieces._hist(hsv, self._pieces._ellipse(box, h, w)))
 
     def _similar(self, bgr: np.ndarray, box: Box, prompt_look: np.ndarray) -> float:
         if box[2] - box[0] < 2 or box[3] - box[1] < 2:
