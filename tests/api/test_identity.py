@@ -79,7 +79,7 @@ def test_record_export_validates_and_keeps_decisions(client, procedure, tmp_path
     assert lesion["tracks"][0]["local3d"]["scale"] == "relative"
     assert lesion["tracks"][0]["representative_image"].endswith(".jpg")
     assert record["topology"]["variant_table"][0]["variant"] == "entry_tp050"
-    assert record["provenance"]["engines"]["tracker"]["name"] == "classical"
+    assert record["provenance"]["engines"]["tracker"]["name"] == "nanotrack"  # the default tracker
     download = client.get(f"/api/procedures/{procedure}/record", params={"download": True, "images": "none"})
     assert "attachment" in download.headers["content-disposition"]
     out = tmp_path / "record.json"

@@ -78,7 +78,10 @@ class NanoParams:
     reacquire_similarity: float = 0.45  # after lost frames, this like the prompt for confirm_frames in a row ...
     reacquire_after_exit: float = 0.6  # ... and this after the lesion left the view (as search_accept)
     confirm_frames: int = 2
-    patience: int = 25  # lost frames bridged (1 s at 25 fps): blur, fluid, a fold; one more ends the track
+    # lost frames bridged (a fifth of a second at 25 fps): blur, fluid, a fold. Longer gaps end the track,
+    # and a lesion seen again after one is a new track (identity joins them, Layer 4): a track bridging
+    # it would overlap a second prompt's track of the same lesion, which identity can never merge
+    patience: int = 6
     min_prompt_px: int = 25
 
 
