@@ -211,7 +211,7 @@ class NanoTracker(StreamingTracker):
                 for f in held:
                     yield MaskletFrame(f.box, _box_mask(prev_mask, prev_box, f.box), similarity)
                 uncertain, confirmed, first_reason = [], 0, None
-            mask = _box_mask(prev_mask, prev_box, cand)
+            mask = self._segment(rgb, _box_mask(prev_mask, prev_box, cand), cand)
             retemplate = agree and similarity >= p.retemplate_similarity and not (
                 1 / p.retemplate_ratio <= _size(cand) / template_size <= p.retemplate_ratio)
             if retemplate or (not agree and nano_box is not None and box_iou(cand, nano_box) < p.agree_iou):
@@ -328,6 +328,22 @@ class NanoTracker(StreamingTracker):
         cx, cy = ncx + p.flow_pull * (fcx - ncx), ncy + p.flow_pull * (fcy - ncy)
         hw, hh = (flow_box[2] - flow_box[0]) / 2, (flow_box[3] - flow_box[1]) / 2
         return (cx - hw, cy - hh, cx + hw, cy + hh), True
+
+    def _segment(self, rgb: np.ndarray, carried: np.ndarray, box: Box) -> np.ndarray:
+        """The lesion's mask in this frame: GrabCut seeded by the mask carried from the last frame (the
+        classical engine's re-segmentation), kept inside the box; the carried mask where GrabCut finds
+        nothing of a sensible size. Layer 4 compares lesions by their masked views, and Layer 3 keeps
+        the mask's points: a mask only moved with the box drifts off the lesion's outline."""
+        pieces = self._pieces
+        refined = pieces._refine(rgb, carried)
+        h, w = carried.shape
+        x0, y0, x1, y1 = (int(round(v)) for v in clip_box(box, w, h))
+        inside = np.zeros_like(refined)
+        inside[y0:y1, x0:x1] = True
+        refined &= inside
+        area, carried_area = float(refined.sum()), float(carried.sum())
+        ok = pieces.params.refine_min_ratio * carried_area <= area <= pieces.params.refine_max_ratio * carried_area
+        return refined if ok and area >= pieces.params.min_area_px else carried
 
     def _colour(self, rgb: np.ndarray, box: Box, prompt_colour: np.ndarray) -> float:
         """The classical engine's colour likeness (H-S histogram, saturation relative to the view) of
