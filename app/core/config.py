@@ -187,7 +187,9 @@ class Settings(BaseSettings):
                 "job_max_deaths", "job_death_backoff_s",
                 "body_max_bytes", "import_max_bytes", "upload_expiry_hours", "uploads_per_user_max",
                 "video_min_side", "video_max_side", "body_timeout_s",
-                "worker_nice", "worker_threads", "frame_pack"}
+                "worker_nice", "worker_threads", "frame_pack", "trusted_proxies",
+                # the model's folder: the files in it are checked to be the shipped ones, byte for byte
+                "nanotrack_dir"}
         return json.loads(self.model_dump_json(exclude=skip))
 
 

@@ -120,3 +120,16 @@ def test_compose_runs_lesionmap_services_without_capabilities():
         assert service["command"][0] == "lesionmap", name
         assert service.get("cap_drop") == ["ALL"] and "no-new-privileges:true" in service.get("security_opt", []), name
         assert service.get("user") in (None, "lesionmap", "10001:10001"), name
+
+
+def test_where_the_proxy_and_the_model_files_live_does_not_change_the_config_hash(tmp_path):
+    """A deployment detail is not a result's input: the proxy's address, and the model folder (its files
+    are checked to be the shipped ones, so any folder that passes holds the same model)."""
+    import shutil
+
+    from app.engines.tracker.nanotrack_files import FILES, SHIPPED_DIR
+
+    for name, _ in FILES.values():
+        shutil.copy(SHIPPED_DIR / name, tmp_path / name)
+    moved = Settings(trusted_proxies="10.0.0.1", nanotrack_dir=tmp_path).snapshot()
+    assert moved == Settings().snapshot()
