@@ -44,7 +44,10 @@ def case(tmp_path_factory: pytest.TempPathFactory):
     from app.synth import SynthConfig, generate
 
     root = tmp_path_factory.mktemp("procedure")
-    truth = generate(SynthConfig(speed="fast", frames=160, width=160, height=144, lesions=2, seed=7), root)
+    # seed 8: both trackers give two lesions here, each of two tracks identity auto-merges (with seed 7 the
+    # default tracker's second sightings of this 160x144 case go to review, and the comparison would cover
+    # no merged lesion's node list)
+    truth = generate(SynthConfig(speed="fast", frames=160, width=160, height=144, lesions=2, seed=8), root)
     records: dict[str, dict[str, Any]] = {}
 
     def reference(**changed: Any) -> dict[str, Any]:
