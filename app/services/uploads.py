@@ -29,6 +29,7 @@ from pathlib import Path
 from anyio import to_thread
 
 from app.core.config import Settings
+from app.core.hashing import sha256_of
 from app.pipeline.video import VideoError, VideoInfo, check_decodable
 
 ALLOWED_SUFFIXES = {".mp4", ".m4v", ".mov", ".avi", ".mkv", ".webm", ".mpg", ".mpeg", ".ts"}
@@ -143,14 +144,6 @@ async def _batched(chunks: AsyncIterator[bytes]) -> AsyncIterator[bytes]:
 def _hash_and_write(digest, out, data: bytes) -> None:
     digest.update(data)
     out.write(data)
-
-
-def sha256_of(path: Path) -> str:
-    digest = hashlib.sha256()
-    with path.open("rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
 
 
 class ResumableUploads:

@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from app.core.config import Settings
+from app.core.hashing import sha256_of
 from app.pipeline.assemble import FrameBox, quality_with_local3d, write_cloud_dir
 from app.pipeline.identity import IdentityParams, PairScore, apply_decisions
 from app.pipeline.linking import FrameNodes, frame_nodes_of, node_context
@@ -27,7 +28,6 @@ from app.pipeline.topology.result import DESCRIPTORS, DOCUMENT, read_document
 from app.pipeline.tracking import Track
 from app.pipeline.tracking.prompts import Prompt
 from app.pipeline.video import FullFrameSink, VideoInfo
-from app.services.uploads import sha256_of
 from app.stores.base import StoredPrompt, StoredTrack, VideoFacts
 
 NAMES = ("config", "ingest", "topology", "tracks", "local3d", "identity")

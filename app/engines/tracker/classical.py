@@ -123,15 +123,7 @@ class ClassicalTracker(StreamingTracker):
             yield MaskletFrame(box, None, 0.0, lost=True, reason="empty_box")
             return
         hsv = cv2.cvtColor(first, cv2.COLOR_RGB2HSV)
-        self._surround = self._dark_at_edge(cv2.cvtColor(first, cv2.COLOR_RGB2GRAY))
-        # A lesion far down the lumen is itself dim: "dark" is relative to the lesion's own brightness,
-        # and follows it as the lesion recedes into the lumen.
-        bx0, by0, bx1, by1 = (int(round(v)) for v in box)
-        lesion_v = float(np.percentile(hsv[by0:max(by0 + 1, by1), bx0:max(bx0 + 1, bx1), 2], 75))
-        self._dark = min(float(p.dark_value), p.dark_relative * lesion_v)
-        mask = self._initial_mask(first, box) & (hsv[..., 2] >= self._dark)
-        if mask.sum() < p.min_area_px:
-            mask = self._ellipse(box, h, w)
+        mask = self.prompt_mask(first, hsv, box)
         mbox = mask_box(mask) or box
         # How far the operator's box reaches past the mask's own box, relative to its size: the
         # output box keeps that margin so it stays comparable to the operator's drawing.
@@ -348,6 +340,22 @@ class ClassicalTracker(StreamingTracker):
         return MaskletFrame(box, mask, score), mask, box, hist
 
     # ---- pieces ----------------------------------------------------------------------------------
+
+    def prompt_mask(self, rgb: np.ndarray, hsv: np.ndarray, box: Box) -> np.ndarray:
+        """The lesion's mask in the prompt frame (GrabCut in the box, the inscribed ellipse where it
+        finds nothing), after learning that frame's black surround and what counts as dark."""
+        p = self.params
+        h, w = rgb.shape[:2]
+        self._surround = self._dark_at_edge(cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY))
+        # A lesion far down the lumen is itself dim: "dark" is relative to the lesion's own brightness,
+        # and follows it as the lesion recedes into the lumen.
+        bx0, by0, bx1, by1 = (int(round(v)) for v in box)
+        lesion_v = float(np.percentile(hsv[by0:max(by0 + 1, by1), bx0:max(bx0 + 1, bx1), 2], 75))
+        self._dark = min(float(p.dark_value), p.dark_relative * lesion_v)
+        mask = self._initial_mask(rgb, box) & (hsv[..., 2] >= self._dark)
+        if mask.sum() < p.min_area_px:
+            mask = self._ellipse(box, h, w)
+        return mask
 
     def _at_edge(self, box: Box, shape: tuple) -> bool:
         """The box touches the image edge or the scope's black surround, where a lesion leaves the view."""

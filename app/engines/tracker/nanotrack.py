@@ -128,13 +128,7 @@ class NanoTracker(StreamingTracker):
             return
         gray = cv2.cvtColor(first, cv2.COLOR_RGB2GRAY)
         hsv = cv2.cvtColor(first, cv2.COLOR_RGB2HSV)
-        pieces._surround = pieces._dark_at_edge(gray)
-        bx0, by0, bx1, by1 = (int(round(v)) for v in box)
-        lesion_v = float(np.percentile(hsv[by0:max(by0 + 1, by1), bx0:max(bx0 + 1, bx1), 2], 75))
-        pieces._dark = min(float(pieces.params.dark_value), pieces.params.dark_relative * lesion_v)
-        mask = pieces._initial_mask(first, box) & (hsv[..., 2] >= pieces._dark)
-        if mask.sum() < pieces.params.min_area_px:
-            mask = pieces._ellipse(box, h, w)
+        mask = pieces.prompt_mask(first, hsv, box)
         yield MaskletFrame(box, mask, 1.0)
         if (box[2] - box[0]) * (box[3] - box[1]) < p.min_prompt_px:
             if next(it, None) is not None:

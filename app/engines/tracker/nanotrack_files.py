@@ -7,9 +7,10 @@ truncated copy or a different model would otherwise load and track badly without
 
 from __future__ import annotations
 
-import hashlib
 from functools import lru_cache
 from pathlib import Path
+
+from app.core.hashing import sha256_of
 
 SHIPPED_DIR = Path(__file__).resolve().parent / "nanotrack_v2"
 FILES = {
@@ -23,14 +24,6 @@ class ModelFileError(RuntimeError):
     pass
 
 
-def _sha256(path: Path) -> str:
-    digest = hashlib.sha256()
-    with path.open("rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
-
-
 @lru_cache(maxsize=8)
 def verified_files(model_dir: Path) -> dict[str, str]:
     """{"backbone": path, "neckhead": path} once both files exist and match their SHA-256."""
@@ -40,7 +33,7 @@ def verified_files(model_dir: Path) -> dict[str, str]:
         if not path.is_file():
             raise ModelFileError(f"NanoTrack model file {path} is missing (LESIONMAP_NANOTRACK_DIR names its "
                                  f"folder, default {SHIPPED_DIR}); {FALLBACK}")
-        actual = _sha256(path)
+        actual = sha256_of(path)
         if actual != expected:
             raise ModelFileError(f"NanoTrack model file {path} is damaged or not the shipped model (SHA-256 "
                                  f"{actual[:16]}..., expected {expected[:16]}...); restore it from the "
