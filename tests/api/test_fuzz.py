@@ -42,6 +42,10 @@ CHECKS_OFF = {
     # seeded procedure (not the fuzzer's own creations) is what the ids come from.
     "use_after_free": {"enabled": False},
     "ensure_resource_availability": {"enabled": False},
+    # Schema-breaking data is rejected with any of the codes schemathesis expects, and also with 413: an
+    # over-long array (maxItems) can be over the body cap before it is parsed, and the cap answers first.
+    "negative_data_rejection": {"expected-statuses": ["400", "401", "403", "404", "405", "406", "409", "413",
+                                                      "415", "422", "428", "429"]},
 }
 CONFIG = {
     # allow-extra-parameters off: the API ignores query parameters it does not name, as HTTP APIs do (a
