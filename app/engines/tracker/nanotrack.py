@@ -142,6 +142,7 @@ class NanoTracker(StreamingTracker):
         nano.init(bgr, _xywh(box))
         template_size = _size(box)
         prev_gray, prev_box, prev_mask = gray, box, mask
+        mask_at = box  # the box prev_mask was made in (prev_box follows the prediction through lost frames)
         uncertain: list[MaskletFrame] = []  # bridged frames, reported once the lesion is found again
         first_reason = None
         confirmed = 0
@@ -203,9 +204,9 @@ class NanoTracker(StreamingTracker):
                 held = uncertain[len(uncertain) - (confirmed - 1):] if confirmed > 1 else []
                 yield from uncertain[:len(uncertain) - len(held)]
                 for f in held:
-                    yield MaskletFrame(f.box, _box_mask(prev_mask, prev_box, f.box), similarity)
+                    yield MaskletFrame(f.box, _box_mask(prev_mask, mask_at, f.box), similarity)
                 uncertain, confirmed, first_reason = [], 0, None
-            mask = self._segment(rgb, _box_mask(prev_mask, prev_box, cand), cand)
+            mask = self._segment(rgb, _box_mask(prev_mask, mask_at, cand), cand)
             retemplate = agree and similarity >= p.retemplate_similarity and not (
                 1 / p.retemplate_ratio <= _size(cand) / template_size <= p.retemplate_ratio)
             if retemplate or (not agree and nano_box is not None and box_iou(cand, nano_box) < p.agree_iou):
@@ -216,7 +217,7 @@ class NanoTracker(StreamingTracker):
             yield MaskletFrame(cand, mask, float(np.clip(similarity, 0.0, 1.0)))
             velocity = (1 - p.velocity_update) * velocity + p.velocity_update * (np.array(centre(cand)) - centre(prev_box))
             level = similarity if level is None else (1 - p.level_update) * level + p.level_update * similarity
-            prev_box, prev_mask = cand, mask
+            prev_box, prev_mask, mask_at = cand, mask, cand
         # the frames ran out while the lesion was uncertain: nothing was found, the track ends there
         if uncertain:
             yield MaskletFrame(uncertain[0].box, None, 0.0, True, first_reason)
