@@ -94,13 +94,13 @@ export class Player {
     this.frame = frame;
     this._label();
     if (this.mode === "video") {  // listeners hear of it once it is on screen
-      clearTimeout(this.seekTimer);
+      this._cancelDeferredSeek();
       if (this.playing) { this._seek(frame); return; }
       this._requestJpeg();
       // A step is the server's next frame (its decoder goes on by one), a browser seek would decode from
       // the keyframe again: the video follows once the steps pause. A jump races both decoders, unless
       // the frame pack makes every JPEG a read.
-      if (step || this.framesPacked) this.seekTimer = setTimeout(() => this._seek(this.frame), STEP_SEEK_DELAY_MS);
+      if (step || this.framesPacked) this._deferSeek();
       else this._seek(frame);
       return;
     }
@@ -218,7 +218,7 @@ export class Player {
     this.videoState = this.wrap.dataset.video = "dropped";
     this.videoProblem = why;
     clearTimeout(this.readyTimer);
-    clearTimeout(this.seekTimer);
+    this._cancelDeferredSeek();
     this.video.pause();
     this.video.removeAttribute("src");
     this.video.load();
@@ -276,8 +276,9 @@ export class Player {
       this.img.hidden = true;
       this.imgFrame = null;
     }
-    // While playing, or once no seek is in flight, the frame on screen is where the player is.
-    if ((this.playing || !this.seeking) && frame !== this.frame) {
+    // While playing, or once no seek is in flight or put off, the frame on screen is where the player is:
+    // a late frame of the video must not take a paused player back from a jump it was just asked for.
+    if ((this.playing || (!this.seeking && !this.seekDeferred)) && frame !== this.frame) {
       this.frame = frame;
       this.index = Math.round(frame / this.info.stride);
       this._label();
@@ -285,6 +286,19 @@ export class Player {
     this.shownFrame = frame;
     this._shown(frame);
     this._notify();
+  }
+
+  // A seek put off until the steps pause. Until it starts, a frame the video presents is one it was
+  // already showing (the frame before the jump), never where the player is.
+  _deferSeek() {
+    clearTimeout(this.seekTimer);
+    this.seekDeferred = true;
+    this.seekTimer = setTimeout(() => { this.seekDeferred = false; this._seek(this.frame); }, STEP_SEEK_DELAY_MS);
+  }
+
+  _cancelDeferredSeek() {
+    clearTimeout(this.seekTimer);
+    this.seekDeferred = false;
   }
 
   // One seek at a time: a newer request waits for the current seek and then jumps straight there.
@@ -307,7 +321,7 @@ export class Player {
 
   play() {
     if (this.index >= this.count - 1) this.show(0);
-    clearTimeout(this.seekTimer);  // a step's deferred seek would jump back once playing
+    this._cancelDeferredSeek();  // a step's deferred seek would jump back once playing
     if (this.mode === "video" && this.shownFrame !== this.frame) this._seek(this.frame);
     this.playing = true;
     this.pending = false;
