@@ -45,7 +45,7 @@ class BodyLimit:
                 return await reply(send, 400, "Content-Length is not a number")
             if too_large:
                 return await reply(send, 413, BodyTooLarge(limit).detail)
-        received, started = 0, False
+        received = 0
 
         async def counted() -> Message:
             nonlocal received
@@ -56,17 +56,26 @@ class BodyLimit:
                     raise BodyTooLarge(limit)
             return message
 
-        async def watched(message: Message) -> None:
-            nonlocal started
-            started = started or message["type"] == "http.response.start"
-            await send(message)
+        await answer_body_errors(self.app, scope, counted, send, BodyTooLarge)
 
-        try:
-            await self.app(scope, counted, watched)
-        except BodyTooLarge as exc:
-            if started:
-                raise
-            await reply(send, 413, exc.detail)
+
+async def answer_body_errors(app: ASGIApp, scope: Scope, receive: Receive, send: Send,
+                             error: type[HTTPException]) -> None:
+    """Run the app on a `receive` that may raise `error` while the body is read, and answer it with its
+    status; once the app has begun its own response, the error goes on up instead."""
+    started = False
+
+    async def watched(message: Message) -> None:
+        nonlocal started
+        started = started or message["type"] == "http.response.start"
+        await send(message)
+
+    try:
+        await app(scope, receive, watched)
+    except error as exc:
+        if started:
+            raise
+        await reply(send, exc.status_code, exc.detail)
 
 
 async def reply(send: Send, status: int, detail: str) -> None:

@@ -8,7 +8,7 @@ import anyio
 from fastapi import HTTPException
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
-from app.api.body_limit import reply
+from app.api.body_limit import answer_body_errors
 
 
 class BodyStalled(HTTPException):
@@ -27,7 +27,7 @@ class BodyTimeout:
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         if scope["type"] != "http":
             return await self.app(scope, receive, send)
-        complete, started = False, False
+        complete = False
 
         async def bounded() -> Message:
             nonlocal complete
@@ -41,14 +41,4 @@ class BodyTimeout:
             complete = message["type"] != "http.request" or not message.get("more_body", False)
             return message
 
-        async def watched(message: Message) -> None:
-            nonlocal started
-            started = started or message["type"] == "http.response.start"
-            await send(message)
-
-        try:
-            await self.app(scope, bounded, watched)
-        except BodyStalled as exc:
-            if started:
-                raise
-            await reply(send, exc.status_code, exc.detail)
+        await answer_body_errors(self.app, scope, bounded, send, BodyStalled)
