@@ -4,10 +4,16 @@
     python benchmarks/bench_topology.py --frames 9000 --repeat 5   # 45,000 frames by remuxing 9000 x 5
     python benchmarks/bench_topology.py --video some.mp4 [--arc arc.npy]
     python benchmarks/bench_topology.py --synth DIR [DIR ...]     # accuracy on app.synth procedures
+    python benchmarks/bench_topology.py --places DIR [DIR ...] [--scale 128x112]   # folders with places.json
 
 --synth runs the layer as `lesionmap analyze` does (default settings, stride auto) on each procedure that
 `lesionmap synth` wrote and scores the adopted variant (entry_tp050) on the withdrawal and re-pass
 frames against the ground-truth place, at --synth-tolerance mm of arc length (the realistic-speed table of benchmarks/RESULTS.md).
+
+--places scores each folder holding video.mp4 + places.json (true place z_mm per frame, the independent
+renderer's format) as shared/reference/independent-l1/README.md defines it: every variant, at 10 and
+20 mm, withdrawal frames only (app/evaluation/places.py). --scale WxH adds the same folders rescaled to
+WxH (a copy written once under --cache), so one run gives both resolutions.
 
 The test video is the Layer 1 test fixture (a textured strip scanned forward then back through an
 octagonal field of view), drawn at 310x270 and upscaled to 1240x1080 so that a 45,000-frame
@@ -131,6 +137,44 @@ def synth_accuracy(dirs: list[Path], tolerance: float, json_path: Path | None) -
     return 0
 
 
+def parse_size(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(x) for x in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected WxH, e.g. 128x112, got {text!r}") from None
+    if w < 16 or h < 16:
+        raise argparse.ArgumentTypeError(f"{text}: at least 16x16")
+    return w, h
+
+
+def places_accuracy(dirs: list[Path], scales: list[tuple[int, int]], cache: Path, json_path: Path | None) -> int:
+    from app.evaluation.places import format_place_table, load_places, rescaled_copy, score_places
+
+    cases = [(d, "source") for d in dirs]
+    for size in scales:
+        cases += [(rescaled_copy(d, size, cache), f"{size[0]}x{size[1]}") for d in dirs]
+    out = []
+    for d, scale in cases:
+        places = load_places(d)
+        t = time.perf_counter()
+        result = run_topology(d / "video.mp4", TopologyParams())
+        layer_s = time.perf_counter() - t
+        doc = result.to_json()
+        rows = score_places(doc, places, (10.0, 20.0))
+        cal = doc["calibration"]
+        print(f"== {d} ({scale}): {len(doc['nodes'])} nodes, {len(doc['rejected'])} rejects, "
+              f"seq_step {cal.get('seq_step')}, max_skipped {cal.get('max_skipped')}, "
+              f"min_inliers {cal.get('min_inliers')}, revisit_gap {doc['params']['revisit_gap']}, {layer_s:.1f} s")
+        print(format_place_table(rows), flush=True)
+        out.append({"procedure": str(d), "scale": scale, "nodes": len(doc["nodes"]),
+                    "rejected": len(doc["rejected"]), "layer_s": round(layer_s, 1),
+                    "revisit_gap": doc["params"]["revisit_gap"], "calibration": cal,
+                    "variant_table": doc["variant_table"], "scores": [r.to_json() for r in rows]})
+    if json_path:
+        json_path.write_text(json.dumps({"cases": out}, indent=1))
+    return 0
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--video", type=Path)
@@ -144,7 +188,12 @@ def main() -> int:
     ap.add_argument("--json", type=Path, help="write the numbers here too")
     ap.add_argument("--synth", type=Path, nargs="+", help="app.synth procedure directories: accuracy, not speed")
     ap.add_argument("--synth-tolerance", type=float, default=20.0, help="mm of arc length (with --synth)")
+    ap.add_argument("--places", type=Path, nargs="+", help="folders with video.mp4 + places.json: accuracy")
+    ap.add_argument("--scale", type=parse_size, action="append", default=[],
+                    help="with --places: also score the folders rescaled to WxH (repeatable)")
     args = ap.parse_args()
+    if args.places:
+        return places_accuracy(args.places, args.scale, args.cache, args.json)
     if args.synth:
         return synth_accuracy(args.synth, args.synth_tolerance, args.json)
 
