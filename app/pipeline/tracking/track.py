@@ -41,6 +41,7 @@ class TrackFrame:
     score: float
     outside: bool
     mask_rle: dict | None = None  # working resolution, COCO uncompressed RLE
+    origin: str = "propagated"  # prompt | keyframe | propagated | interpolated (app/pipeline/tracking/correct.py)
 
     def to_json(self) -> dict:
         return {"frame": int(self.frame), "box": [round(float(v), 2) for v in self.box],
@@ -168,7 +169,8 @@ def track_prompt(video_path: Path, prompt: Prompt, tracker: Any, stride: int = 1
         result, st = records[index]
         unseen = bool(result.lost or result.missing)
         frames.append(TrackFrame(frame=index, box=_scaled_box(result.box, 1 / scale), score=float(result.score),
-                                 outside=unseen, mask_rle=None if unseen or result.mask is None else rle_encode(result.mask)))
+                                 outside=unseen, mask_rle=None if unseen or result.mask is None else rle_encode(result.mask),
+                                 origin="prompt" if index == prompt.frame else "propagated"))
         if st is not None:
             stats.append(st)
     tracked = [f.frame for f in frames if not f.outside]
