@@ -30,6 +30,7 @@ from app.api.routes import (
     pages,
     procedures,
     prompts,
+    proposals,
     record,
     reports,
     topology,
@@ -69,7 +70,7 @@ def create_app() -> FastAPI:
     app.include_router(pages.router)
     app.include_router(docs.router)
     for router in (procedures.router, uploads.router, jobs.router, frames.router, topology.router,
-                   prompts.router, tracks.router, local3d.router, identity.router, record.router,
+                   prompts.router, tracks.router, local3d.router, identity.router, proposals.router, record.router,
                    reports.router, admin.router):
         app.include_router(router, dependencies=[Depends(get_current_user)])
     app.openapi = lambda: contract_openapi(app)

@@ -15,6 +15,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     source = parser.add_mutually_exclusive_group()
     source.add_argument("--prompts", type=Path, help='JSON prompt file: [{"frame": int, "box": [x0,y0,x1,y1], "label": str?}]')
     source.add_argument("--voc", type=Path, help="directory of PASCAL VOC XML files (REAL-Colon style)")
+    parser.add_argument("--propose", action="store_true",
+                        help="also search each track's lesion elsewhere in the video and write proposals.json")
     parser.add_argument("--config", type=Path, help="JSON object of settings fields (overrides LESIONMAP_ variables)")
 
 
@@ -28,6 +30,6 @@ def run(args: argparse.Namespace) -> int:
     settings = Settings(**(load_config_file(args.config) if args.config else {}))
     with TerminalProgress() as progress:
         record = analyze(args.video, args.out, settings, progress.report, progress.done, prompts=args.prompts,
-                         voc=args.voc)
+                         voc=args.voc, propose=args.propose)
     print(f"wrote {args.out}: {len(record['lesions'])} lesion(s), record.json valid")
     return 0

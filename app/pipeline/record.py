@@ -38,8 +38,9 @@ def topology_summary(doc: dict[str, Any] | None) -> dict[str, Any] | None:
 
 
 # What a track entry keeps of its prompt and engine: what both stores hold. A VOC prompt's unique_id
-# (in REAL-Colon, the annotators' lesion id) stays out: ground truth never rides in a record.
-PROMPT_KEYS = ("id", "frame", "box", "label", "source")
+# (in REAL-Colon, the annotators' lesion id) stays out: ground truth never rides in a record. A prompt
+# an accepted sighting proposal made says so in `proposal` (who accepted it, when, with what score).
+PROMPT_KEYS = ("id", "frame", "box", "label", "source", "proposal")
 ENGINE_KEYS = ("name", "version")
 
 

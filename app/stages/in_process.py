@@ -19,7 +19,7 @@ from app.engines.load import load_engine
 from app.media.thumbnails import frame_outline
 from app.pipeline.record import build_record, config_hash, validate_record
 from app.pipeline.tracking.prompts import Prompt, load_prompt_file, load_voc_dir, seed_prompts
-from app.stages import PART_STAGES, PIPELINE, Part, Stage
+from app.stages import PART_STAGES, PIPELINE, PROPOSALS, Part, Stage
 from app.stores.run_dir import RunDirStore
 
 Report = Callable[[str, float, str], None]
@@ -89,15 +89,16 @@ def load_prompts(facts: Any, prompts: Path | None, voc: Path | None) -> list[Pro
 
 
 def analyze(video: Path, out: Path, settings: Settings, report: Report, done: Callable[[str, float], None],
-            prompts: Path | None = None, voc: Path | None = None) -> dict[str, Any]:
-    """Run every stage on `video`, write the run directory `out`, return the record."""
+            prompts: Path | None = None, voc: Path | None = None, propose: bool = False) -> dict[str, Any]:
+    """Run every stage on `video`, write the run directory `out`, return the record. `propose`: the
+    sightings search too, after the pipeline (proposals.json; a headless run accepts none of them)."""
     started = datetime.now(UTC)
     store = RunDirStore(out, video, settings)
     ids = itertools.count(1)
     stage_times: dict[str, float] = {}
     engines: dict[str, tuple[str, str] | None] = {}
     prompt_count = 0
-    for stage in PIPELINE:
+    for stage in [*PIPELINE, PROPOSALS] if propose else PIPELINE:
         t0 = time.perf_counter()
         engines[stage.name] = run_stage(stage, store, settings, report, ids)
         if stage.name == "ingest":

@@ -66,7 +66,7 @@ def join(ctx: StageContext, done: list[Part]) -> None:
 def then(ctx: StageContext) -> Followups:
     ids = ctx.store.track_ids_of_job(ctx.job_id)
     ctx.store.drop_kept(ctx.part_keys())  # the tracks are saved now
-    return [("local3d", {"track_ids": ids}), ("identity", {})] if ids else []
+    return [("local3d", {"track_ids": ids}), ("identity", {}), ("proposals", {"track_ids": ids})] if ids else []
 
 
 PART = Stage("tracking.prompt", run_prompt, params=PromptPartParams)

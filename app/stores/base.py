@@ -15,6 +15,7 @@ import numpy as np
 from app.pipeline.assemble import FrameBox
 from app.pipeline.identity import IdentityParams, PairScore
 from app.pipeline.local3d import LocalCloud
+from app.pipeline.proposals import Proposal
 from app.pipeline.topology import TopologyResult
 from app.pipeline.tracking import Track
 from app.pipeline.tracking.prompts import Prompt
@@ -83,6 +84,12 @@ class RunStore(Protocol):
     # Layer 4
     def save_identity(self, params: IdentityParams, engine: dict[str, Any], track_ids: Sequence[int],
                       pairs: Sequence[PairScore], job_id: int | None) -> None: ...
+
+    # other sightings of a track's lesion: video frames a physician dismissed for it (never proposed
+    # again), and the search's proposals, replacing the track's undecided ones
+    def dismissed_frames(self, track_id: int) -> list[int]: ...
+    def save_proposals(self, track_id: int, proposals: Sequence[Proposal], params: dict[str, Any],
+                       engine: dict[str, str], job_id: int | None) -> None: ...
 
     # what the evaluation reads: the run-directory documents (config, ingest, topology, tracks, local3d, identity)
     def documents(self) -> dict[str, dict[str, Any] | None]: ...

@@ -35,6 +35,7 @@ from app.pipeline.assemble import FrameBox, quality_with_local3d, write_cloud_di
 from app.pipeline.identity import IdentityParams, PairScore
 from app.pipeline.linking import frame_nodes_of, node_context
 from app.pipeline.local3d import LocalCloud
+from app.pipeline.proposals import Proposal
 from app.pipeline.record import config_hash
 from app.pipeline.topology import TopologyResult
 from app.pipeline.topology.result import DESCRIPTORS, DOCUMENT, read_document
@@ -42,6 +43,7 @@ from app.pipeline.tracking import Track as PipelineTrack
 from app.pipeline.tracking.prompts import Prompt
 from app.pipeline.video import FullFrameSink, VideoInfo
 from app.services import artifacts
+from app.services import proposals as sightings
 from app.services.identity_state import current
 from app.stores.base import StoredPrompt, StoredTrack, VideoFacts
 
@@ -275,6 +277,17 @@ class DatabaseStore:
                                     engine=engine, track_ids=list(track_ids)))
             session.add_all(IdentityPair(procedure_id=self.procedure_id, **p.to_dict()) for p in pairs)
 
+    # other sightings ------------------------------------------------------------------------------------
+
+    def dismissed_frames(self, track_id: int) -> list[int]:
+        with session_scope(write=False) as session:
+            return sightings.dismissed_frames(session, track_id)
+
+    def save_proposals(self, track_id: int, proposals: Sequence[Proposal], params: dict[str, Any],
+                       engine: dict[str, str], job_id: int | None) -> None:
+        with session_scope() as session:
+            sightings.save(session, self.procedure_id, track_id, proposals, engine, job_id)
+
     # evaluation -----------------------------------------------------------------------------------------
 
     def documents(self) -> dict[str, dict[str, Any] | None]:
@@ -296,6 +309,7 @@ class DatabaseStore:
 
 def tracks_of(session: Session, procedure_id: int) -> tuple[list[dict[str, Any]], dict[int, TrackFrameRow]]:
     tracks, rep_rows = [], {}
+    accepted = sightings.accepted_by_prompt(session, procedure_id)
     for track in session.exec(select(Track).where(Track.procedure_id == procedure_id).order_by(Track.id)).all():
         rows = session.exec(select(TrackFrameRow).where(TrackFrameRow.track_id == track.id)
                             .order_by(TrackFrameRow.frame)).all()
@@ -304,7 +318,7 @@ def tracks_of(session: Session, procedure_id: int) -> tuple[list[dict[str, Any]]
             "id": track.id,
             "prompt": None if prompt is None else {
                 "id": prompt.id, "frame": prompt.frame, "box": [prompt.x0, prompt.y0, prompt.x1, prompt.y1],
-                "label": prompt.label, "source": prompt.source},
+                "label": prompt.label, "source": prompt.source, "proposal": accepted.get(prompt.id)},
             "frames": [{"frame": r.frame, "box": [r.x0, r.y0, r.x1, r.y1], "score": r.score, "outside": r.outside}
                        for r in rows],
             "first": track.first_frame, "representative": track.representative_frame, "last": track.last_frame,

@@ -2,7 +2,8 @@
 soon as its stage saves it, so an interrupted run leaves what it finished (docs/*-format.md):
 
     config.json  ingest.json  topology.json descriptors.npz fov_mask.npz  tracks.json masks/track_N.json
-    local3d.json local3d/track_N/  identity.json  (record.json validation.json images/: `analyze`)
+    local3d.json local3d/track_N/  identity.json  proposals.json (`analyze --propose`)
+    (record.json validation.json images/: `analyze`)
 
 Track ids are 1, 2, … in the order the tracking stage saves them (prompt frame order)."""
 
@@ -22,6 +23,7 @@ from app.pipeline.assemble import FrameBox, quality_with_local3d, write_cloud_di
 from app.pipeline.identity import IdentityParams, PairScore, apply_decisions
 from app.pipeline.linking import FrameNodes, frame_nodes_of, node_context
 from app.pipeline.local3d import LocalCloud
+from app.pipeline.proposals import Proposal
 from app.pipeline.record import config_hash
 from app.pipeline.topology import TopologyResult
 from app.pipeline.topology.result import DESCRIPTORS, DOCUMENT, read_document
@@ -30,7 +32,7 @@ from app.pipeline.tracking.prompts import Prompt
 from app.pipeline.video import FullFrameSink, VideoInfo
 from app.stores.base import StoredPrompt, StoredTrack, VideoFacts
 
-NAMES = ("config", "ingest", "topology", "tracks", "local3d", "identity")
+NAMES = ("config", "ingest", "topology", "tracks", "local3d", "identity", "proposals")
 
 
 def _write(path: Path, doc: Any) -> None:
@@ -60,6 +62,7 @@ class RunDirStore:
         self._prompt_of: dict[int, int] = {}  # track id -> prompt id
         self._job_of: dict[int, int | None] = {}  # track id -> the stage run that saved it
         self._clouds: list[dict[str, Any]] = []
+        self._proposals: dict[int, list[dict[str, Any]]] = {}
         self._last_id = 0
         if settings is not None:
             self.out.mkdir(parents=True, exist_ok=True)
@@ -217,6 +220,18 @@ class RunDirStore:
             "params": params.to_dict(), "engine": engine, "pairs": [p.to_dict() for p in pairs],
             "lesions": [les.to_dict() for les in clustering.lesions], "blocked": clustering.blocked,
             "queue": [it.to_dict() for it in queue]})
+
+    # other sightings ------------------------------------------------------------------------------------
+
+    def dismissed_frames(self, track_id: int) -> list[int]:
+        return []  # a headless run has no physician to dismiss anything
+
+    def save_proposals(self, track_id: int, proposals: Sequence[Proposal], params: dict[str, Any],
+                       engine: dict[str, str], job_id: int | None) -> None:
+        self._proposals[track_id] = [{"id": f"{track_id}.{rank}", "rank": rank, "status": "pending", **p.to_dict()}
+                                     for rank, p in enumerate(proposals, 1)]
+        _write(self.out / "proposals.json", {"params": params, "engine": engine, "proposals": [
+            p for key in sorted(self._proposals) for p in self._proposals[key]]})
 
     # reading a run --------------------------------------------------------------------------------------
 

@@ -1,0 +1,199 @@
+"""The sightings search measured: from one prompt on a lesion's first appearance, does a proposal land
+on each of its other appearances?
+
+    python benchmarks/bench_proposals.py synth DIR [DIR ...] --work WORK [--oracle]   # app.synth procedures
+    python benchmarks/bench_proposals.py real [--root ~/.cache/lesionmap/cvc-dev]     # real sets, lesions seen twice
+
+synth: each DIR is a `lesionmap synth` procedure (realistic speed). Its VOC boxes give one seed per
+appearance (seed_prompts); only the first appearance of each lesion is prompted. `lesionmap analyze`'s
+stages run on it (WORK/<name>/run), then the search for every track, timed per lesion. Scored against
+the manifest's observations (ground truth enters here only, after the search):
+  - appearance recall: the share of the other appearances (those the prompted track does not itself
+    reach with IoU >= 0.3) with a proposal inside them at IoU >= 0.3 to the lesion's box in its frame;
+  - top-5 precision: correct proposals among each lesion's top five (a proposal is correct when it
+    lands so on any appearance of the track's lesion);
+  - with --oracle: the correct top-5 proposals are accepted as prompts, the pipeline runs again
+    (WORK/<name>/oracle) and Layer 4's same-lesion recall and purity at the adopted threshold 0.5 are
+    taken from `lesionmap evaluate`, beside the same figures of the first-appearance-only run;
+  - search seconds per lesion, and as a share of the procedure's decode-only time (every frame decoded
+    to RGB at source size, app.pipeline.video.iter_frames, timed in this process before the search).
+
+real: the CVC-ClinicDB / KUMC development sequences whose lesion is seen more than once are too short
+to leave the frame and come back; see RESULTS.md for what is measured there."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from app.core.config import Settings  # noqa: E402
+from app.engines.tracker.nanotrack_scan import LookScanner  # noqa: E402
+from app.pipeline.assemble import FrameBox, registry_nodes  # noqa: E402
+from app.pipeline.proposals import ProposalParams, search_track  # noqa: E402
+from app.pipeline.tracking.prompts import load_voc_dir, seed_prompts  # noqa: E402
+from app.pipeline.video import VideoFrames, iter_frames  # noqa: E402
+from app.stages.proposals import _covered, _target  # noqa: E402
+from app.stores.base import StoredTrack  # noqa: E402
+from app.synth.truth import load_truth  # noqa: E402
+from app.values import box_iou  # noqa: E402
+
+TOP = 5
+IOU = 0.3
+
+
+def first_prompts(truth) -> tuple[list[dict], dict[int, str]]:
+    """One prompt per lesion, on its first appearance; and the lesion of each prompt frame (for scoring)."""
+    w, h = truth.size
+    seeds = seed_prompts(load_voc_dir(truth.voc_dir, width=w, height=h, frame_count=truth.frame_count), width=w, height=h)
+    first = {}
+    for p in sorted(seeds, key=lambda p: p.frame):
+        first.setdefault(p.unique_id, p)
+    return ([{"frame": p.frame, "box": list(p.box)} for p in first.values()],
+            {p.frame: uid for uid, p in first.items()})
+
+
+def analyze(video: Path, out: Path, prompts: list[dict]) -> None:
+    from app.stages.in_process import analyze as run
+
+    out.mkdir(parents=True, exist_ok=True)
+    (out.parent / f"{out.name}.prompts.json").write_text(json.dumps(prompts))
+    run(video, out, Settings(), lambda *a: None, lambda *a: None, prompts=out.parent / f"{out.name}.prompts.json")
+
+
+def stored_tracks(run: Path) -> list[tuple[StoredTrack, int]]:
+    doc = json.loads((run / "tracks.json").read_text())
+    return [(StoredTrack(t["id"], t["representative"], tuple(t["source_size"]),
+                         [FrameBox(f["frame"], tuple(f["box"]), f["outside"], None) for f in t["frames"]]),
+             t["prompt"]["frame"]) for t in doc["tracks"] if t["first"] is not None]
+
+
+def gt_box(truth, frame: int, uid: str):
+    return next((b for u, b in truth.boxes(frame) if u == uid), None)
+
+
+def hits_appearance(truth, uid: str, obs: dict, frame: int, box) -> bool:
+    if not obs["first"] <= frame <= obs["last"]:
+        return False
+    g = gt_box(truth, frame, uid)
+    return g is not None and box_iou(tuple(box), g) >= IOU
+
+
+def decode_only_s(video: Path) -> float:
+    t0 = time.perf_counter()
+    for _ in iter_frames(video):
+        pass
+    return time.perf_counter() - t0
+
+
+def search_all(truth, run: Path, params: ProposalParams) -> tuple[dict[int, list], dict[int, float], list]:
+    topology = json.loads((run / "topology.json").read_text())
+    ingest = json.loads((run / "ingest.json").read_text())
+    stride = ingest["stride"]
+    nodes = registry_nodes(topology)
+    tracks = stored_tracks(run)
+    covered = _covered([t for t, _ in tracks])
+    scanner = LookScanner()
+    found, seconds = {}, {}
+    with VideoFrames(truth.video_path) as video:
+        for track, _ in tracks:
+            t0 = time.perf_counter()
+            target = _target(video, track, nodes, stride)
+            found[track.id] = [] if target is None else search_track(
+                target, video.pick, scanner, nodes, stride, -(-truth.frame_count // stride), params, covered)
+            seconds[track.id] = time.perf_counter() - t0
+    return found, seconds, tracks
+
+
+def score_procedure(truth, tracks, found, uid_of_prompt: dict[int, str]) -> dict:
+    observations = {les["unique_id"]: les["observations"] for les in truth.manifest["lesions"]}
+    rows = []
+    for track, prompt_frame in tracks:
+        uid = uid_of_prompt.get(prompt_frame)
+        if uid is None or len(observations[uid]) < 2:
+            continue
+        own = [(f.frame, f.box) for f in track.frames if not f.outside]
+        others = [o for o in observations[uid] if not o["first"] <= prompt_frame <= o["last"]]
+        reached = [o for o in others if any(hits_appearance(truth, uid, o, f, b) for f, b in own)]
+        todo = [o for o in others if o not in reached]
+        top = found[track.id][:TOP]
+        correct = [p for p in top if any(hits_appearance(truth, uid, o, p.frame, p.box) for o in observations[uid])]
+        got = [o for o in todo if any(hits_appearance(truth, uid, o, p.frame, p.box) for p in top)]
+        rows.append({"lesion": uid, "track": track.id, "appearances": len(observations[uid]), "others": len(others),
+                     "reached_by_track": len(reached), "to_find": len(todo), "found": len(got),
+                     "proposals": len(top), "correct": len(correct),
+                     "accept": [{"frame": p.frame, "box": list(p.box)} for p in correct]})
+    return {"lesions": rows}
+
+
+def layer4(run: Path, truth_dir: Path) -> dict:
+    from app.cli import main
+
+    out = run.parent / f"{run.name}.eval"
+    main(["evaluate", str(run), "--truth", str(truth_dir), "--out", str(out)])
+    ev = json.loads((out / "evaluation.json").read_text())["identity"]
+    row = next(r for r in ev["thresholds"] if abs(r["merge_threshold"] - 0.5) < 1e-9)
+    return {"recall": row["recall"], "purity": row["purity"], "merged": row["merged"]}
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    sub = ap.add_subparsers(dest="mode", required=True)
+    s = sub.add_parser("synth")
+    s.add_argument("dirs", nargs="+", type=Path)
+    s.add_argument("--work", type=Path, required=True)
+    s.add_argument("--oracle", action="store_true")
+    s.add_argument("--params", default="{}", help="JSON of ProposalParams fields")
+    s.add_argument("--json", type=Path)
+    args = ap.parse_args(argv)
+    params = ProposalParams(**json.loads(args.params))
+    report = []
+    for d in args.dirs:
+        truth = load_truth(d)
+        name = d.name
+        prompts, uid_of_prompt = first_prompts(truth)
+        run = args.work / name / "run"
+        if not (run / "record.json").is_file():
+            analyze(truth.video_path, run, prompts)
+        decode = decode_only_s(truth.video_path)
+        found, seconds, tracks = search_all(truth, run, params)
+        scored = score_procedure(truth, tracks, found, uid_of_prompt)
+        entry = {"procedure": name, "frames": truth.frame_count, "decode_only_s": round(decode, 2),
+                 "search_s": {str(k): round(v, 2) for k, v in seconds.items()}, **scored}
+        if args.oracle:
+            accepted = [a for row in scored["lesions"] for a in row["accept"]]
+            oracle = args.work / name / "oracle"
+            analyze(truth.video_path, oracle, prompts + accepted)
+            entry["layer4_first_only"] = layer4(run, d)
+            entry["layer4_oracle"] = layer4(oracle, d)
+        report.append(entry)
+        print(summary([entry]), flush=True)
+    print("ALL", summary(report))
+    if args.json:
+        args.json.write_text(json.dumps(report, indent=1))
+    return 0
+
+
+def summary(entries: list[dict]) -> str:
+    rows = [r for e in entries for r in e["lesions"]]
+    to_find, got = sum(r["to_find"] for r in rows), sum(r["found"] for r in rows)
+    props, correct = sum(r["proposals"] for r in rows), sum(r["correct"] for r in rows)
+    secs = [v for e in entries for v in e["search_s"].values()]
+    share = [v / e["decode_only_s"] for e in entries for v in e["search_s"].values()]
+    out = (f"{'+'.join(e['procedure'] for e in entries)}: lesions seen >1: {len(rows)}, appearances to find "
+           f"{to_find} (reached by the prompted track: {sum(r['reached_by_track'] for r in rows)}), found {got} "
+           f"-> recall {got / max(to_find, 1):.3f}; top-{TOP} precision {correct}/{props} = {correct / max(props, 1):.3f}; "
+           f"search {sum(secs) / max(len(secs), 1):.2f} s per lesion = {sum(share) / max(len(share), 1):.2f} x decode-only")
+    for e in entries:
+        if "layer4_oracle" in e:
+            out += f"\n  {e['procedure']} Layer 4 at 0.5: first-only {e['layer4_first_only']}, with accepted {e['layer4_oracle']}"
+    return out
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
