@@ -66,3 +66,15 @@ def test_pipeline_is_pure_at_module_level():
                                                         if m.split(".")[0] in forbidden or m.startswith(forbidden)))
                  for p in files]
     assert [o for o in offenders if o[1]] == []
+
+
+def test_the_sightings_search_reads_no_ground_truth():
+    """The search sees a track's frames and boxes, Layer 1's nodes and the video, nothing else: none of
+    the modules it runs imports the generator or the evaluation, or reads a prompt's label or a VOC
+    file's unique_id (in REAL-Colon, the annotators' lesion id)."""
+    modules = [APP / "pipeline" / "proposals" / "search.py", APP / "stages" / "proposals.py",
+               APP / "engines" / "tracker" / "nanotrack_scan.py"]
+    for path in modules:
+        assert not {m for m in _imports(path) if m.startswith(GT_MODULES)}, path
+        text = path.read_text()
+        assert "unique_id" not in text and ".label" not in text, path

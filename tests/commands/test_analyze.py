@@ -37,6 +37,7 @@ def test_analyze_writes_every_layer_and_is_reproducible(video, tmp_path):
         for file in ("config.json", "validation.json", "topology.json", "tracks.json", "local3d.json",
                      "identity.json", "record.json"):
             assert (out / file).is_file(), file
+        assert not (out / "proposals.json").exists()  # only with --propose
         runs.append(json.loads((out / "record.json").read_text()))
     record = runs[0]
     assert validate_record(record) == []
@@ -73,3 +74,19 @@ def test_analyze_refuses_bad_input(video, tmp_path, capsys):
     assert main(["analyze", str(video), "--out", str(tmp_path / "y"), "--config", str(config)]) == 2
     assert "LESIONMAP_TRACKER_ENGINE='nope' is unknown" in capsys.readouterr().err
     assert main(["analyze", str(tmp_path / "missing.mp4"), "--out", str(tmp_path / "z")]) == 2
+
+
+def test_analyze_propose_writes_proposals_that_no_label_changes(video, tmp_path):
+    """`--propose`: the blob boxed once, at frame 6, is proposed where it shows again (frames 22-35); a
+    prompt's label (where an import would carry a lesion id) changes nothing the search finds."""
+    runs = []
+    for name, label in (("plain", None), ("labelled", "synth7_3")):
+        prompts = tmp_path / f"{name}.json"
+        prompts.write_text(json.dumps([{"frame": 6, "box": blob_box(6), "label": label}]))
+        out = tmp_path / name
+        assert main(["analyze", str(video), "--out", str(out), "--prompts", str(prompts), "--propose"]) == 0
+        runs.append(json.loads((out / "proposals.json").read_text()))
+    assert runs[0] == runs[1]
+    best = runs[0]["proposals"][0]
+    assert best["rank"] == 1 and best["status"] == "pending" and 22 <= best["frame"] <= 35
+    assert runs[0]["engine"]["name"] == "nanotrack-backbone" and runs[0]["params"]["max_proposals"] == 5

@@ -16,7 +16,8 @@ tracked in, or in a box another track holds, are dropped: those are seen already
 
 One appearance gives hits over many frames: they are reduced to their best (a hit within
 `cluster_frames` of a better one is the same sighting), and only the best `max_proposals` are kept.
-A place a physician dismissed (a frame within `cluster_frames` of a dismissed proposal's) is never
+A hit that sits at one place on the screen in several sightings is the screen's (the field of view's
+corner, an overlay), not the colon's. A place a physician dismissed (a frame within `cluster_frames` of a dismissed proposal's) is never
 proposed again."""
 
 from __future__ import annotations
@@ -258,9 +259,38 @@ def search_track(target: SearchTrack, frames: FrameSource, scanner: Scanner, reg
             for f, score, components, node, hit in _sightings(found, params.min_score, window)[:params.max_proposals]]
 
 
+def _fixed_on_screen(found: dict, window: int, near: float = 0.25, repeats: int = 3) -> set[int]:
+    """Frames whose hit sits where hits of `repeats` or more other sightings sit too (centres within
+    `near` of the box's side): a pattern fixed to the screen (the corner of the scope's field of view,
+    an overlay's text), not to the colon. Between two sightings of a lesion the camera moves, and the
+    lesion with it."""
+    frames = sorted(found)
+    centres = {f: np.array([(found[f][3].box[0] + found[f][3].box[2]) / 2, (found[f][3].box[1] + found[f][3].box[3]) / 2])
+               for f in frames}
+    out = set()
+    for f in frames:
+        reach = near * max(_side(found[f][3].box), 1.0)
+        alike = [g for g in frames if abs(g - f) > window and np.linalg.norm(centres[f] - centres[g]) <= reach]
+        if len(_spread(alike, window)) >= repeats:
+            out.add(f)
+    return out
+
+
+def _spread(frames: list[int], window: int) -> list[int]:
+    """The frames more than `window` apart from the one kept before (in order)."""
+    kept: list[int] = []
+    for f in frames:
+        if not kept or f - kept[-1] > window:
+            kept.append(f)
+    return kept
+
+
 def _sightings(found: dict, min_score: float, window: int) -> list[tuple]:
-    """One hit per sighting, best first: a hit within `window` frames of a better kept one is dropped."""
-    ranked = sorted(((f, *v) for f, v in found.items() if v[0] >= min_score), key=lambda x: (-x[1], x[0]))
+    """One hit per sighting, best first: a hit within `window` frames of a better kept one is dropped,
+    and so is a pattern fixed to the screen."""
+    fixed = _fixed_on_screen(found, window)
+    ranked = sorted(((f, *v) for f, v in found.items() if v[0] >= min_score and f not in fixed),
+                    key=lambda x: (-x[1], x[0]))
     kept: list[tuple] = []
     for item in ranked:
         if all(abs(item[0] - k[0]) > window for k in kept):
