@@ -108,12 +108,17 @@ def octagon_mask(width: int, height: int, corner: float = 0.22) -> np.ndarray:
 def build_world(cfg: SynthConfig) -> World:
     colon = build_colon(cfg)
     atlas, tex_mm, tpr = build_atlas(cfg, colon)
+    lesions = place_lesions(cfg, colon)
+    return assemble_world(cfg, colon, atlas, tex_mm, tpr, lesions, build_lesion_mesh(cfg, colon, lesions),
+                          build_path(cfg, colon))
+
+
+def assemble_world(cfg: SynthConfig, colon: Colon, atlas: np.ndarray, tex_mm: float, tex_per_rad: float,
+                   lesions: list[Lesion], mesh: LesionMesh, path: CameraPath, shading: Shading | None = None) -> World:
+    """A world from its parts (a second examination of one colon swaps some of them: app/synth/followup.py)."""
     levels = [atlas]
     for _ in range(3):
         levels.append(cv2.pyrDown(levels[-1]))
-    lesions = place_lesions(cfg, colon)
-    mesh = build_lesion_mesh(cfg, colon, lesions)
-    path = build_path(cfg, colon)
     K = intrinsics_for(cfg)
     u, v = np.meshgrid(np.arange(cfg.width, dtype=np.float64), np.arange(cfg.height, dtype=np.float64))
     rays = np.stack([(u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1], np.ones_like(u)], axis=-1)
@@ -123,9 +128,10 @@ def build_world(cfg: SynthConfig) -> World:
     k = np.arange(S)[None, :]
     a, b, c, d = i * Kp1 + k, (i + 1) * Kp1 + k, (i + 1) * Kp1 + k + 1, i * Kp1 + k + 1
     wall_tris = np.stack([np.stack([a, b, c], -1), np.stack([a, c, d], -1)], axis=2)
-    return World(cfg=cfg, colon=colon, atlas_levels=levels, tex_mm=tex_mm, tex_per_rad=tpr,
+    return World(cfg=cfg, colon=colon, atlas_levels=levels, tex_mm=tex_mm, tex_per_rad=tex_per_rad,
                  lesions=lesions, mesh=mesh, path=path, intrinsics=K,
-                 fov_mask=octagon_mask(cfg.width, cfg.height), rays=rays, wall_tris=wall_tris)
+                 fov_mask=octagon_mask(cfg.width, cfg.height), rays=rays, wall_tris=wall_tris,
+                 shading=shading or Shading())
 
 
 @dataclass

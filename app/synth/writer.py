@@ -5,7 +5,9 @@ from __future__ import annotations
 
 import json
 import os
+from collections.abc import Callable
 from fractions import Fraction
+from functools import partial
 from pathlib import Path
 from xml.sax.saxutils import escape
 
@@ -17,7 +19,7 @@ import numpy as np
 from .config import SEGMENTS, SynthConfig
 from .observations import lesion_observations, place_visits
 from .path import withdrawal_steps
-from .renderer import RenderedFrame, build_world, render_frame
+from .renderer import RenderedFrame, World, build_world, render_frame
 from .truth import FORMAT, FORMAT_VERSION, Truth, load_truth
 
 DEPTH_PATTERN = "{:06d}.png"
@@ -88,9 +90,8 @@ def voc_xml(cfg: SynthConfig, i: int, boxes) -> str:
             "  <segmented>0</segmented>\n" + "".join(objs) + "</annotation>\n")
 
 
-def _frames(cfg: SynthConfig):
+def _frames(cfg: SynthConfig, world: World, make_world: Callable[[], World]):
     """Frames in order; with workers > 1 rendered in a process pool (same bytes as one process)."""
-    world = build_world(cfg)
     if cfg.workers <= 1 or cfg.frames < 8:
         for i in range(cfg.frames):
             yield render_frame(world, i)
@@ -100,28 +101,29 @@ def _frames(cfg: SynthConfig):
     # spawn, not fork: a forked child inherits OpenCV's and OpenMP's thread-pool locks mid-use and
     # can hang; each spawned worker rebuilds the (deterministic) world from the config instead.
     ctx = mp.get_context("spawn")
-    with ctx.Pool(cfg.workers, initializer=_init_worker, initargs=(cfg,)) as pool:
+    with ctx.Pool(cfg.workers, initializer=_init_worker, initargs=(make_world,)) as pool:
         yield from pool.imap(_render_in_worker, range(cfg.frames), chunksize=4)
 
 
-_WORKER_CFG: SynthConfig | None = None
+_WORKER_WORLD: World | None = None
 
 
-def _init_worker(cfg: SynthConfig) -> None:
-    global _WORKER_CFG
-    _WORKER_CFG = cfg
+def _init_worker(make_world: Callable[[], World]) -> None:
+    global _WORKER_WORLD
+    _WORKER_WORLD = make_world()
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     cv2.setNumThreads(1)
 
 
 def _render_in_worker(i: int) -> RenderedFrame:
-    fr = render_frame(build_world(_WORKER_CFG), i)
+    fr = render_frame(_WORKER_WORLD, i)
     fr.object_map = None       # not needed by the writer; keep the pipe light
     return fr
 
 
-def generate(cfg: SynthConfig, out_dir: str | Path) -> Truth:
-    """Render the whole procedure into out_dir and return its Truth."""
+def generate(cfg: SynthConfig, out_dir: str | Path, make_world: Callable[[], World] | None = None) -> Truth:
+    """Render the whole procedure into out_dir and return its Truth. `make_world` (picklable, for the
+    render processes): a world other than build_world(cfg)'s, e.g. a second examination's."""
     if cfg.width % 2 or cfg.height % 2:
         raise ValueError("width and height must be even (H.264 4:2:0)")
     if cfg.frames < 2:
@@ -132,7 +134,8 @@ def generate(cfg: SynthConfig, out_dir: str | Path) -> Truth:
     # Rewriting a directory: frames of an earlier, longer run must not survive beside the new ones.
     for old in [*(out / "depth").glob("[0-9]*.png"), *(out / "voc").glob("[0-9]*.xml")]:
         old.unlink()
-    world = build_world(cfg)
+    make_world = make_world or partial(build_world, cfg)
+    world = make_world()
     N = cfg.frames
     writer = VideoWriter(out / "video.mp4", cfg)
     boxes_all: list[list] = []
@@ -140,7 +143,7 @@ def generate(cfg: SynthConfig, out_dir: str | Path) -> Truth:
     flags = {k: np.zeros(N, bool) for k in ("blur", "fluid", "bubbles")}
     depth_max = 65535 / cfg.depth_scale
     try:
-        for fr in _frames(cfg):
+        for fr in _frames(cfg, world, make_world):
             i = fr.index
             writer.write(fr.rgb)
             d = np.round(np.clip(fr.depth, 0, depth_max) * cfg.depth_scale).astype(np.uint16)

@@ -290,14 +290,17 @@ def localize(descriptors: np.ndarray, views: np.ndarray, owner: np.ndarray, n_no
              params: LocalizationParams, gate: float, reject_views: np.ndarray | None = None,
              node_ids: np.ndarray | None = None, view_rows: np.ndarray | None = None,
              reject_rows: np.ndarray | None = None,
-             inputs: tuple[np.ndarray, np.ndarray] | None = None) -> Localization:
+             inputs: tuple[np.ndarray, np.ndarray] | None = None,
+             query: np.ndarray | None = None) -> Localization:
     """Run the filter over registry frames 0, step, 2*step, ... against nodes 0..n_nodes-1 (positions).
 
     views/owner: stacked view descriptors and the node position of each; node_ids maps positions to
     the map's node ids in the output; view_rows (registry index of each view) enables sequence
     matching when params.seq_half > 0. inputs: this map's likelihood_inputs when the caller computed
-    them already (the variants share one pass)."""
-    query = query_rows(descriptors, params)
+    them already (the variants share one pass). query: the registry rows to run the filter over, in
+    order (default every query_step-th row; another procedure's rows stacked after the map's own:
+    app/pipeline/topology/cross.py)."""
+    query = query_rows(descriptors, params) if query is None else np.asarray(query, np.int64)
     ids = np.arange(n_nodes) if node_ids is None else np.asarray(node_ids)
     q_count = query.size
     if n_nodes == 0 or q_count == 0:
