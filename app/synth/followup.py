@@ -101,9 +101,13 @@ def followup_config(earlier: SynthConfig, follow: Followup) -> SynthConfig:
                    bubbles_share=follow.bubbles_share, video_id=f"{earlier.name}_b{follow.seed}")
 
 
+# a grown polyp may reach further into the lumen than place_lesions' 0.45 of the wall radius
+GROWN_MAX_RADIUS_SHARE = 0.55
+
+
 def _grown(colon, les: Lesion, factor: float) -> Lesion:
     _, _, r_wall = wall_point(colon, les.s, les.theta)
-    diam = float(min(les.diameter_mm * factor, 0.45 * r_wall))
+    diam = float(max(les.diameter_mm, min(les.diameter_mm * factor, GROWN_MAX_RADIUS_SHARE * r_wall)))
     scale = diam / les.diameter_mm
     return replace(les, diameter_mm=diam, head_centre=les.base + (les.head_centre - les.base) * scale)
 
@@ -169,13 +173,18 @@ def generate_followup(earlier_dir: str | Path, out_dir: str | Path, seed: int | 
     cfg = replace(followup_config(cfg_a, follow), workers=max(1, workers))
     truth = generate(cfg, out_dir, partial(build_followup_world, cfg_a, follow))
     now = [les["unique_id"] for les in truth.manifest["lesions"]]
+    before = {les["unique_id"]: les["diameter_mm"] for les in earlier.manifest["lesions"]}
+    # the growth that took place: a lesion near the lumen's limit grows less than drawn
+    grown = {les["unique_id"]: round(les["diameter_mm"] / before[les["unique_id"]], 3)
+             for les in truth.manifest["lesions"]
+             if les["unique_id"] in before and les["diameter_mm"] > before[les["unique_id"]] + 1e-9}
     truth.manifest[SECTION] = {
         "earlier": {"video_id": cfg_a.name, "dir": str(Path(earlier_dir).resolve())},
         "earlier_config": cfg_a.to_dict(),
         "followup": follow.to_dict(),
         "place": "truth.npz arc_length is measured along the earlier examination's centreline: equal arc "
                  "length is the same place",
-        "lesions": {"same": [u for u in now if u in earlier.lesion_ids], "grown": follow.growth,
+        "lesions": {"same": [u for u in now if u in earlier.lesion_ids], "grown": grown,
                     "removed": list(follow.removed), "new": [u for u in now if u not in earlier.lesion_ids]},
     }
     (Path(out_dir) / "manifest.json").write_text(json.dumps(truth.manifest, indent=1))
