@@ -43,6 +43,11 @@ def test_the_second_sighting_is_proposed_with_its_score(client, boxed_once):
     assert box_iou(tuple(best["box"]), tuple(blob_box(best["frame"]))) >= 0.3
     assert set(best["components"]) >= {"appearance", "place", "size"} and 0 < best["score"] <= 1
     assert best["status"] == "pending" and best["decided_by"] is None
+    thumbnail = client.get(f"/api/proposals/{best['id']}/thumbnail.jpg")
+    assert thumbnail.status_code == 200 and thumbnail.headers["content-type"] == "image/jpeg"
+    paths = client.get("/openapi.json").json()["paths"]
+    assert {"/api/procedures/{procedure_id}/proposals", "/api/proposals/{proposal_id}/accept",
+            "/api/proposals/{proposal_id}/dismiss", "/api/procedures/{procedure_id}/proposals/search"} <= set(paths)
 
 
 def test_accept_makes_one_prompt_and_a_track_however_often(client, boxed_once):

@@ -6,14 +6,17 @@ from __future__ import annotations
 
 from typing import Annotated, Literal
 
-from fastapi import APIRouter, Depends, HTTPException, Query, status
+from fastapi import APIRouter, Depends, HTTPException, Query, Response, status
+from fastapi.concurrency import run_in_threadpool
 from pydantic import BaseModel, Field
 from sqlmodel import func, select
 
-from app.api.deps import ProcedureDep, SessionDep, WriterUser, get_live_or_404
+from app.api.deps import CurrentUser, ProcedureDep, SessionDep, SettingsDep, WriterUser, get_live_or_404
 from app.api.fields import DbId
 from app.api.responses import errors
-from app.models import AuditEvent, Job, JobPublic, ProposalPublic, Role, SightingProposal, User
+from app.api.schemas import binary
+from app.media.thumbnails import frame_outline
+from app.models import AuditEvent, Job, JobPublic, Procedure, ProposalPublic, Role, SightingProposal, User
 from app.services import proposals as sightings
 from app.stages.base import MAX_IDS, RowId
 from app.workers import runner
@@ -89,3 +92,13 @@ def request_search(procedure: ProcedureDep, body: SearchRequest, session: Sessio
     job = runner.enqueue(session, procedure.id, "proposals", params)
     session.refresh(job)
     return job
+
+
+@router.get("/proposals/{proposal_id}/thumbnail.jpg", response_class=Response,
+            responses=binary("image/jpeg", "the frame around the proposed box, with the box drawn"))
+async def read_thumbnail(proposal_id: DbId, session: SessionDep, settings: SettingsDep, user: CurrentUser) -> Response:
+    """What the proposal shows, to set beside the track's representative view."""
+    row = get_live_or_404(session, SightingProposal, proposal_id)
+    video = settings.data_dir / session.get(Procedure, row.procedure_id).video_file
+    data = await run_in_threadpool(frame_outline, video, row.frame, (row.x0, row.y0, row.x1, row.y1), None)
+    return Response(data, media_type="image/jpeg", headers={"Cache-Control": "no-store"})

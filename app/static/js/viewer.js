@@ -4,6 +4,7 @@ import { $, el, fmtPct, problemList, procedureInfo, showStatus } from "./dom.js"
 import { watchJobs } from "./jobs.js";
 import { BoxEditor } from "./boxes.js";
 import { Player } from "./player.js";
+import { Proposals } from "./proposals.js";
 import { drawGrowth, Timeline } from "./timeline.js";
 import { Tracks } from "./tracks.js";
 
@@ -22,7 +23,12 @@ const tracks = new Tracks(info, { lanes: $("lanes"), list: $("track-list"), deta
 const timeline = new Timeline(info, $("timeline"), $("timeline-overlay"), { writable: info.writable,
   onPick: (frame, a) => { player.pause(); player.showVideoFrame(a ? a.video_frame : frame); showNode(a); },
   onCutDrag: (frame) => setCut(frame) });
-window.lesionmapViewer = { player, boxes, tracks, timeline };  // for the browser tests' measurements
+const proposals = new Proposals(info, { list: $("proposal-list"), status: $("proposals-status"), searchButton: $("propose-search"),
+  onSeek: (frame) => { player.pause(); player.showVideoFrame(frame); },
+  onAccepted: (done) => { if (done.job_id) jobs.track({ id: done.job_id, stage: "tracking", status: "queued" }); boxes.load().catch(() => {}); },
+  onJob: (job) => jobs.track(job),
+  trackOf: (id) => tracks.tracks.find((t) => t.id === id) || null });
+window.lesionmapViewer = { player, boxes, tracks, timeline, proposals };  // for the browser tests' measurements
 
 let toldVideoProblem = false;
 player.onChange((p) => {
@@ -165,6 +171,10 @@ document.addEventListener("keydown", (e) => {
   else if (e.key === " ") { e.preventDefault(); player.toggle(); }
   else if (key === "n") { e.preventDefault(); boxes.startDrawing(); }
   else if (e.key === "Delete" || e.key === "Backspace") { e.preventDefault(); boxes.deleteSelected(); }
+  else if (key === "a") { e.preventDefault(); proposals.accept(); }
+  else if (key === "x") { e.preventDefault(); proposals.dismiss(); }
+  else if (key === "j") { e.preventDefault(); proposals.jump(); }
+  else if (e.key === "[" || e.key === "]") { e.preventDefault(); proposals.step(e.key === "]" ? 1 : -1); }
   else if (e.key === "?" || e.key === "F1") { e.preventDefault(); toggleHelp(); }
 });
 
@@ -178,10 +188,11 @@ const jobs = watchJobs(info.id, $("jobs"), (job) => {
       .catch((err) => say(`Tracks failed to load: ${err.message}`, "error"));
   }
   if (job.stage === "tracking" && job.status === "done") say(`Tracking done: ${job.message}.`, "ok");
+  if (["proposals", "tracking"].includes(job.stage) && job.status === "done") proposals.load().catch((err) => say(`Proposals failed to load: ${err.message}`, "error"));
 }, info.writable);
 
 const start = Number(new URLSearchParams(location.search).get("frame") || 0);
 player.show(Math.round(start / info.stride));
-Promise.all([boxes.load(), tracks.load()]).then(() => tracks.setFrame(player.videoFrame))
-  .catch((err) => say(`Could not load boxes or tracks: ${err.message}`, "error"));
+Promise.all([boxes.load(), tracks.load()]).then(() => { tracks.setFrame(player.videoFrame); return proposals.load(); })
+  .catch((err) => say(`Could not load boxes, tracks or proposals: ${err.message}`, "error"));
 loadTopology().catch((err) => showStatus(timelineStatus, `Timeline failed: ${err.message}`, "error"));
