@@ -127,7 +127,11 @@ def score_procedure(truth, tracks, found, uid_of_prompt: dict[int, str]) -> dict
         rows.append({"lesion": uid, "track": track.id, "appearances": len(observations[uid]), "others": len(others),
                      "reached_by_track": len(reached), "to_find": len(todo), "found": len(got),
                      "proposals": len(top), "correct": len(correct),
-                     "accept": [{"frame": p.frame, "box": list(p.box)} for p in correct]})
+                     "accept": [{"frame": p.frame, "box": list(p.box)} for p in correct],
+                     # each proposal: its score, whether it is correct, and which appearance to find it lands on
+                     "scored": [[round(p.score, 4), p in correct,
+                                 next((i for i, o in enumerate(todo) if hits_appearance(truth, uid, o, p.frame, p.box)), None)]
+                                for p in top]})
     return {"lesions": rows}
 
 
@@ -174,9 +178,25 @@ def main(argv: list[str] | None = None) -> int:
         report.append(entry)
         print(summary([entry]), flush=True)
     print("ALL", summary(report))
+    print(sweep(report))
     if args.json:
         args.json.write_text(json.dumps(report, indent=1))
     return 0
+
+
+def sweep(entries: list[dict], thresholds=(0.35, 0.4, 0.45, 0.5, 0.55, 0.6, 0.65, 0.7)) -> str:
+    """Recall and top-5 precision had proposals under each score threshold been left out."""
+    rows = [r for e in entries for r in e["lesions"]]
+    to_find = sum(r["to_find"] for r in rows)
+    out = []
+    for t in thresholds:
+        kept = [(r, [s for s in r["scored"] if s[0] >= t]) for r in rows]
+        props = sum(len(k) for _, k in kept)
+        correct = sum(s[1] for _, k in kept for s in k)
+        found = sum(len({s[2] for s in k if s[2] is not None}) for _, k in kept)
+        out.append(f"  min_score {t:.2f}: recall {found / max(to_find, 1):.3f}, top-{TOP} precision "
+                   f"{correct}/{props} = {correct / max(props, 1):.3f}")
+    return "\n".join(out)
 
 
 def summary(entries: list[dict]) -> str:

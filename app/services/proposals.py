@@ -12,8 +12,19 @@ from typing import Any
 from sqlmodel import Session, col, delete, select, update
 
 from app.core.fields import utc_iso
-from app.models import AuditEvent, Job, LesionPrompt, ProposalPublic, SightingProposal, Track, User, utcnow
-from app.pipeline.proposals import Proposal
+from app.models import (
+    AuditEvent,
+    Job,
+    LesionPrompt,
+    ProposalPublic,
+    SightingProposal,
+    Track,
+    TrackFrameRow,
+    User,
+    utcnow,
+)
+from app.pipeline.proposals import Proposal, ProposalParams
+from app.values import box_iou
 
 
 class ProposalConflict(ValueError):
@@ -27,13 +38,30 @@ def public(session: Session, rows: Sequence[SightingProposal]) -> list[ProposalP
                                                      "decided_by": users.get(r.decided_by)}) for r in rows]
 
 
+def _seen_already(session: Session, procedure_id: int, rows: Sequence[SightingProposal]) -> set[int]:
+    """Pending proposals a track now holds (one accepted beside them, or a box drawn there, was tracked
+    since the search ran): nothing is left to decide about them."""
+    frames = {r.frame for r in rows if r.status == "pending"}
+    if not frames:
+        return set()
+    tracked: dict[int, list[tuple[float, float, float, float]]] = {}
+    for f in session.exec(select(TrackFrameRow).join(Track, col(Track.id) == col(TrackFrameRow.track_id)).where(
+            Track.procedure_id == procedure_id, col(TrackFrameRow.frame).in_(frames),
+            col(TrackFrameRow.outside).is_(False))).all():
+        tracked.setdefault(f.frame, []).append((f.x0, f.y0, f.x1, f.y1))
+    return {r.id for r in rows if r.status == "pending" and any(
+        box_iou((r.x0, r.y0, r.x1, r.y1), b) >= ProposalParams.covered_iou for b in tracked.get(r.frame, ()))}
+
+
 def listed(session: Session, procedure_id: int, status: str | None = None) -> list[ProposalPublic]:
+    """The proposals, per source prompt by rank; pending ones that a track holds by now are left out."""
     query = select(SightingProposal).where(SightingProposal.procedure_id == procedure_id)
     if status is not None:
         query = query.where(SightingProposal.status == status)
     rows = session.exec(query.order_by(SightingProposal.source_prompt_id, SightingProposal.rank,
                                        SightingProposal.id)).all()
-    return public(session, rows)
+    seen = _seen_already(session, procedure_id, rows)
+    return public(session, [r for r in rows if r.id not in seen])
 
 
 def _source_prompt(session: Session, track_id: int) -> int | None:

@@ -62,6 +62,9 @@ def test_accept_makes_one_prompt_and_a_track_however_often(client, boxed_once):
     made = [p for p in prompts if p["source"] == "proposal"]
     assert len(made) == 1 and made[0]["id"] == body["prompt_id"] and made[0]["frame"] == proposal["frame"]
     assert made[0]["track_id"] is not None  # tracked at once
+    # what the new track holds now is no longer waiting for a decision
+    assert not [p for p in _pending(client, boxed_once)
+                if 22 <= p["frame"] <= 35 and box_iou(tuple(p["box"]), tuple(blob_box(p["frame"]))) >= 0.3]
     assert client.post(f"/api/proposals/{proposal['id']}/dismiss").status_code == 409
     record = client.get(f"/api/procedures/{boxed_once}/record").json()
     assert validate_record(record) == []
