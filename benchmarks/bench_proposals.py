@@ -18,6 +18,9 @@ the manifest's observations (ground truth enters here only, after the search):
   - search seconds per lesion, and as a share of the procedure's decode-only time (every frame decoded
     to RGB at source size, app.pipeline.video.iter_frames, timed in this process before the search).
 
+long: the search's cost for one lesion on a 45,000-frame 1240x1080 procedure read from a frame pack
+(see long_procedure), beside an estimated decode-only time of that procedure.
+
 real: the CVC-ClinicDB / KUMC development sequences whose lesion is seen more than once are too short
 to leave the frame and come back; see RESULTS.md for what is measured there."""
 
@@ -32,12 +35,15 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+import numpy as np  # noqa: E402
+
 from app.core.config import Settings  # noqa: E402
 from app.engines.tracker.nanotrack_scan import LookScanner  # noqa: E402
+from app.media.frame_source import frames_from  # noqa: E402
 from app.pipeline.assemble import FrameBox, registry_nodes  # noqa: E402
 from app.pipeline.proposals import ProposalParams, search_track  # noqa: E402
 from app.pipeline.tracking.prompts import load_voc_dir, seed_prompts  # noqa: E402
-from app.pipeline.video import VideoFrames, iter_frames  # noqa: E402
+from app.pipeline.video import iter_frames  # noqa: E402
 from app.stages.proposals import _covered, _target  # noqa: E402
 from app.stores.base import StoredTrack  # noqa: E402
 from app.synth.truth import load_truth  # noqa: E402
@@ -100,12 +106,12 @@ def search_all(truth, run: Path, params: ProposalParams) -> tuple[dict[int, list
     covered = _covered([t for t, _ in tracks])
     scanner = LookScanner()
     found, seconds = {}, {}
-    with VideoFrames(truth.video_path) as video:
+    with frames_from(truth.video_path, None, stride) as frames:
         for track, _ in tracks:
             t0 = time.perf_counter()
-            target = _target(video, track, nodes, stride)
+            target = _target(frames, track, nodes, stride)
             found[track.id] = [] if target is None else search_track(
-                target, video.pick, scanner, nodes, stride, -(-truth.frame_count // stride), params, covered)
+                target, frames, scanner, nodes, stride, -(-truth.frame_count // stride), params, covered)
             seconds[track.id] = time.perf_counter() - t0
     return found, seconds, tracks
 
@@ -145,6 +151,67 @@ def layer4(run: Path, truth_dir: Path) -> dict:
     return {"recall": row["recall"], "purity": row["purity"], "merged": row["merged"]}
 
 
+def long_procedure(synth: Path, run: Path, work: Path, frames: int, size: tuple[int, int], stride: int) -> dict:
+    """The search's cost on a procedure of `frames` video frames at `size`, the way the server reads it:
+    registry frames (every `stride`-th) from a frame pack. The pack holds the synthetic procedure's
+    frames upscaled to `size` as JPEGs (the pack's quality), its index cycling through them, so every
+    registry frame is one read and one decode at full size; Layer 1's nodes are the run's, tiled over
+    the length (the track's place recurs in every tile: the place budget is always full). The track is
+    the run's first, its frames and boxes scaled onto the long procedure's grid and size."""
+    import struct
+
+    import cv2
+
+    from app.media.frame_pack import DATA, DONE, INDEX
+    from app.media.jpeg import JPEG_QUALITY
+
+    truth = load_truth(synth)
+    w0, h0 = truth.size
+    sx, sy = size[0] / w0, size[1] / h0
+    pack = work / f"pack-{frames}-{size[0]}x{size[1]}"
+    if not (pack / DONE).is_file():
+        pack.mkdir(parents=True, exist_ok=True)
+        offsets, blob = [], bytearray()
+        for _, rgb in iter_frames(truth.video_path):
+            big = cv2.resize(cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), size, interpolation=cv2.INTER_LINEAR)
+            jpeg = cv2.imencode(".jpg", big, [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])[1].tobytes()
+            offsets.append((len(blob), len(jpeg)))
+            blob += jpeg
+        (pack / DATA).write_bytes(bytes(blob))
+        entry = struct.Struct("<qqq")
+        (pack / INDEX).write_bytes(b"".join(entry.pack(r * stride, *offsets[r % len(offsets)])
+                                            for r in range(-(-frames // stride))))
+        (pack / DONE).write_text("synthetic long pack\n")
+    registry = -(-frames // stride)
+    base = registry_nodes(json.loads((run / "topology.json").read_text()))
+    nodes = np.resize(base, registry)
+    track, _ = stored_tracks(run)[0]
+    cycle = len(base)
+    scaled = StoredTrack(track.id, None if track.representative is None else track.representative * stride,
+                         size, [FrameBox(f.frame * stride, (f.box[0] * sx, f.box[1] * sy, f.box[2] * sx, f.box[3] * sy),
+                                         f.outside, None) for f in track.frames if f.frame < cycle])
+    t0 = time.perf_counter()
+    with frames_from(truth.video_path, pack, stride) as read:
+        target = _target(read, scaled, nodes, stride)
+        scanned = []
+        found = search_track(target, read, LookScanner(), nodes, stride, registry, ProposalParams(),
+                             _covered([scaled]), progress=lambda done, total: scanned.append(done))
+    search_s = time.perf_counter() - t0
+    # decode-only reference: the same frames at `size` through libx264 and back, per frame, times `frames`
+    clip = work / f"clip-{size[0]}x{size[1]}.mp4"
+    if not clip.is_file():
+        from tests.utils.videos import encode
+
+        encode(clip, (cv2.resize(rgb, size) for i, rgb in iter_frames(truth.video_path) if i < 300))
+    t0 = time.perf_counter()
+    n = sum(1 for _ in iter_frames(clip))
+    per_frame = (time.perf_counter() - t0) / n
+    return {"frames": frames, "size": list(size), "stride": stride, "search_s": round(search_s, 2),
+            "frames_scanned": len(scanned), "proposals": len(found),
+            "decode_only_s_estimated": round(per_frame * frames, 1), "decode_ms_per_frame": round(1000 * per_frame, 2),
+            "share_of_decode_only": round(search_s / (per_frame * frames), 4)}
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     sub = ap.add_subparsers(dest="mode", required=True)
@@ -154,7 +221,18 @@ def main(argv: list[str] | None = None) -> int:
     s.add_argument("--oracle", action="store_true")
     s.add_argument("--params", default="{}", help="JSON of ProposalParams fields")
     s.add_argument("--json", type=Path)
+    lp = sub.add_parser("long")
+    lp.add_argument("synth", type=Path)
+    lp.add_argument("--run", type=Path, required=True, help="a run directory of that procedure (tracks, topology)")
+    lp.add_argument("--work", type=Path, required=True)
+    lp.add_argument("--frames", type=int, default=45_000)
+    lp.add_argument("--size", default="1240x1080")
+    lp.add_argument("--stride", type=int, default=2)
     args = ap.parse_args(argv)
+    if args.mode == "long":
+        w, h = (int(v) for v in args.size.split("x"))
+        print(json.dumps(long_procedure(args.synth, args.run, args.work, args.frames, (w, h), args.stride)))
+        return 0
     params = ProposalParams(**json.loads(args.params))
     report = []
     for d in args.dirs:

@@ -8,10 +8,10 @@ from __future__ import annotations
 from pydantic import Field
 
 from app.engines.tracker.nanotrack_scan import LookScanner
+from app.media.frame_source import FrameSource
 from app.pipeline.assemble import registry_nodes, view_frames
 from app.pipeline.identity import TrackInput, make_view, nodes_for_frames
 from app.pipeline.proposals import ProposalParams, SearchTrack, search_track
-from app.pipeline.video import VideoFrames
 from app.stages.base import MAX_IDS, RowId, Stage, StageContext, StageParams
 from app.stores.base import StoredTrack
 from app.values import Box
@@ -33,11 +33,11 @@ def _covered(tracks: list[StoredTrack]) -> dict[int, list[Box]]:
     return out
 
 
-def _target(video: VideoFrames, track: StoredTrack, nodes, stride: int) -> SearchTrack | None:
+def _target(frames: FrameSource, track: StoredTrack, nodes, stride: int) -> SearchTrack | None:
     chosen = view_frames(track.frames, track.representative, TEMPLATE_VIEWS)
     if not chosen:
         return None
-    decoded = dict(video.pick([fb.frame for fb, _ in chosen]))
+    decoded = dict(frames([fb.frame for fb, _ in chosen]))
     chosen = [(fb, role) for fb, role in chosen if fb.frame in decoded]
     if not chosen:
         return None
@@ -63,15 +63,15 @@ def run(ctx: StageContext) -> None:
     ctx.set_engine(scanner.name, scanner.version)
     engine = {"name": scanner.name, "version": scanner.version}
     covered = _covered(tracks)
-    with VideoFrames(ctx.store.video_path()) as video:
+    with ctx.store.frame_source() as frames:
         for i, track in enumerate(targets):
-            target = _target(video, track, nodes, facts.stride)
+            target = _target(frames, track, nodes, facts.stride)
 
             def report(done: int, total: int, i: int = i, track_id: int = track.id) -> None:
                 ctx.progress((i + done / max(total, 1)) / len(targets), f"track {track_id}: {done} of {total} frames")
 
             found = [] if target is None else search_track(
-                target, video.pick, scanner, nodes, facts.stride, registry_count, params, covered,
+                target, frames, scanner, nodes, facts.stride, registry_count, params, covered,
                 ctx.store.dismissed_frames(track.id), report)
             ctx.check_cancel()
             ctx.store.save_proposals(track.id, found, params.to_dict(), engine, ctx.job_id)

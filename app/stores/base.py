@@ -12,6 +12,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from app.media.frame_source import FrameSource
 from app.pipeline.assemble import FrameBox
 from app.pipeline.identity import IdentityParams, PairScore
 from app.pipeline.local3d import LocalCloud
@@ -88,6 +89,8 @@ class RunStore(Protocol):
     # other sightings of a track's lesion: video frames a physician dismissed for it (never proposed
     # again), and the search's proposals, replacing the track's undecided ones
     def dismissed_frames(self, track_id: int) -> list[int]: ...
+    # (video frame, RGB at source size) for any asked frames on the registry grid, in any order
+    def frame_source(self) -> AbstractContextManager[FrameSource]: ...
     def save_proposals(self, track_id: int, proposals: Sequence[Proposal], params: dict[str, Any],
                        engine: dict[str, str], job_id: int | None) -> None: ...
 

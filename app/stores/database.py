@@ -17,6 +17,7 @@ from sqlmodel import Session, col, delete, select
 from app.core.config import Settings
 from app.core.db import session_scope
 from app.media.frame_pack import frame_pack_writer, pack_folder
+from app.media.frame_source import FrameSource, frames_from
 from app.models import (
     IdentityPair,
     IdentityRun,
@@ -282,6 +283,11 @@ class DatabaseStore:
     def dismissed_frames(self, track_id: int) -> list[int]:
         with session_scope(write=False) as session:
             return sightings.dismissed_frames(session, track_id)
+
+    def frame_source(self) -> AbstractContextManager[FrameSource]:
+        procedure = self._procedure()
+        return frames_from(self.settings.data_dir / procedure.video_file,
+                           pack_folder(artifacts.frame_cache(self.settings, procedure)), procedure.stride)
 
     def save_proposals(self, track_id: int, proposals: Sequence[Proposal], params: dict[str, Any],
                        engine: dict[str, str], job_id: int | None) -> None:

@@ -19,6 +19,7 @@ import numpy as np
 
 from app.core.config import Settings
 from app.core.hashing import sha256_of
+from app.media.frame_source import FrameSource, frames_from
 from app.pipeline.assemble import FrameBox, quality_with_local3d, write_cloud_dir
 from app.pipeline.identity import IdentityParams, PairScore, apply_decisions
 from app.pipeline.linking import FrameNodes, frame_nodes_of, node_context
@@ -225,6 +226,9 @@ class RunDirStore:
 
     def dismissed_frames(self, track_id: int) -> list[int]:
         return []  # a headless run has no physician to dismiss anything
+
+    def frame_source(self) -> AbstractContextManager[FrameSource]:
+        return frames_from(self.video_path(), None, self.facts().stride)  # no pack: see frame_pack
 
     def save_proposals(self, track_id: int, proposals: Sequence[Proposal], params: dict[str, Any],
                        engine: dict[str, str], job_id: int | None) -> None:

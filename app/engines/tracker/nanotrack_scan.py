@@ -40,16 +40,22 @@ class LookScanner(Look):
 
     def scan(self, rgb: np.ndarray, templates: np.ndarray, sizes: Sequence[tuple[float, float]], top: int = 3
              ) -> list[Hit]:
-        bgr = cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR)
-        height, width = bgr.shape[:2]
+        height, width = rgb.shape[:2]
         hits: list[Hit] = []
-        for bw, bh in sizes:
+        # Largest scale first, each smaller one resized from the one before: a full-size frame is
+        # shrunk once, not once per size.
+        source, source_scale = rgb, 1.0
+        for bw, bh in sorted(sizes, key=lambda s: _crop_scale((0.0, 0.0, *s)), reverse=True):
             scale = _crop_scale((0.0, 0.0, bw, bh))
             w, h = int(round(width * scale)), int(round(height * scale))
             if max(w, h) > MAX_SIDE_PX or min(w, h) < CELL_PX * CELLS:
                 continue
-            resized = cv2.resize(bgr, (w, h), interpolation=cv2.INTER_AREA if scale < 1 else cv2.INTER_LINEAR)
-            self._net.setInput(cv2.dnn.blobFromImage(resized))
+            resized = cv2.resize(source, (w, h), interpolation=cv2.INTER_AREA if scale < source_scale
+                                 else cv2.INTER_LINEAR)
+            if scale < 1:
+                source, source_scale = resized, scale
+            scale = w / width
+            self._net.setInput(cv2.dnn.blobFromImage(resized, swapRB=True))  # the backbone takes BGR
             f = self._net.forward()[0]
             if f.shape[1] < CELLS or f.shape[2] < CELLS:
                 continue

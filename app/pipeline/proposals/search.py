@@ -212,7 +212,7 @@ def search_track(target: SearchTrack, frames: FrameSource, scanner: Scanner, reg
                  progress: Callable[[int, int], None] | None = None) -> list[Proposal]:
     """The best sightings of `target`'s lesion outside its own track, best first.
 
-    `frames(indices)` yields (video frame, RGB at source size) for the asked frames, ascending;
+    `frames(indices)` yields (video frame, RGB at source size) for the asked frames, in any order;
     `covered`: boxes per video frame already tracked (every track's); `dismissed`: video frames of
     proposals a physician dismissed for this track's lesion."""
     track = target.track
@@ -264,14 +264,18 @@ def _fixed_on_screen(found: dict, window: int, near: float = 0.25, repeats: int 
     `near` of the box's side): a pattern fixed to the screen (the corner of the scope's field of view,
     an overlay's text), not to the colon. Between two sightings of a lesion the camera moves, and the
     lesion with it."""
-    frames = sorted(found)
-    centres = {f: np.array([(found[f][3].box[0] + found[f][3].box[2]) / 2, (found[f][3].box[1] + found[f][3].box[3]) / 2])
-               for f in frames}
+    frames = np.array(sorted(found), np.int64)
+    if not frames.size:
+        return set()
+    boxes = np.array([found[f][3].box for f in frames.tolist()], np.float64)
+    centres = (boxes[:, :2] + boxes[:, 2:]) / 2
+    reach = near * np.maximum(np.sqrt(np.clip(boxes[:, 2] - boxes[:, 0], 0, None)
+                                      * np.clip(boxes[:, 3] - boxes[:, 1], 0, None)), 1.0)
+    close = np.linalg.norm(centres[:, None] - centres[None], axis=2) <= reach[:, None]
+    apart = np.abs(frames[:, None] - frames[None]) > window
     out = set()
-    for f in frames:
-        reach = near * max(_side(found[f][3].box), 1.0)
-        alike = [g for g in frames if abs(g - f) > window and np.linalg.norm(centres[f] - centres[g]) <= reach]
-        if len(_spread(alike, window)) >= repeats:
+    for i, f in enumerate(frames.tolist()):
+        if len(_spread(frames[close[i] & apart[i]].tolist(), window)) >= repeats:
             out.add(f)
     return out
 
