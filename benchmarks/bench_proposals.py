@@ -21,8 +21,9 @@ the manifest's observations (ground truth enters here only, after the search):
 long: the search's cost for one lesion on a 45,000-frame 1240x1080 procedure read from a frame pack
 (see long_procedure), beside an estimated decode-only time of that procedure.
 
-real: the CVC-ClinicDB / KUMC development sequences whose lesion is seen more than once are too short
-to leave the frame and come back; see RESULTS.md for what is measured there."""
+real: no CVC-ClinicDB / KUMC development sequence shows a lesion leave the view and come back; the
+first 30 % of each sequence stands for the first sighting, the frames from 60 % on for the second
+(see `real`)."""
 
 from __future__ import annotations
 
@@ -145,10 +146,11 @@ def layer4(run: Path, truth_dir: Path) -> dict:
     from app.cli import main
 
     out = run.parent / f"{run.name}.eval"
-    main(["evaluate", str(run), "--truth", str(truth_dir), "--out", str(out)])
-    ev = json.loads((out / "evaluation.json").read_text())["identity"]
-    row = next(r for r in ev["thresholds"] if abs(r["merge_threshold"] - 0.5) < 1e-9)
-    return {"recall": row["recall"], "purity": row["purity"], "merged": row["merged"]}
+    main(["evaluate", str(run), "--gt", str(truth_dir), "--out", str(out), "--depth", "none"])
+    ev = json.loads((out / "evaluation.json").read_text())["sections"]["identity"]
+    row = next(r for r in ev["table"] if abs(r["threshold"] - 0.5) < 1e-9)
+    return {"tracks": ev["tracks"], "same_pairs": ev["same_pairs"], "merged": row["merged"], "purity": row["purity"],
+            "recall": row["recall"], "cluster_recall": row["cluster_recall"]}
 
 
 def long_procedure(synth: Path, run: Path, work: Path, frames: int, size: tuple[int, int], stride: int) -> dict:
@@ -212,6 +214,55 @@ def long_procedure(synth: Path, run: Path, work: Path, frames: int, size: tuple[
             "share_of_decode_only": round(search_s / (per_frame * frames), 4)}
 
 
+def real_sequences(cvc: Path, kumc: Path) -> list[tuple[str, list[Path], list[tuple]]]:
+    """(name, frame images, the lesion's box per frame or None) of each development sequence."""
+    out = []
+    if (cvc / "manifest.json").is_file():
+        for seq in json.loads((cvc / "manifest.json").read_text())["sequences"]:
+            out.append((seq["name"], [cvc / f["image"] for f in seq["frames"]],
+                        [tuple(f["boxes"][0]) if f["boxes"] else None for f in seq["frames"]]))
+    if (kumc / "manifest.json").is_file():
+        m = json.loads((kumc / "manifest.json").read_text())
+        for lesion in m["lesions"]:
+            out.append((f"kumc-{lesion}", [kumc / f["image"] for f in m["frames"]],
+                        [tuple(f["boxes"][lesion]) if f["boxes"].get(lesion) else None for f in m["frames"]]))
+    return out
+
+
+def real(cvc: Path, kumc: Path, first_share: float, second_from: float) -> dict:
+    """No development sequence shows a polyp leave the view and come back, so the two sightings are
+    made: the first `first_share` of a sequence's frames is the first sighting (its ground-truth boxes
+    stand for the physician's box and a perfect track), the frames from `second_from` on the second.
+    A sighting counts as found when a top-5 proposal lands on it (IoU >= 0.3 to its box there)."""
+    import cv2
+
+    rows = []
+    scanner = LookScanner()
+    for name, images, boxes in real_sequences(cvc, kumc):
+        n = len(images)
+        cut, start = max(1, int(n * first_share)), int(n * second_from)
+        track = StoredTrack(1, None, (0, 0), [FrameBox(i, boxes[i], False, None) for i in range(cut) if boxes[i]])
+
+        def read(wanted, images=images):
+            for i in sorted(set(wanted)):
+                if 0 <= i < len(images):
+                    yield i, cv2.cvtColor(cv2.imread(str(images[i])), cv2.COLOR_BGR2RGB)
+
+        params = ProposalParams(exclude_gap=max(0, start - cut - 1))
+        t0 = time.perf_counter()
+        target = _target(read, track, None, 1)
+        found = search_track(target, read, scanner, None, 1, n, params)[:TOP]
+        seconds = time.perf_counter() - t0
+        lands = [p for p in found if p.frame >= start and boxes[p.frame] and box_iou(p.box, boxes[p.frame]) >= IOU]
+        rows.append({"sequence": name, "frames": n, "first": [0, cut - 1], "second": [start, n - 1],
+                     "proposals": len(found), "correct": len(lands), "found": bool(lands),
+                     "top1": bool(found) and found[0] in lands, "search_s": round(seconds, 2)})
+        print(rows[-1], flush=True)
+    done = sum(r["found"] for r in rows)
+    return {"rows": rows, "sequences": len(rows), "found": done, "top1": sum(r["top1"] for r in rows),
+            "precision": round(sum(r["correct"] for r in rows) / max(1, sum(r["proposals"] for r in rows)), 3)}
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     sub = ap.add_subparsers(dest="mode", required=True)
@@ -228,7 +279,16 @@ def main(argv: list[str] | None = None) -> int:
     lp.add_argument("--frames", type=int, default=45_000)
     lp.add_argument("--size", default="1240x1080")
     lp.add_argument("--stride", type=int, default=2)
+    rp = sub.add_parser("real")
+    rp.add_argument("--cvc", type=Path, default=Path.home() / ".cache" / "lesionmap" / "cvc-dev")
+    rp.add_argument("--kumc", type=Path, default=Path.home() / ".cache" / "lesionmap" / "kumc-dev")
+    rp.add_argument("--first-share", type=float, default=0.3)
+    rp.add_argument("--second-from", type=float, default=0.6)
     args = ap.parse_args(argv)
+    if args.mode == "real":
+        result = real(args.cvc, args.kumc, args.first_share, args.second_from)
+        print(json.dumps({k: v for k, v in result.items() if k != "rows"}))
+        return 0
     if args.mode == "long":
         w, h = (int(v) for v in args.size.split("x"))
         print(json.dumps(long_procedure(args.synth, args.run, args.work, args.frames, (w, h), args.stride)))

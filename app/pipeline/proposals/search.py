@@ -50,7 +50,7 @@ class ProposalParams:
     weight_appearance: float = 0.6
     weight_place: float = 0.25
     weight_size: float = 0.15
-    min_score: float = 0.35              # weaker hits are not proposed
+    min_score: float = 0.55              # weaker hits are not proposed (set on seeds 71, 73)
     covered_iou: float = 0.3             # a hit overlapping a tracked box this much is seen already
     cluster_frames: int = 25             # registry frames: hits closer than this are one sighting
     max_proposals: int = 5
