@@ -12,7 +12,7 @@ from fastapi.testclient import TestClient
 from sqlmodel import func, select
 
 from app.core.db import session_scope
-from app.models import AuditEvent, Job, LesionPrompt
+from app.models import AuditEvent, Job, LesionPrompt, SightingProposal
 from tests.api.test_prompts_tracks import _voc
 from tests.utils.users import PASSWORD, login, new_user
 from tests.utils.videos import blob_box, write_video
@@ -78,6 +78,17 @@ def test_every_write_is_audited_with_the_user_who_made_it(app, client, seen_twic
     pair = client.get(f"/api/procedures/{pid}/identity/pairs").json()[0]
     walk("POST", "/api/procedures/{procedure_id}/identity/decisions", f"/api/procedures/{pid}/identity/decisions",
          json={"a": pair["a"], "b": pair["b"], "action": "confirm", "a_key": pair["a_key"], "b_key": pair["b_key"]})
+
+    with session_scope() as session:  # two proposals, as the sightings search leaves them
+        source = session.exec(select(LesionPrompt).where(LesionPrompt.procedure_id == pid)).first()
+        proposals = [SightingProposal(procedure_id=pid, source_prompt_id=source.id, frame=frame, x0=5, y0=5, x1=20,
+                                      y1=20, score=0.9, rank=rank) for rank, frame in ((1, 30), (2, 33))]
+        session.add_all(proposals)
+        session.flush()
+        accept_id, dismiss_id = (p.id for p in proposals)
+    walk("POST", "/api/proposals/{proposal_id}/accept", f"/api/proposals/{accept_id}/accept")
+    walk("POST", "/api/proposals/{proposal_id}/dismiss", f"/api/proposals/{dismiss_id}/dismiss")
+    walk("POST", "/api/procedures/{procedure_id}/proposals/search", f"/api/procedures/{pid}/proposals/search", json={})
 
     with session_scope() as session:  # a job still queued, as a busy worker would leave it
         queued = Job(procedure_id=pid, stage="local3d", status="queued", params={})
