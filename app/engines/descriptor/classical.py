@@ -33,7 +33,20 @@ class ClassicalParams:
     # down it), FFT magnitude along each ring. Roll of the scope only shifts the phase, and centring on
     # the lumen rather than the image removes most of the viewpoint's offset; on app.synth procedures
     # it lifts top-1 retrieval of withdrawal frames within 10 mm from 0.37 to 0.92 (seed 7; 0.89 seed 11).
-    polar_weight: float = 0.85       # share of the cosine from the ring spectrum (0 turns it off)
+    # Share of the cosine from the ring spectrum: None learns it on the procedure (procedure_weight:
+    # each part weighted by how far its similarity of frames weight_lags apart stands above its
+    # similarity of frames far apart, in units of the latter's variance); 0 turns the spectrum off.
+    # A fixed 0.85 suited app.synth (top-1 sequence retrieval of withdrawal frames within 20 mm 1.00
+    # against 0.92 for VLAD alone) and not the independent renderer, whose folds repeat along a plain
+    # tube (0.64-0.69 against 0.78-0.82). Learnt, it comes out 0.33-0.36 on app.synth and 0.36-0.37
+    # there, and top-1 is 0.98-1.00 and 0.80-0.83.
+    polar_weight: float | None = None
+    # 'a little apart', registry frames: the span of the sequence matcher's window (2 * 5 taps * a
+    # seq_step of 4-8), over which a place's look has to hold for a re-pass to be recognised. Lags
+    # (2, 4, 8, 16) favour what holds only between neighbouring frames (app.synth: 0.17-0.22, top-1
+    # down to 0.95)
+    weight_lags: tuple[int, ...] = (16, 32, 64)
+    weight_far: int = 300            # registry frames: 'far apart' (mostly other places)
     polar_width: int = 128
     polar_rings: int = 16
     polar_angles: int = 64
@@ -61,6 +74,8 @@ class _Model:
     pca_basis: np.ndarray            # (k*128, d) float32
     polar_mean: np.ndarray | None = None
     polar_std: np.ndarray | None = None
+    polar_weight: float = 0.0        # the share used (learnt by fit unless the params fix it)
+    weight_evidence: dict[str, float] | None = None
 
 
 def flatten_illumination(grey: np.ndarray, mask: np.ndarray, sigma: float) -> np.ndarray:
@@ -75,7 +90,7 @@ def flatten_illumination(grey: np.ndarray, mask: np.ndarray, sigma: float) -> np
 
 class ClassicalDescriptor(Descriptor):
     name = "classical"
-    version = "vlad-rootsift+flatthumb+lumenrings/2"
+    version = "vlad-rootsift+flatthumb+lumenrings/3"
 
     def __init__(self, params: ClassicalParams | None = None, **_: Any):
         self.params = params or ClassicalParams()
@@ -221,7 +236,7 @@ class ClassicalDescriptor(Descriptor):
         v = thumb[self._masks["thumb"]].astype(np.float32)
         v = v - v.mean()
         v = v / max(float(np.linalg.norm(v)), 1e-6)
-        polar = self._ring_spectrum(frame) if p.polar_weight > 0 else None
+        polar = self._ring_spectrum(frame) if p.polar_weight is None or p.polar_weight > 0 else None
         return LocalFeatures(sift=sift, thumb=v.astype(np.float16), polar=polar)
 
     # ---- the per-procedure model ----
@@ -248,7 +263,7 @@ class ClassicalDescriptor(Descriptor):
         criteria = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 30, 1e-4)
         _, _, centers = cv2.kmeans(data, p.clusters, None, criteria, 1, cv2.KMEANS_PP_CENTERS)
         centers = centers.astype(np.float32)
-        pick = np.sort(rng.choice(len(features), size=min(p.pca_frames, len(features)), replace=False))
+        pick = self._weight_sample(len(features), rng)
         raw = self._vlad([features[i] for i in pick], centers)
         mean = raw.mean(axis=0)
         dims = max(1, min(p.pca_dims, raw.shape[0] - 1, raw.shape[1]))
@@ -258,10 +273,41 @@ class ClassicalDescriptor(Descriptor):
         order = np.argsort(vals)[::-1][:dims]
         basis = xc.T @ (vecs[:, order] / np.sqrt(np.maximum(vals[order], 1e-12)))
         pm = ps = None
-        if p.polar_weight > 0 and features[0].polar is not None:
+        polar_on = p.polar_weight is None or p.polar_weight > 0
+        if polar_on and features[0].polar is not None:
             spectra = np.stack([f.polar for f in features]).astype(np.float32)
             pm, ps = spectra.mean(axis=0), spectra.std(axis=0) + 1e-6
-        self.model = _Model(centers, mean.astype(np.float32), basis.astype(np.float32), pm, ps)
+        self.model = _Model(centers, mean.astype(np.float32), basis.astype(np.float32), pm, ps,
+                            float(p.polar_weight or 0.0))
+        if p.polar_weight is None and pm is not None:
+            sample = [features[i] for i in pick]
+            v = (raw - mean) @ basis.astype(np.float32)
+            v /= np.maximum(np.linalg.norm(v, axis=1, keepdims=True), 1e-9)
+            classic, polar = self._parts(sample, v.astype(np.float32))
+            self.model.polar_weight, self.model.weight_evidence = procedure_weight(
+                classic, polar, pick, p.weight_lags, p.weight_far)
+
+    def _weight_sample(self, size: int, rng: np.random.Generator) -> np.ndarray:
+        """Frames for the PCA, in runs: starts and the frames weight_lags after each, so the same
+        VLAD rows also give procedure_weight its pairs a little apart (no second encoding)."""
+        p = self.params
+        reach = max(p.weight_lags)
+        if p.polar_weight is not None or size <= reach + 1:
+            return np.sort(rng.choice(size, size=min(p.pca_frames, size), replace=False))
+        per = max(1, p.pca_frames // (len(p.weight_lags) + 1))
+        starts = rng.choice(size - reach, size=min(per, size - reach), replace=False)
+        return np.unique(np.concatenate([starts] + [starts + lag for lag in p.weight_lags]))
+
+    def _parts(self, features: list[LocalFeatures], v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The unit VLAD + thumbnail part and the unit ring-spectrum part of `features` (v: their
+        projected, unit VLAD rows)."""
+        w = self.params.thumb_weight
+        t = np.stack([f.thumb.astype(np.float32) for f in features])
+        classic = np.hstack([np.sqrt(1 - w) * v, np.sqrt(w) * t])
+        classic /= np.maximum(np.linalg.norm(classic, axis=1, keepdims=True), 1e-9)
+        z = (np.stack([f.polar for f in features]).astype(np.float32) - self.model.polar_mean) / self.model.polar_std
+        z /= np.maximum(np.linalg.norm(z, axis=1, keepdims=True), 1e-9)
+        return classic, z
 
     @staticmethod
     def _vlad(features: list[LocalFeatures], centers: np.ndarray, frames_per_block: int = 128) -> np.ndarray:
@@ -302,19 +348,18 @@ class ClassicalDescriptor(Descriptor):
         if self.model is None:
             raise RuntimeError("the classical descriptor has no codebook yet: call fit() on this procedure")
         w = self.params.thumb_weight
+        pw = self.model.polar_weight
         out: np.ndarray | None = None     # filled batch by batch: no list of batches to stack at the end
         for s in range(0, len(features), batch):
             part = features[s:s + batch]
             v = (self._vlad(part, self.model.centers) - self.model.pca_mean) @ self.model.pca_basis
             v /= np.maximum(np.linalg.norm(v, axis=1, keepdims=True), 1e-9)
-            t = np.stack([f.thumb.astype(np.float32) for f in part])
-            classic = np.hstack([np.sqrt(1 - w) * v, np.sqrt(w) * t])
-            pw = self.params.polar_weight
             if pw > 0 and self.model.polar_mean is not None:
-                z = (np.stack([f.polar for f in part]).astype(np.float32) - self.model.polar_mean) / self.model.polar_std
-                z /= np.maximum(np.linalg.norm(z, axis=1, keepdims=True), 1e-9)
-                classic /= np.maximum(np.linalg.norm(classic, axis=1, keepdims=True), 1e-9)
+                classic, z = self._parts(part, v)
                 classic = np.hstack([np.sqrt(1 - pw) * classic, np.sqrt(pw) * z])
+            else:
+                t = np.stack([f.thumb.astype(np.float32) for f in part])
+                classic = np.hstack([np.sqrt(1 - w) * v, np.sqrt(w) * t])
             if out is None:
                 out = np.empty((len(features), classic.shape[1]), np.float32)
             out[s:s + len(part)] = classic
@@ -333,6 +378,9 @@ class ClassicalDescriptor(Descriptor):
     def info(self) -> dict[str, Any]:
         out = super().info()
         out["params"] = {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(self.params).items()}
+        if self.model is not None:
+            out["learnt"] = {"polar_weight": round(self.model.polar_weight, 4),
+                             "weight_evidence": self.model.weight_evidence}
         return out
 
     def state(self) -> dict[str, np.ndarray]:
@@ -341,13 +389,52 @@ class ClassicalDescriptor(Descriptor):
         out = {"centers": self.model.centers, "pca_mean": self.model.pca_mean, "pca_basis": self.model.pca_basis}
         if self.model.polar_mean is not None:
             out.update(polar_mean=self.model.polar_mean, polar_std=self.model.polar_std)
+        out["polar_weight"] = np.asarray(self.model.polar_weight, np.float64)
         return out
 
     def load_state(self, state: dict[str, np.ndarray]) -> None:
         self.model = _Model(np.asarray(state["centers"]), np.asarray(state["pca_mean"]),
                             np.asarray(state["pca_basis"]),
                             np.asarray(state["polar_mean"]) if "polar_mean" in state else None,
-                            np.asarray(state["polar_std"]) if "polar_std" in state else None)
+                            np.asarray(state["polar_std"]) if "polar_std" in state else None,
+                            # a state from before the weight was learnt: version 2's fixed 0.85
+                            float(state["polar_weight"]) if "polar_weight" in state else
+                            (0.85 if "polar_mean" in state else 0.0))
 
 
-__all__ = ["ClassicalDescriptor", "ClassicalParams", "LocalFeatures", "flatten_illumination"]
+def procedure_weight(classic: np.ndarray, polar: np.ndarray, rows: np.ndarray, lags: tuple[int, ...],
+                     far: int, far_pairs: int = 6000) -> tuple[float, dict[str, float]]:
+    """The ring spectrum's share of the cosine, from the procedure itself: rows (increasing registry
+    indices) hold both parts' unit vectors. For each part, its separation a = mean over lags of
+    (median similarity of frames lag apart - median similarity of frames > far apart) / variance of
+    the latter: Fisher's weight for a cue of that mean gap and spread, frames a little apart standing
+    in for 'the same place' and frames far apart for 'other places' (re-passes are a small share of
+    them). The share is a_polar / (a_classic + a_polar); 0.5 when the procedure is too short to say."""
+    pos = {int(r): k for k, r in enumerate(rows)}
+    far = min(far, max(int(rows[-1]) // 3, 1)) if rows.size else far
+    evidence: dict[str, float] = {}
+    seps = []
+    rng = np.random.default_rng(0)
+    i, j = rng.integers(0, max(rows.size, 1), (2, far_pairs))
+    keep = np.abs(rows[i] - rows[j]) > far if rows.size else np.zeros(0, bool)
+    i, j = i[keep], j[keep]
+    for name, part in (("classic", classic), ("polar", polar)):
+        near = []
+        for lag in lags:
+            pairs = [(k, pos[int(r) + lag]) for k, r in enumerate(rows) if int(r) + lag in pos]
+            if len(pairs) >= 8:
+                a, b = np.array(pairs).T
+                near.append(float(np.median(np.einsum("ij,ij->i", part[a], part[b]))))
+        if not near or i.size < 20:
+            return 0.5, {"reason": "too few frames to compare"}
+        sims = np.einsum("ij,ij->i", part[i], part[j])
+        mu0, var = float(np.median(sims)), float(sims.var()) + 1e-6
+        sep = max(0.0, float(np.mean([(m - mu0) / var for m in near])))
+        evidence.update({f"{name}_near": round(float(np.mean(near)), 4), f"{name}_far": round(mu0, 4),
+                         f"{name}_far_sd": round(var ** 0.5, 4), f"{name}_separation": round(sep, 3)})
+        seps.append(sep)
+    total = seps[0] + seps[1]
+    return (0.5 if total <= 0 else seps[1] / total), evidence
+
+
+__all__ = ["ClassicalDescriptor", "ClassicalParams", "LocalFeatures", "flatten_illumination", "procedure_weight"]

@@ -111,6 +111,14 @@ def _check(cancelled: Callable[[], bool] | None, where: str) -> None:
         raise TopologyCancelled(f"topology cancelled during {where}")
 
 
+def to_width(rgb: np.ndarray, width: int) -> np.ndarray:
+    """A frame narrower than the working width, scaled up to it: every pixel size downstream (ORB's
+    patch and edge margin, RANSAC's threshold, the FOV erosion) then means the same share of the view
+    at any source resolution."""
+    h, w = rgb.shape[:2]
+    return cv2.resize(rgb, (width, max(2, round(h * width / w))), interpolation=cv2.INTER_LINEAR)
+
+
 def decode_features(video_path: Path, params: TopologyParams, descriptor: Any,
                     progress: Progress | None = None, cancelled: Callable[[], bool] | None = None,
                     full_frames: video.FullFrameSink | None = None
@@ -130,6 +138,8 @@ def decode_features(video_path: Path, params: TopologyParams, descriptor: Any,
                                                                width=params.work_width,
                                                                full=full_frames))) as frames:
         for frame in frames:
+            if frame.rgb.shape[1] < params.work_width:
+                frame = replace(frame, rgb=to_width(frame.rgb, params.work_width))
             r = builder.add(frame.index, frame.time_s, (frame.source_width, frame.source_height), frame.rgb.shape)
             if fov is None:
                 buffered.append(frame.rgb)

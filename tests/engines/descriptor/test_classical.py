@@ -100,3 +100,51 @@ def test_vlad_in_blocks_of_frames_is_the_vlad_of_all_frames_at_once():
     for block in (1, 3, 40):
         assert np.array_equal(ClassicalDescriptor._vlad(feats, centers, frames_per_block=block), whole)
     assert whole.shape == (41, 16 * 128) and whole.dtype == np.float32
+
+
+def _walk(rng: np.random.Generator, n: int, dim: int, drift: float, noise: float) -> np.ndarray:
+    """Unit rows of a slowly drifting direction plus per-frame noise: frames near in time alike."""
+    x = np.cumsum(rng.normal(0, drift, (n, dim)), axis=0) + rng.normal(0, noise, (n, dim))
+    return (x / np.linalg.norm(x, axis=1, keepdims=True)).astype(np.float32)
+
+
+def test_the_ring_spectrum_share_follows_which_part_tells_places_apart():
+    """The share was a constant (0.85) fitted to app.synth. Learnt, it goes to the part whose frames a
+    little apart stay alike while frames far apart do not: here first one part, then the other,
+    carries the place and the other is noise."""
+    from app.engines.descriptor.classical import procedure_weight
+
+    rng = np.random.default_rng(4)
+    rows = np.arange(0, 1200, 2)
+    place = _walk(rng, 1200, 24, 0.3, 0.5)[rows]
+    noise = _walk(rng, 1200, 24, 0.0, 1.0)[rows]
+    lags = (16, 32, 64)
+    w_noise_polar, ev = procedure_weight(place, noise, rows, lags, 300)
+    w_place_polar, _ = procedure_weight(noise, place, rows, lags, 300)
+    assert w_noise_polar < 0.1 < 0.9 < w_place_polar
+    assert ev["classic_separation"] > ev["polar_separation"]
+    # too short to tell: an even share
+    assert procedure_weight(place[:10], noise[:10], rows[:10], lags, 300)[0] == 0.5
+
+
+def test_the_learnt_share_is_kept_with_the_model_and_reported():
+    import cv2
+
+    rng = np.random.default_rng(2)
+    h = w = 96
+    yy, xx = np.mgrid[0:h, 0:w]
+    wall = cv2.GaussianBlur(rng.uniform(0, 1, (h, 4 * w)).astype(np.float32), (0, 0), 2)
+    frames = []
+    for k in range(200):           # a lumen drifting across a textured wall that slides by slowly
+        r = np.hypot(yy - 48 - 10 * np.sin(k / 15), xx - 48)
+        grey = np.clip(30 + 3 * r + 90 * wall[:, k // 3:k // 3 + w], 0, 255)
+        frames.append(np.dstack([grey, grey * 0.6, grey * 0.5]).astype(np.uint8))
+    d = ClassicalDescriptor(ClassicalParams(pca_dims=32))
+    out = d.describe(frames)
+    learnt = d.info()["learnt"]["polar_weight"]
+    # the evidence it came from is reported beside it
+    evidence = d.info()["learnt"]["weight_evidence"]
+    assert 0.0 <= learnt <= 1.0 and {"classic_separation", "polar_separation"} <= evidence.keys()
+    again = ClassicalDescriptor(ClassicalParams(pca_dims=32))
+    again.load_state(d.state())
+    np.testing.assert_allclose(again.encode([d.extract(f) for f in frames]), out, atol=1e-5)

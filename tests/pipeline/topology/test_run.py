@@ -110,3 +110,21 @@ def test_evaluation_report_has_every_variant(strip_result, strip):
 def test_params_round_trip_through_the_document(strip_result):
     doc = json.loads(json.dumps(strip_result.to_json()))
     assert TopologyParams.from_json(doc["params"]) == strip_result.params
+
+
+def test_a_video_narrower_than_the_working_width_is_scaled_up_to_it(tmp_path):
+    """At 128x112 ORB's 31-pixel patch and edge margin left a strip of 66 x 50 pixels to find corners
+    in, and the verifier's calibrated thresholds sat at their floors (independent renderer at 128x112:
+    min_inliers 10, max_skipped 4, 74 nodes and 51 rejects where 320x280 had 36 and 15). Scaled up to
+    the working width, every pixel size means the same share of the view."""
+    from app.pipeline.topology.run import decode_features
+    from tests.pipeline.topology.strip_video import make_strip_video
+
+    small = make_strip_video(tmp_path, frames=40, size=(128, 112), travel=60.0)
+    from app.engines.descriptor.classical import ClassicalDescriptor, ClassicalParams
+
+    registry, fov, store, _ = decode_features(small.video_path, TopologyParams(stride=1, work_width=256),
+                                              ClassicalDescriptor(ClassicalParams(polar_weight=0.0)))
+    assert registry.source_size == (128, 112) and registry.work_size == (256, 224)
+    assert fov.mask.shape == (224, 256)
+    assert np.median([k.count for k in store.keys]) > 100
