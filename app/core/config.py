@@ -88,7 +88,8 @@ class Settings(BaseSettings):
     stride: int | None = Field(default=None, ge=1)
     long_procedure_frames: int = Field(default=5000, ge=1)
     work_width: int = Field(default=320, ge=64)
-    revisit_gap: int = Field(default=150, ge=1)
+    revisit_gap: int | None = Field(default=None, ge=1)   # registry frames; None: revisit_gap_steps
+    revisit_gap_steps: float = Field(default=30.0, gt=0)
     entry_cut: int | None = Field(default=None, ge=0)
     # The viewer's frame pack: Layer 1 keeps every registry frame as a JPEG at source size (about
     # 60 kB each at 1240x1080, 1.4 GB for a 45,000-frame procedure), so any frame is served with one

@@ -15,7 +15,7 @@ def test_defaults_work_without_configuration(tmp_path, monkeypatch):
     settings = Settings(data_dir=tmp_path)
     assert settings.db_url.endswith("lesionmap.db") and settings.queue_backend == "sqlite"
     assert settings.identity_merge_threshold == 0.5 and settings.identity_reject_threshold == 0.35
-    assert settings.revisit_gap == 150
+    assert settings.revisit_gap is None and settings.revisit_gap_steps == 30.0   # from the video
     assert settings.stride_for(45000) == 2 and settings.stride_for(400) == 1
 
 

@@ -213,7 +213,7 @@ def map_and_localize(registry: FrameRegistry, fov: FovMask, descriptors: np.ndar
     cal: Calibration = calibrate(descriptors, inliers, params.calibration, params.mapping.tau_s,
                                  params.min_inliers)
     params = replace(params.with_calibration(cal.tau_s, cal.sim_lo, cal.sim_hi, cal.max_skipped, cal.seq_step),
-                     min_inliers=cal.min_inliers)
+                     min_inliers=cal.min_inliers, revisit_gap=params.gap_for(cal.seq_step))
     timings["calibrate"] = time.perf_counter() - t
     _check(cancelled, "mapping")
 

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 import app
+from app.engines.descriptor.classical import ClassicalDescriptor, ClassicalParams
 from app.evaluation.topology import evaluate_topology, evaluate_variant
 from app.pipeline.topology import (
     ADOPTED,
@@ -128,3 +129,21 @@ def test_a_video_narrower_than_the_working_width_is_scaled_up_to_it(tmp_path):
     assert registry.source_size == (128, 112) and registry.work_size == (256, 224)
     assert fov.mask.shape == (224, 256)
     assert np.median([k.count for k in store.keys]) > 100
+
+
+def test_the_revisit_gap_is_counted_in_the_procedures_own_temporal_scale(strip_result, strip):
+    """revisit_gap was 150 registry frames whatever the video: at stride 2 (or at half the camera
+    speed) that is another stretch of colon. Counted in seq_step units, the same procedure at stride 2
+    gets about half the registry frames, the same share of the procedure."""
+    assert strip_result.params.revisit_gap == round(30 * strip_result.calibration.seq_step)
+    halved = run_topology(strip.video_path, TopologyParams(stride=2, work_width=256),
+                          ClassicalDescriptor(ClassicalParams(polar_weight=0.0)))
+    assert halved.params.revisit_gap == round(30 * halved.calibration.seq_step)
+    ratio = halved.params.revisit_gap * 2 / strip_result.params.revisit_gap
+    assert 0.6 <= ratio <= 1.5
+    doc = halved.to_json()
+    assert doc["params"]["revisit_gap"] == halved.params.revisit_gap
+    assert doc["variants"][ADOPTED]["revisit_events"]["gap_threshold"] == halved.params.revisit_gap
+    fixed = run_topology(strip.video_path, TopologyParams(stride=2, work_width=256, revisit_gap=150),
+                         ClassicalDescriptor(ClassicalParams(polar_weight=0.0)))
+    assert fixed.params.revisit_gap == 150          # a gap given in frames is kept
