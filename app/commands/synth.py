@@ -49,6 +49,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "as the frames cover at this speed")
     parser.add_argument("--length-mm", type=float, default=None,
                         help="colon length (default: what the frames cover at the camera speed)")
+    parser.add_argument("--look", default="default", choices=("default", "coarse", "glossy", "pale"),
+                        help="look family of mucosa, texture and light (app/synth/looks.py); 'pale' is kept out "
+                             "of Layer 1's tuning")
     parser.add_argument("--video-id", default=None, help="video id; lesion ids are <video-id>_<n>")
     parser.add_argument("--workers", type=int, default=1, help="render processes (output is the same)")
     parser.add_argument("--same-colon-as", type=Path, default=None, metavar="DIR",
@@ -72,7 +75,8 @@ def run(args: argparse.Namespace) -> int:
         raise SystemExit("lesionmap synth: --mm-per-frame sets the realistic speed; leave it out with --speed fast")
     cfg = SynthConfig(frames=args.frames or 200, width=w, height=h, lesions=args.lesions, seed=7 if args.seed is None else args.seed,
                       fps=args.fps, speed=args.speed, withdrawal_mm_per_frame=args.mm_per_frame,
-                      colon_length_mm=args.length_mm, video_id=args.video_id, workers=max(1, args.workers))
+                      colon_length_mm=args.length_mm, video_id=args.video_id, workers=max(1, args.workers),
+                      look=args.look)
     args.out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     if not args.preview_only:

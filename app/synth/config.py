@@ -50,6 +50,8 @@ class SynthConfig:
     insertion_share: float = 0.4
     lateral_wander: float = 0.25         # camera offset from the centreline, share of the local radius
     view_wander_deg: float = 14.0        # how far the view direction strays from the lumen
+    # Look family of mucosa, texture and light (app/synth/looks.py); "default" is the original look.
+    look: str = "default"
     # Degradations: share of frames carrying each (blur goes with fast motion).
     blur_share: float = 0.06
     fluid_share: float = 0.03
@@ -64,6 +66,9 @@ class SynthConfig:
     workers: int = 1                     # render processes; output does not depend on it
 
     def __post_init__(self) -> None:
+        from .looks import look
+
+        look(self.look)      # an unknown family fails here, with the names that exist
         if self.speed not in SPEEDS:
             raise ValueError(f"speed must be one of {', '.join(SPEEDS)}, not {self.speed!r}")
         if self.speed == "fast":

@@ -17,6 +17,7 @@ import numpy as np
 from .anatomy import Colon, build_colon
 from .config import SEGMENTS, SynthConfig
 from .lesions import Lesion, LesionMesh, build_lesion_mesh, place_lesions
+from .looks import look
 from .path import CameraPath, build_path
 from .texture import build_atlas
 
@@ -36,6 +37,7 @@ class Shading:
     spec_broad_exp: float = 8.0
     vignette: float = 0.45
     gamma: float = 1.6
+    falloff: float = 2.0           # exponent of the distance in the light's fall-off
 
 
 @dataclass
@@ -131,7 +133,16 @@ def assemble_world(cfg: SynthConfig, colon: Colon, atlas: np.ndarray, tex_mm: fl
     return World(cfg=cfg, colon=colon, atlas_levels=levels, tex_mm=tex_mm, tex_per_rad=tex_per_rad,
                  lesions=lesions, mesh=mesh, path=path, intrinsics=K,
                  fov_mask=octagon_mask(cfg.width, cfg.height), rays=rays, wall_tris=wall_tris,
-                 shading=shading or Shading())
+                 shading=shading or shading_for(cfg.look))
+
+
+def shading_for(name: str) -> Shading:
+    """The look's light; the gain keeps a wall 23 mm away facing the tip as bright as with 1/d^2."""
+    lk = look(name)
+    base = Shading()
+    return Shading(gain=base.gain * 23.0 ** (lk.falloff - 2.0), spec_sharp=lk.spec_sharp,
+                   spec_sharp_exp=lk.spec_sharp_exp, spec_broad=lk.spec_broad, spec_broad_exp=base.spec_broad_exp,
+                   vignette=lk.vignette, gamma=base.gamma, falloff=lk.falloff)
 
 
 @dataclass
@@ -404,7 +415,8 @@ def render_pose(world: World, pose: np.ndarray, s_cam: float) -> dict:
     foot = dist * rlen / f / np.maximum(cosi, np.float32(0.25)) / np.float32(world.tex_mm)
     tex = _sample_atlas(world, s_pix, a[7], foot)         # (H, W, 3)
     sh = world.shading
-    light = np.float32(sh.gain) / np.maximum(dist, np.float32(1.0)) ** 2
+    near = np.maximum(dist, np.float32(1.0))
+    light = np.float32(sh.gain) / (near ** 2 if sh.falloff == 2.0 else near ** np.float32(sh.falloff))
     fade = np.clip((s_cam + world.cfg.far_mm - s_pix) / np.float32(FADE_MM), 0, 1)
     fade[~wall] = 1.0
     c2 = cosi * cosi

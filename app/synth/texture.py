@@ -39,6 +39,9 @@ def _value_noise(rng: np.random.Generator, shape: tuple[int, int], cell: float) 
 
 def build_atlas(cfg: SynthConfig, colon: Colon) -> tuple[np.ndarray, float, float]:
     """(atlas float32 (H, W, 3), mm per texel along s, texels per radian)."""
+    from .looks import look
+
+    lk = look(cfg.look)
     rng = np.random.default_rng([cfg.seed, 2])
     tex = cfg.texel_mm
     h = int(np.ceil(colon.length / tex)) + 2
@@ -54,29 +57,32 @@ def build_atlas(cfg: SynthConfig, colon: Colon) -> tuple[np.ndarray, float, floa
     # Smooth colour drift along the colon, a few mm to cm scale patches.
     drift = np.stack([_value_noise(rng, (h, 1), 200 / tex)[:, 0] for _ in range(3)], axis=1)
     base = base * (1 + 0.05 * drift)
+    if lk.colour != (1.0, 1.0, 1.0):
+        base = base * np.asarray(lk.colour, np.float32)
     atlas = np.repeat(base[:, None, :], w, axis=1)
-    blotch = (0.6 * _value_noise(rng, (h, w), 24 / tex) + 0.4 * _value_noise(rng, (h, w), 6 / tex))
-    atlas *= (1 + 0.10 * blotch)[..., None]
+    blotch = (0.6 * _value_noise(rng, (h, w), lk.blotch_mm / tex) + 0.4 * _value_noise(rng, (h, w), 6 / tex))
+    atlas *= (1 + lk.blotch * blotch)[..., None]
     grain = _value_noise(rng, (h, w), 1.2 / tex)
-    atlas *= (1 + 0.04 * grain)[..., None]
+    atlas *= (1 + lk.grain * grain)[..., None]
     # Pale patches (lymphoid / mucus tint).
-    pale = np.clip(_value_noise(rng, (h, w), 14 / tex) - 0.75, 0, None)[..., None] * 0.45
+    pale = np.clip(_value_noise(rng, (h, w), 14 / tex) - 0.75, 0, None)[..., None] * lk.pale
     atlas = atlas * (1 - pale) + np.array([0.92, 0.66, 0.60], np.float32) * pale
 
     vessels = np.zeros((h, w), np.float32)
-    _draw_vessels(rng, vessels, colon, tex, w)
+    _draw_vessels(rng, vessels, colon, tex, w, lk.vessel_density)
     vessels = cv2.GaussianBlur(vessels, (0, 0), 0.6)
     vessels = np.clip(vessels, 0, 1)[..., None]
-    atlas = atlas * (1 - 0.7 * vessels) + VESSEL_COLOUR.astype(np.float32) * 0.7 * vessels
+    vc = lk.vessel_contrast
+    atlas = atlas * (1 - vc * vessels) + VESSEL_COLOUR.astype(np.float32) * vc * vessels
     return np.clip(atlas, 0, 1).astype(np.float32), tex, w / (2 * np.pi)
 
 
-def _draw_vessels(rng, img, colon: Colon, tex: float, w: int) -> None:
+def _draw_vessels(rng, img, colon: Colon, tex: float, w: int, scale: float = 1.0) -> None:
     """Branching random walks. Density and calibre depend on the segment, so places differ."""
     h = img.shape[0]
     density = np.array([1.2, 0.9, 1.0, 0.8, 1.1, 1.3])          # trees per cm^2 scale
     area_cm2 = colon.length * 2 * np.pi * float(np.median(colon.base_radius)) / 100.0
-    n_trees = int(area_cm2 * 0.5)
+    n_trees = int(area_cm2 * 0.5 * scale)
     for _ in range(n_trees):
         y = rng.uniform(0, h)
         seg = int(colon.segment_at(y * tex))
