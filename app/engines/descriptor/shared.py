@@ -24,7 +24,10 @@ def shared_columns(info: dict[str, Any], dims: int) -> slice | None:
     if name != "classical":
         return None
     params = info.get("params") or {}
-    if float(params.get("polar_weight", 0.0)) <= 0:
+    weight = params.get("polar_weight", 0.0)
+    if weight is None:       # learnt on the procedure (version 3 on): the share it used
+        weight = (info.get("learnt") or {}).get("polar_weight", 0.0)
+    if float(weight) <= 0:
         return None
     ring = 3 * int(params["polar_rings"]) * int(params["polar_freqs"])
     return slice(dims - ring, dims) if 0 < ring < dims else None
