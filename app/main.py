@@ -21,6 +21,7 @@ from app.api.responses import contract_openapi
 from app.api.routes import (
     admin,
     auth,
+    corrections,
     docs,
     frames,
     health,
@@ -70,8 +71,8 @@ def create_app() -> FastAPI:
     app.include_router(pages.router)
     app.include_router(docs.router)
     for router in (procedures.router, uploads.router, jobs.router, frames.router, topology.router,
-                   prompts.router, tracks.router, local3d.router, identity.router, proposals.router, record.router,
-                   reports.router, admin.router):
+                   prompts.router, tracks.router, corrections.router, local3d.router, identity.router,
+                   proposals.router, record.router, reports.router, admin.router):
         app.include_router(router, dependencies=[Depends(get_current_user)])
     app.openapi = lambda: contract_openapi(app)
     return app

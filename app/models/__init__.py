@@ -20,6 +20,7 @@ from app.models.core import (  # noqa: F401
     UserSession,
     utcnow,
 )
+from app.models.corrections import CorrectionPublic, KeyframePublic, TrackCorrection, TrackKeyframe  # noqa: F401,E402
 from app.models.identity import Decision, DecisionPublic, IdentityPair, IdentityRun  # noqa: F401,E402
 from app.models.local3d import LocalCloudPublic, LocalCloudRow  # noqa: F401,E402
 from app.models.proposals import ProposalPublic, SightingProposal  # noqa: F401,E402

@@ -66,6 +66,9 @@ class Track(SQLModel, table=True):
     engine_name: str = Field(max_length=64)
     engine_version: str = Field(max_length=64)
     created_at: datetime = Field(default_factory=utcnow)
+    # Physician corrections applied to it since it was tracked (app/models/corrections.py); the last one's time.
+    corrections: int = 0
+    corrected_at: datetime | None = None
 
 
 class TrackFrameRow(SQLModel, table=True):
@@ -80,6 +83,7 @@ class TrackFrameRow(SQLModel, table=True):
     score: float
     outside: bool = False
     mask_rle: dict[str, Any] | None = Field(default=None, sa_column=Column(JSON, nullable=True))
+    origin: str = Field(default="propagated", max_length=16)  # prompt | keyframe | propagated | interpolated
 
 
 class TrackPublic(SQLModel):
@@ -101,3 +105,5 @@ class TrackPublic(SQLModel):
     engine_name: str
     engine_version: str
     created_at: UTCDatetime
+    corrections: int = 0
+    corrected_at: UTCDatetime | None = None

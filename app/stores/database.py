@@ -47,9 +47,10 @@ from app.services import artifacts
 from app.services import proposals as sightings
 from app.services.identity_state import current
 from app.stores.base import StoredPrompt, StoredTrack, VideoFacts
+from app.stores.database_corrections import CorrectionRows
 
 
-class DatabaseStore:
+class DatabaseStore(CorrectionRows):
     def __init__(self, settings: Settings, procedure_id: int) -> None:
         self.settings, self.procedure_id = settings, procedure_id
 
@@ -186,7 +187,7 @@ class DatabaseStore:
         # Node context is derived when the track is saved (save_tracks), from the topology of that moment.
         columns = _track_row(self.procedure_id, prompt_id, track).model_dump(
             mode="json", exclude={"id", "created_at", "job_id", "nodes"})
-        frames = [_frame_row(f.to_json(), f.mask_rle) for f in track.frames]
+        frames = [_frame_row(f.to_json(), f.mask_rle, f.origin) for f in track.frames]
         path = self._kept(key)
         path.parent.mkdir(parents=True, exist_ok=True)
         partial = path.with_name(path.name + ".partial")
@@ -353,12 +354,12 @@ def _track_row(procedure_id: int, prompt_id: int | None, track: PipelineTrack) -
         engine_version=str(track.engine.get("version", "")))
 
 
-def _frame_row(frame: dict[str, Any], mask_rle: dict | None) -> dict[str, Any]:
+def _frame_row(frame: dict[str, Any], mask_rle: dict | None, origin: str) -> dict[str, Any]:
     """A TrackFrameRow's columns from a frame as tracks.json holds it (TrackFrame.to_json's rounding), so
     that Layers 3 and 4 read the same boxes from either store."""
     x0, y0, x1, y1 = frame["box"]
     return {"frame": frame["frame"], "x0": x0, "y0": y0, "x1": x1, "y1": y1, "score": frame["score"],
-            "outside": frame["outside"], "mask_rle": mask_rle}
+            "outside": frame["outside"], "mask_rle": mask_rle, "origin": origin}
 
 
 def _refresh_node_context(session: Session, procedure_id: int, doc: dict[str, Any]) -> None:

@@ -90,6 +90,18 @@ def test_every_write_is_audited_with_the_user_who_made_it(app, client, seen_twic
     walk("POST", "/api/proposals/{proposal_id}/dismiss", f"/api/proposals/{dismiss_id}/dismiss")
     walk("POST", "/api/procedures/{procedure_id}/proposals/search", f"/api/procedures/{pid}/proposals/search", json={})
 
+    track = min(client.get(f"/api/procedures/{pid}/tracks").json(), key=lambda t: t["first_frame"])
+    tid, at = track["id"], track["first_frame"] + 4
+    walk("POST", "/api/tracks/{track_id}/keyframes", f"/api/tracks/{tid}/keyframes",
+         json={"frame": at, "box": blob_box(at)})
+    walk("POST", "/api/tracks/{track_id}/keyframes/accept", f"/api/tracks/{tid}/keyframes/accept",
+         json={"frame": at + 2})
+    walk("DELETE", "/api/tracks/{track_id}/keyframes/{frame}", f"/api/tracks/{tid}/keyframes/{at + 2}")
+    walk("POST", "/api/tracks/{track_id}/end", f"/api/tracks/{tid}/end", json={"frame": at + 4})
+    walk("POST", "/api/tracks/{track_id}/undo", f"/api/tracks/{tid}/undo")
+    split = walk("POST", "/api/tracks/{track_id}/split", f"/api/tracks/{tid}/split", json={"frame": at + 2}).json()
+    walk("POST", "/api/tracks/{track_id}/join", f"/api/tracks/{tid}/join", json={"track_id": next(i for i in split["tracks"] if i != tid)})
+
     with session_scope() as session:  # a job still queued, as a busy worker would leave it
         queued = Job(procedure_id=pid, stage="local3d", status="queued", params={})
         session.add(queued)

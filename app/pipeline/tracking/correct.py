@@ -14,6 +14,7 @@ or `interpolated`."""
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, replace
 from typing import Any, Protocol
@@ -54,6 +55,7 @@ class _Run:
     seen: dict[int, tuple[MaskletFrame, np.ndarray]]
     lost_at: int | None  # the frame it lost the lesion on (the run ends there), or None
     reason: str | None
+    scale: float  # working pixels per source pixel
 
 
 def stretches(keyframes: Sequence[int], changed: Sequence[int]) -> list[tuple[int | None, int | None]]:
@@ -72,12 +74,16 @@ def stretches(keyframes: Sequence[int], changed: Sequence[int]) -> list[tuple[in
     return sorted(out, key=lambda s: -1 if s[0] is None else s[0])
 
 
-def _run(tracker: Any, source: Iterator[tuple[int, np.ndarray]], box: Box, direction: str,
-         scale: float, cancelled: Callable[[], bool] | None, step: Callable[[], None]) -> _Run:
+def _run(tracker: Any, source: Iterator[tuple[int, np.ndarray]], box: Box, direction: str, source_width: int,
+         cancelled: Callable[[], bool] | None, step: Callable[[], None]) -> _Run:
     pending: list[tuple[int, np.ndarray]] = []
+    first = next(source, None)
+    if first is None:
+        return _Run({}, None, None, 1.0)
+    scale = first[1].shape[1] / source_width  # the decoder never enlarges a frame past its source size
 
     def feed() -> Iterator[np.ndarray]:
-        for index, rgb in source:
+        for index, rgb in itertools.chain([first], source):
             if cancelled is not None and cancelled():
                 raise TrackingCancelled("re-propagation cancelled")
             pending.append((index, rgb))
@@ -88,10 +94,10 @@ def _run(tracker: Any, source: Iterator[tuple[int, np.ndarray]], box: Box, direc
         index, rgb = pending.pop(0)
         step()
         if result.lost:
-            return _Run(seen, index, result.reason or "lost")
+            return _Run(seen, index, result.reason or "lost", scale)
         if not result.missing:
             seen[index] = (result, rgb)
-    return _Run(seen, None, None)
+    return _Run(seen, None, None, scale)
 
 
 def _frame(index: int, result: MaskletFrame, scale: float, origin: str, box: Box | None = None) -> TrackFrame:
@@ -104,26 +110,28 @@ def _lerp(a: Box, b: Box, w: float) -> Box:
     return tuple((1 - w) * float(x) + w * float(y) for x, y in zip(a, b, strict=True))  # type: ignore[return-value]
 
 
-def _between(p: Keyframe, q: Keyframe, fwd: _Run, bwd: _Run, scale: float, stride: int) -> list[TrackFrame]:
+def _between(p: Keyframe, q: Keyframe, fwd: _Run, bwd: _Run, stride: int) -> list[TrackFrame]:
     out = []
     for t in range(p.frame + stride, q.frame, stride):
         w = (t - p.frame) / (q.frame - p.frame)
         f, b = fwd.seen.get(t), bwd.seen.get(t)
         if f and b:
-            box = _lerp(_scaled_box(f[0].box, 1 / scale), _scaled_box(b[0].box, 1 / scale), w)
-            near = f[0] if w < 0.5 else b[0]
-            frame = _frame(t, near, scale, "propagated", box)
+            box = _lerp(_scaled_box(f[0].box, 1 / fwd.scale), _scaled_box(b[0].box, 1 / bwd.scale), w)
+            near, run = (f[0], fwd) if w < 0.5 else (b[0], bwd)
+            frame = _frame(t, near, run.scale, "propagated", box)
             frame.score = (1 - w) * float(f[0].score) + w * float(b[0].score)
-        elif f or b:
-            frame = _frame(t, (f or b)[0], scale, "propagated")
+        elif f:
+            frame = _frame(t, f[0], fwd.scale, "propagated")
+        elif b:
+            frame = _frame(t, b[0], bwd.scale, "propagated")
         else:
             frame = TrackFrame(frame=t, box=_lerp(p.box, q.box, w), score=0.0, outside=False, origin="interpolated")
         out.append(frame)
     return out
 
 
-def _outward(start: Keyframe, run: _Run, scale: float) -> list[TrackFrame]:
-    frames = [_frame(i, r, scale, "propagated") for i, (r, _) in run.seen.items() if i != start.frame]
+def _outward(start: Keyframe, run: _Run) -> list[TrackFrame]:
+    frames = [_frame(i, r, run.scale, "propagated") for i, (r, _) in run.seen.items() if i != start.frame]
     if run.lost_at is not None:
         frames.append(TrackFrame(frame=run.lost_at, box=start.box, score=0.0, outside=True, origin="propagated"))
     return frames
@@ -149,8 +157,7 @@ def repropagate(source: FrameSource, tracker: Any, track: Track, keyframes: Sequ
         if progress is not None:
             progress(done, max(bound, 1))
 
-    scale = getattr(tracker, "work_width", None) or source.source_size[0]
-    scale = scale / source.source_size[0]
+    width = source.source_size[0]
     frames = {f.frame: f for f in track.frames}
     ended = dict(track.ended)
     for p, q in work:
@@ -158,16 +165,16 @@ def repropagate(source: FrameSource, tracker: Any, track: Track, keyframes: Sequ
         for index in [i for i in frames if lo <= i <= hi]:
             del frames[index]
         if p is not None and q is not None:
-            fwd = _run(tracker, source.frames(p, q + 1, stride), keys[p].box, "forward", scale, cancelled, step)
-            bwd = _run(tracker, source.backward(q, p - 1, stride), keys[q].box, "backward", scale, cancelled, step)
-            runs, new = [fwd, bwd], _between(keys[p], keys[q], fwd, bwd, scale, stride)
+            fwd = _run(tracker, source.frames(p, q + 1, stride), keys[p].box, "forward", width, cancelled, step)
+            bwd = _run(tracker, source.backward(q, p - 1, stride), keys[q].box, "backward", width, cancelled, step)
+            runs, new = [fwd, bwd], _between(keys[p], keys[q], fwd, bwd, stride)
         elif p is not None:
-            run = _run(tracker, source.frames(p, hi + 1, stride), keys[p].box, "forward", scale, cancelled, step)
-            runs, new = [run], _outward(keys[p], run, scale)
+            run = _run(tracker, source.frames(p, hi + 1, stride), keys[p].box, "forward", width, cancelled, step)
+            runs, new = [run], _outward(keys[p], run)
             ended["forward"] = _end_reason(run, hi, track.ended.get("forward"), source.frame_count, stride)
         else:
-            run = _run(tracker, source.backward(q, lo - 1, stride), keys[q].box, "backward", scale, cancelled, step)
-            runs, new = [run], _outward(keys[q], run, scale)
+            run = _run(tracker, source.backward(q, lo - 1, stride), keys[q].box, "backward", width, cancelled, step)
+            runs, new = [run], _outward(keys[q], run)
             ended["backward"] = _end_reason(run, lo, track.ended.get("backward"), source.frame_count, stride,
                                             back=True)
         for key in (p, q):
@@ -271,3 +278,36 @@ def join_frames(a: Track, b: Track) -> list[TrackFrame]:
         raise ValueError(f"the tracks overlap (frames {b.first}-{min(a.last, b.last)}): one appearance "
                          "cannot be tracked twice in the same frames")
     return [f for f in a.frames if f.frame <= a.last] + [f for f in b.frames if f.frame >= b.first]
+
+
+# --- what a correction may ask for ---------------------------------------------------------------
+
+
+class CorrectionRefused(ValueError):
+    """A correction that cannot apply to the track as it stands; the message says why."""
+
+
+def check_frame(track_id: int, frames: Sequence[tuple[int, bool]], stride: int, frame: int, frame_count: int,
+                tracked: bool = False) -> None:
+    """`frame` must be in the video, inside the track's frames (its end frames included) and on its
+    frame grid; `tracked`: a frame where the track has a box (not lost, not an end)."""
+    if not 0 <= frame < frame_count:
+        raise CorrectionRefused(f"frame {frame} is outside the video (0-{frame_count - 1})")
+    if not frames:
+        raise CorrectionRefused(f"track {track_id} has no frames")
+    lo, hi = frames[0][0], frames[-1][0]
+    if not lo <= frame <= hi:
+        raise CorrectionRefused(f"frame {frame} is outside track {track_id} (frames {lo}-{hi})")
+    if (frame - lo) % stride:
+        raise CorrectionRefused(f"frame {frame} is not on track {track_id}'s frame grid (every {stride} frames "
+                                f"from {lo})")
+    if tracked and dict(frames).get(frame, True):
+        raise CorrectionRefused(f"track {track_id} has no box at frame {frame} (the lesion is lost or the "
+                                "track ends there)")
+
+
+def check_split(track_id: int, frames: Sequence[tuple[int, bool]], frame: int) -> None:
+    seen = [f for f, outside in frames if not outside]
+    if not seen or frame <= seen[0]:
+        raise CorrectionRefused(f"track {track_id} cannot be split at frame {frame}: its first tracked frame is "
+                                f"{seen[0] if seen else None}, and both parts need one")
