@@ -352,6 +352,8 @@ class QueueItemPublic(PairFields):
 class QueuePublic(Document):
     count: int
     data: list[QueueItemPublic]
+    changed: list[DecisionPublic] = Field(default_factory=list, description="decided pairs whose track a "
+                                          "physician corrected since: track changed since decided, still in force")
 
 
 # --- reports ----------------------------------------------------------------------------------------

@@ -79,3 +79,5 @@ class DecisionPublic(SQLModel):
     at: UTCDatetime
     note: str
     stale: bool = False
+    # In force, but one of its tracks was corrected since (same id, frames changed): worth a second look.
+    track_changed: bool = False

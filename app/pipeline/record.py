@@ -55,6 +55,24 @@ def _intervals(frames: list[int], stride: int) -> list[list[int]]:
     return out
 
 
+def _origins(track: dict[str, Any], stride: int) -> list[list[Any]]:
+    """Runs [first, last, origin] of the tracked frames. A frame without one came from the tracker
+    (the prompt's own frame from the prompt): rows written before origins were kept say nothing."""
+    prompt = (track.get("prompt") or {}).get("frame")
+    out: list[list[Any]] = []
+    for f in track["frames"]:
+        if f["outside"]:
+            continue
+        origin = f.get("origin") or "propagated"
+        if origin == "propagated" and f["frame"] == prompt:
+            origin = "prompt"
+        if out and out[-1][2] == origin and f["frame"] - out[-1][1] <= stride:
+            out[-1][1] = f["frame"]
+        else:
+            out.append([f["frame"], f["frame"], origin])
+    return out
+
+
 def _track_entry(track: dict[str, Any], cloud: dict[str, Any] | None, image: str | None,
                  time_of: Callable[[int], float], stride: int) -> dict[str, Any]:
     visible = [f["frame"] for f in track["frames"] if not f["outside"]]
@@ -73,6 +91,8 @@ def _track_entry(track: dict[str, Any], cloud: dict[str, Any] | None, image: str
         "tracked_frames": len(visible),
         "intervals": _intervals(visible, stride),
         "lost_intervals": _intervals(lost_frames(track["frames"]), stride),
+        "keyframes": track.get("keyframes", []),
+        "frame_origins": _origins(track, stride),
         "node_context": track.get("nodes") or {},
         "quality": {"flags": track["quality"].get("flags", []), "local3d": track["quality"].get("local3d"),
                     "blur": track["quality"].get("blur"), "washing": track["quality"].get("washing"),

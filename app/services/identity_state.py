@@ -1,16 +1,19 @@
 """Layer 4 state from the database: stored pair scores + the decision log -> lesions and queue.
 
 Lesions are derived here on every read (the pure `apply_decisions`), never stored. Only decisions
-whose track keys still match the procedure's tracks take part; the rest are stale, kept in the log."""
+whose track keys still match the procedure's tracks take part; the rest are stale, kept in the log.
+A physician's correction of a track (app/stages/correction.py) keeps its id and prompt and may move its
+ends: a decision on it stays in force, and is shown as "track changed since decided"."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from datetime import datetime
 
 from sqlmodel import Session, select
 
 from app.core.config import Settings
-from app.core.fields import utc_iso
+from app.core.fields import as_utc, utc_iso
 from app.models import Decision, DecisionPublic, IdentityPair, IdentityRun, Track, User
 from app.pipeline.identity import (
     DecisionEvent,
@@ -47,10 +50,31 @@ def track_keys(session: Session, procedure_id: int) -> dict[int, str]:
     return {t.id: track_key(t) for t in tracks}
 
 
-def in_force(decision: Decision, keys: dict[int, str]) -> bool:
-    """Whether both tracks the physician decided on are still the tracks carrying those ids."""
-    return decision.a_key is not None and keys.get(decision.a) == decision.a_key and \
-        keys.get(decision.b) == decision.b_key
+def corrected_times(session: Session, procedure_id: int) -> dict[int, datetime]:
+    """When each corrected track of the procedure was last corrected."""
+    rows = session.exec(select(Track.id, Track.corrected_at).where(
+        Track.procedure_id == procedure_id, Track.corrections > 0)).all()
+    return {i: as_utc(at) for i, at in rows if at is not None}
+
+
+def _same_track(then: str | None, now: str | None, corrected: bool) -> bool:
+    if then is None or now is None:
+        return False
+    # A correction keeps the id and the prompt (the key's "id:prompt" part) and may move the ends.
+    return then == now or (corrected and then.rsplit(":", 1)[0] == now.rsplit(":", 1)[0])
+
+
+def in_force(decision: Decision, keys: dict[int, str], corrected: dict[int, datetime] | None = None) -> bool:
+    """Whether both tracks the physician decided on are still the tracks carrying those ids (as tracked
+    then, or corrected since)."""
+    corrected = corrected or {}
+    return _same_track(decision.a_key, keys.get(decision.a), decision.a in corrected) and \
+        _same_track(decision.b_key, keys.get(decision.b), decision.b in corrected)
+
+
+def track_changed(decision: Decision, corrected: dict[int, datetime]) -> bool:
+    """Whether one of the pair's tracks was corrected after the decision: the physician may look again."""
+    return any(t in corrected and corrected[t] > as_utc(decision.at) for t in (decision.a, decision.b))
 
 
 def decision_rows(session: Session, procedure_id: int) -> list[tuple[Decision, str]]:
@@ -59,16 +83,31 @@ def decision_rows(session: Session, procedure_id: int) -> list[tuple[Decision, s
 
 
 def decision_log(session: Session, procedure_id: int) -> list[DecisionPublic]:
-    """The whole log, oldest first; a decision whose tracks are gone or changed is marked stale."""
-    keys = track_keys(session, procedure_id)
-    return [DecisionPublic.model_validate(d, update={"user": email, "stale": not in_force(d, keys)})
-            for d, email in decision_rows(session, procedure_id)]
+    """The whole log, oldest first; a decision whose tracks are gone or re-run is marked stale, one whose
+    track a physician corrected since is marked track_changed (it stays in force)."""
+    keys, corrected = track_keys(session, procedure_id), corrected_times(session, procedure_id)
+    out = []
+    for d, email in decision_rows(session, procedure_id):
+        live = in_force(d, keys, corrected)
+        out.append(DecisionPublic.model_validate(d, update={
+            "user": email, "stale": not live, "track_changed": live and track_changed(d, corrected)}))
+    return out
+
+
+def changed_since_decided(session: Session, procedure_id: int) -> list[DecisionPublic]:
+    """The decisions in force (each pair's latest) whose tracks were corrected after them."""
+    latest: dict[tuple[int, int], DecisionPublic] = {}
+    for d in decision_log(session, procedure_id):
+        if not d.stale:
+            latest[(d.a, d.b)] = d
+    return [d for d in latest.values() if d.track_changed and d.action != "undo"]
 
 
 def decision_events(session: Session, procedure_id: int, keys: dict[int, str]) -> list[DecisionEvent]:
     """The decisions that shape lesions: stale ones are never re-applied to whatever holds their ids now."""
+    corrected = corrected_times(session, procedure_id)
     return [DecisionEvent(a=d.a, b=d.b, action=d.action, user=email, time=utc_iso(d.at), note=d.note)
-            for d, email in decision_rows(session, procedure_id) if in_force(d, keys)]
+            for d, email in decision_rows(session, procedure_id) if in_force(d, keys, corrected)]
 
 
 def params_of(session: Session, procedure_id: int, settings: Settings) -> IdentityParams:

@@ -71,7 +71,8 @@ def record_for(session: Session, procedure: Procedure, settings: Settings, image
               for c in session.exec(select(LocalCloudRow).where(LocalCloudRow.procedure_id == procedure.id)).all()}
     identity = current(session, procedure.id, settings)
     decisions = [{"a": d.a, "b": d.b, "a_key": d.a_key, "b_key": d.b_key, "action": d.action, "user": d.user,
-                  "time": utc_iso(d.at), "note": d.note, "stale": d.stale}
+                  "time": utc_iso(d.at), "note": d.note, "stale": d.stale,
+                  "track_changed": d.track_changed}
                  for d in decision_log(session, procedure.id)]
     frames = sorted({f for t in tracks for f in (t["first"], t["last"]) if f is not None})
     stamps = dict(session.exec(select(RegistryFrame.video_frame, RegistryFrame.timestamp_s).where(

@@ -47,7 +47,7 @@ from app.services import artifacts
 from app.services import proposals as sightings
 from app.services.identity_state import current
 from app.stores.base import StoredPrompt, StoredTrack, VideoFacts
-from app.stores.database_corrections import CorrectionRows
+from app.stores.database_corrections import CorrectionRows, keyframes_of
 
 
 class DatabaseStore(CorrectionRows):
@@ -326,8 +326,9 @@ def tracks_of(session: Session, procedure_id: int) -> tuple[list[dict[str, Any]]
             "prompt": None if prompt is None else {
                 "id": prompt.id, "frame": prompt.frame, "box": [prompt.x0, prompt.y0, prompt.x1, prompt.y1],
                 "label": prompt.label, "source": prompt.source, "proposal": accepted.get(prompt.id)},
-            "frames": [{"frame": r.frame, "box": [r.x0, r.y0, r.x1, r.y1], "score": r.score, "outside": r.outside}
-                       for r in rows],
+            "frames": [{"frame": r.frame, "box": [r.x0, r.y0, r.x1, r.y1], "score": r.score, "outside": r.outside,
+                        "origin": r.origin} for r in rows],
+            "keyframes": keyframes_of(session, track.id),
             "first": track.first_frame, "representative": track.representative_frame, "last": track.last_frame,
             "quality": track.quality, "nodes": track.nodes,
             "engine": {"name": track.engine_name, "version": track.engine_version},

@@ -12,6 +12,7 @@ import zstandard
 from sqlmodel import Session, col, delete, select
 
 from app.core.db import session_scope
+from app.core.fields import utc_iso
 from app.models import (
     Job,
     LesionPrompt,
@@ -20,6 +21,7 @@ from app.models import (
     TrackCorrection,
     TrackFrameRow,
     TrackKeyframe,
+    User,
     utcnow,
 )
 from app.pipeline.linking import frame_nodes_of, node_context
@@ -148,6 +150,14 @@ class CorrectionRows:
             ids = {i for tracks in rows for i in tracks}
             live = session.exec(select(Track.id).where(col(Track.id).in_(ids))).all() if ids else []
         return sorted(live)
+
+
+def keyframes_of(session: Session, track_id: int) -> list[dict[str, Any]]:
+    """The track's keyframes as the record gives them: frame, box, kind, author (email) and time."""
+    rows = session.exec(select(TrackKeyframe, User.email).outerjoin(User, User.id == TrackKeyframe.created_by)
+                        .where(TrackKeyframe.track_id == track_id).order_by(TrackKeyframe.frame)).all()
+    return [{"frame": k.frame, "box": [k.x0, k.y0, k.x1, k.y1], "kind": k.kind, "author": email,
+             "time": utc_iso(k.created_at)} for k, email in rows]
 
 
 def undoable(session: Session, procedure_id: int, track_id: int) -> TrackCorrection | None:

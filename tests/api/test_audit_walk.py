@@ -94,7 +94,7 @@ def test_every_write_is_audited_with_the_user_who_made_it(app, client, seen_twic
     tid, at = track["id"], track["first_frame"] + 4
     walk("POST", "/api/tracks/{track_id}/keyframes", f"/api/tracks/{tid}/keyframes",
          json={"frame": at, "box": blob_box(at)})
-    walk("POST", "/api/tracks/{track_id}/keyframes/accept", f"/api/tracks/{tid}/keyframes/accept",
+    walk("POST", "/api/tracks/{track_id}/accept", f"/api/tracks/{tid}/accept",
          json={"frame": at + 2})
     walk("DELETE", "/api/tracks/{track_id}/keyframes/{frame}", f"/api/tracks/{tid}/keyframes/{at + 2}")
     walk("POST", "/api/tracks/{track_id}/end", f"/api/tracks/{tid}/end", json={"frame": at + 4})

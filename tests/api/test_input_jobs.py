@@ -51,7 +51,7 @@ def test_every_stage_declares_the_params_its_run_code_reads():
     declared = {name: sorted(stage.params.model_fields) for name, stage in STAGES.items()}
     assert declared == {"ingest": [], "topology": ["entry_cut_frame"], "localize": ["entry_cut_frame"],
                         "tracking": ["prompt_ids"], "local3d": ["track_ids"], "identity": [],
-                        "proposals": ["track_ids"]}
+                        "proposals": ["track_ids"], "tracking.correct": []}
 
 
 @pytest.mark.parametrize("method, path", [("get", "/api/jobs/{n}"), ("post", "/api/jobs/{n}/cancel"),

@@ -10,6 +10,7 @@ from sqlmodel import select
 
 from app.core.db import session_scope
 from app.models import AuditEvent
+from app.pipeline.record import validate_record
 from tests.utils.users import login, new_user
 from tests.utils.videos import blob_box, write_blob_video
 
@@ -55,6 +56,16 @@ def test_a_keyframe_re_propagates_the_track_and_keeps_its_id(client, tracked):
         event = session.exec(select(AuditEvent).where(AuditEvent.action == "track_correct")).all()[-1]
     assert event.target_id == tid and event.detail["correction"] == correction["id"] and event.user_id
 
+    record = client.get(f"/api/procedures/{pid}/record", params={"images": "none"}).json()
+    assert validate_record(record) == []
+    entry = next(t for les in record["lesions"] for t in les["tracks"] if t["track_id"] == tid)
+    assert [(k["frame"], k["kind"], k["author"]) for k in entry["keyframes"]] == [(20, "drawn", correction["user"])]
+    assert entry["keyframes"][0]["box"] == pytest.approx(moved) and entry["keyframes"][0]["time"].endswith("Z")
+    origins = entry["frame_origins"]
+    assert [6, 6, "prompt"] in origins and [20, 20, "keyframe"] in origins
+    assert {o for _, _, o in origins} <= {"prompt", "keyframe", "propagated", "interpolated"}
+    assert sum(last - first + 1 for first, last, _ in origins) == entry["tracked_frames"]
+
     undo = client.post(f"/api/tracks/{tid}/undo").json()
     assert undo["status"] == "done", undo["message"]
     assert undo["params"]["of"] == correction["id"]
@@ -71,7 +82,7 @@ def test_accept_delete_end_and_split(client, tracked):
     pid, tid = tracked
     detail, boxes = _frames(client, tid)
     last = detail["last_frame"]
-    assert client.post(f"/api/tracks/{tid}/keyframes/accept", json={"frame": 12}).json()["status"] == "done"
+    assert client.post(f"/api/tracks/{tid}/accept", json={"frame": 12}).json()["status"] == "done"
     assert [k["kind"] for k in client.get(f"/api/tracks/{tid}/keyframes").json()] == ["accepted"]
     assert client.delete(f"/api/tracks/{tid}/keyframes/12").json()["status"] == "done"
     assert client.get(f"/api/tracks/{tid}/keyframes").json() == []
@@ -156,3 +167,37 @@ def test_a_reviewer_reads_but_may_not_correct_and_csrf_applies(app, client, trac
     assert client.post(f"/api/tracks/{tid}/keyframes", json={"frame": 10, "box": blob_box(10)}).status_code == 403
     client.headers["X-CSRF-Token"] = token
     assert client.get(f"/api/procedures/{pid}/corrections").json() == []
+
+
+def test_a_correction_asked_for_while_one_runs_waits_for_it_and_both_apply_in_order(app, client, tracked):
+    """Physician A's keyframe is being applied by a job when physician B asks for another on the same
+    track: B's is queued (not lost, not run beside A's); when A's job goes on it applies A's, then B's,
+    and both see that order in the procedure's corrections."""
+    from app.models import Job, TrackCorrection
+    from app.workers.runner import execute_job
+
+    pid, tid = tracked
+    me = client.get("/api/me").json()["user"]
+    with session_scope() as session:
+        job = Job(procedure_id=pid, stage="tracking.correct", status="running", params={})
+        session.add(job)
+        session.flush()
+        running = TrackCorrection(procedure_id=pid, track_id=tid, action="keyframe", frame=12,
+                                  box=[v + 4 for v in blob_box(12)], status="running", job_id=job.id,
+                                  user_id=me["id"])
+        session.add(running)
+        session.flush()
+        job_id, first_id = job.id, running.id
+    with TestClient(app) as colleague:
+        login(colleague, new_user("physician"))
+        second = colleague.post(f"/api/tracks/{tid}/keyframes", json={"frame": 20, "box": blob_box(20)}).json()
+    assert second["status"] == "pending" and second["id"] > first_id
+    with session_scope() as session:  # A's job goes on (as the worker running it would)
+        session.get(Job, job_id).status = "queued"
+    execute_job(job_id)
+    listed = client.get(f"/api/procedures/{pid}/corrections").json()
+    assert [(c["id"], c["status"]) for c in listed] == [(first_id, "done"), (second["id"], "done")]
+    assert listed[0]["user"] != listed[1]["user"]
+    assert [k["frame"] for k in client.get(f"/api/tracks/{tid}/keyframes").json()] == [12, 20]
+    _, boxes = _frames(client, tid)
+    assert boxes[12] == pytest.approx([v + 4 for v in blob_box(12)], abs=0.01)

@@ -65,7 +65,7 @@ def add_keyframe(track_id: DbId, body: KeyframeCreate, session: SessionDep, user
     return _ask(session, user, track_id, "keyframe", frame=body.frame, box=body.box)
 
 
-@router.post("/tracks/{track_id}/keyframes/accept", **ACCEPTED)
+@router.post("/tracks/{track_id}/accept", **ACCEPTED)
 def accept_keyframe(track_id: DbId, body: FrameBody, session: SessionDep, user: WriterUser) -> CorrectionPublic:
     """The box the track has on this frame, as it is, becomes a keyframe."""
     return _ask(session, user, track_id, "accept", frame=body.frame)

@@ -15,7 +15,7 @@ from app.api.schemas import DecisionResult, IdentitySummary, LesionPublic, PairP
 from app.core.fields import INT64_MAX, JsonInt, Note, Text
 from app.models import AuditEvent, Decision, DecisionPublic, IdentityPair, IdentityRun
 from app.pipeline.identity import pair_key
-from app.services.identity_state import current, decision_log, track_keys
+from app.services.identity_state import changed_since_decided, current, decision_log, track_keys
 
 router = APIRouter(prefix="/api/procedures/{procedure_id}", tags=["identity"])
 
@@ -81,7 +81,8 @@ def read_queue(procedure: ProcedureDep, session: SessionDep, settings: SettingsD
     queue, keys = current(session, procedure.id, settings).queue, track_keys(session, procedure.id)
     items = [{**it.to_dict(), **_keys(keys, it.pair.a, it.pair.b), "evidence": _evidence(procedure.id, it.to_dict())}
              for it in queue[:limit]]
-    return QueuePublic.model_validate({"count": len(queue), "data": items})
+    return QueuePublic.model_validate({"count": len(queue), "data": items,
+                                       "changed": changed_since_decided(session, procedure.id)})
 
 
 class DecisionCreate(BaseModel):
