@@ -55,21 +55,21 @@ def _intervals(frames: list[int], stride: int) -> list[list[int]]:
     return out
 
 
-def _origins(track: dict[str, Any], stride: int) -> list[list[Any]]:
-    """Runs [first, last, origin] of the tracked frames. A frame without one came from the tracker
+def _origins(track: dict[str, Any], stride: int) -> list[dict[str, Any]]:
+    """Runs {first, last, origin} of the tracked frames. A frame without one came from the tracker
     (the prompt's own frame from the prompt): rows written before origins were kept say nothing."""
     prompt = (track.get("prompt") or {}).get("frame")
-    out: list[list[Any]] = []
+    out: list[dict[str, Any]] = []
     for f in track["frames"]:
         if f["outside"]:
             continue
         origin = f.get("origin") or "propagated"
         if origin == "propagated" and f["frame"] == prompt:
             origin = "prompt"
-        if out and out[-1][2] == origin and f["frame"] - out[-1][1] <= stride:
-            out[-1][1] = f["frame"]
+        if out and out[-1]["origin"] == origin and f["frame"] - out[-1]["last"] <= stride:
+            out[-1]["last"] = f["frame"]
         else:
-            out.append([f["frame"], f["frame"], origin])
+            out.append({"first": f["frame"], "last": f["frame"], "origin": origin})
     return out
 
 

@@ -61,8 +61,8 @@ def test_a_keyframe_re_propagates_the_track_and_keeps_its_id(client, tracked):
     entry = next(t for les in record["lesions"] for t in les["tracks"] if t["track_id"] == tid)
     assert [(k["frame"], k["kind"], k["author"]) for k in entry["keyframes"]] == [(20, "drawn", correction["user"])]
     assert entry["keyframes"][0]["box"] == pytest.approx(moved) and entry["keyframes"][0]["time"].endswith("Z")
-    origins = entry["frame_origins"]
-    assert [6, 6, "prompt"] in origins and [20, 20, "keyframe"] in origins
+    origins = [(o["first"], o["last"], o["origin"]) for o in entry["frame_origins"]]
+    assert (6, 6, "prompt") in origins and (20, 20, "keyframe") in origins
     assert {o for _, _, o in origins} <= {"prompt", "keyframe", "propagated", "interpolated"}
     assert sum(last - first + 1 for first, last, _ in origins) == entry["tracked_frames"]
 
@@ -104,6 +104,7 @@ def test_accept_delete_end_and_split(client, tracked):
     second, _ = _frames(client, other)
     assert first["last_frame"] == 14 and second["first_frame"] == 15 and second["prompt_id"] is None
     assert [k["kind"] for k in client.get(f"/api/tracks/{other}/keyframes").json()] == ["split"]
+    assert validate_record(client.get(f"/api/procedures/{pid}/record", params={"images": "none"}).json()) == []
     joined = client.post(f"/api/tracks/{other}/join", json={"track_id": tid}).json()
     assert joined["status"] == "done", joined["message"]
     assert joined["tracks"] == [tid] and client.get(f"/api/tracks/{other}").status_code == 404
