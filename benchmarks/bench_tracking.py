@@ -15,6 +15,10 @@
         engine (the settings' default), the classical engine, NanoTrack v2 alone, OpenCV TrackerCSRT
         and TrackerMIL, a box held still, and the one-frame-late GT reference. Prompt = the lesion's
         first GT box. Per set: mean IoU, the share of frames at IoU >= 0.5, and the wrong-box rate.
+    python benchmarks/bench_tracking.py correct [--data ...] [--kumc ...] [--synth DIR ...] [--budget 20]
+        the oracle physician (benchmarks/bench_correct.py): keyframes per 100 frames of visibility to
+        bring every frame to IoU >= 0.5, and mean IoU after 1, 2 and 4 keyframes, for re-propagation
+        beside linear interpolation and a box held still.
 """
 
 from __future__ import annotations
@@ -460,6 +464,23 @@ def bench_real(args: argparse.Namespace) -> dict:
     return summary
 
 
+def bench_correct(args: argparse.Namespace) -> dict:
+    import bench_correct as bc
+
+    tracker = default_tracker()
+    sets = _real_sets(args, tracker.work_width) if not args.synth_only else []
+    sets += [(f"app.synth {Path(d).name}", bc.synth_cases(Path(d), tracker.work_width)) for d in args.synth or []]
+    print(f"# bench_tracking correct — {machine()} — {tracker.name} tracker, budget {args.budget} keyframes; "
+          "the oracle adds a keyframe (the GT box) at the worst frame until every frame has IoU >= 0.5")
+    summary = {}
+    for name, cases in sets:
+        summary[name] = bc.score_set(tracker, cases, args.budget)
+        bc.print_set(name, cases, summary[name])
+    if args.json:
+        Path(args.json).write_text(json.dumps(summary, indent=1))
+    return summary
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = ap.add_subparsers(dest="mode", required=True)
@@ -487,8 +508,15 @@ def main() -> None:
     rl.add_argument("--kumc", default=str(kumc_devset.DEFAULT_OUT),
                     help="the KUMC clip, built by benchmarks/kumc_devset.py")
     rl.add_argument("--json", help="write the figures here")
+    co = sub.add_parser("correct")
+    co.add_argument("--data", default=str(real_devset.DEFAULT_OUT))
+    co.add_argument("--kumc", default=str(kumc_devset.DEFAULT_OUT))
+    co.add_argument("--synth", nargs="*", help="app.synth procedure directories (lesionmap synth ...)")
+    co.add_argument("--synth-only", action="store_true", help="leave the real sets out")
+    co.add_argument("--budget", type=int, default=20, help="keyframes the oracle may add per appearance")
+    co.add_argument("--json", help="write the figures here")
     args = ap.parse_args()
-    {"speed": bench_speed, "accuracy": bench_accuracy, "real": bench_real}[args.mode](args)
+    {"speed": bench_speed, "accuracy": bench_accuracy, "real": bench_real, "correct": bench_correct}[args.mode](args)
 
 
 if __name__ == "__main__":

@@ -3,8 +3,8 @@
 A track's keyframes are its prompt and every box a physician saved (or accepted) on one of its frames.
 A change at a keyframe touches only the stretches between it and its neighbouring keyframes. Between
 two keyframes the tracker runs forward from the earlier one and backward from the later one; where both
-see the lesion their boxes are blended, each weighted by how near its keyframe is, so each keyframe's
-box holds at its own frame and the two runs meet smoothly. A frame neither run sees, between two boxes a
+see the lesion their boxes are blended, each weighted by how near its keyframe is and by the tracker's
+score there, so each keyframe's box holds at its own frame and the two runs meet smoothly. A frame neither run sees, between two boxes a
 physician vouched for, is interpolated linearly between them (and says so in its origin). Beyond the
 outer keyframes the tracker runs outward until it loses the lesion, as a prompt's track does. Frames
 outside the touched stretches are returned as they were.
@@ -28,6 +28,7 @@ from app.values import Box, MaskletFrame
 
 ORIGINS = ("prompt", "keyframe", "propagated", "interpolated")
 PHYSICIAN_END = "physician"  # Track.ended's reason where a physician ended the track
+MIN_SCORE = 1e-3  # a run's weight never drops to nothing: where both runs are unsure, nearness decides
 
 
 @dataclass(frozen=True)
@@ -116,10 +117,14 @@ def _between(p: Keyframe, q: Keyframe, fwd: _Run, bwd: _Run, stride: int) -> lis
         w = (t - p.frame) / (q.frame - p.frame)
         f, b = fwd.seen.get(t), bwd.seen.get(t)
         if f and b:
-            box = _lerp(_scaled_box(f[0].box, 1 / fwd.scale), _scaled_box(b[0].box, 1 / bwd.scale), w)
-            near, run = (f[0], fwd) if w < 0.5 else (b[0], bwd)
+            # Each run counts by its nearness to its keyframe and by how sure the tracker is there (its
+            # score: how alike the box looks to its keyframe's): a run that drifted onto the wall gives way.
+            sf, sb = max(float(f[0].score), MIN_SCORE), max(float(b[0].score), MIN_SCORE)
+            wb = w * sb / ((1 - w) * sf + w * sb)
+            box = _lerp(_scaled_box(f[0].box, 1 / fwd.scale), _scaled_box(b[0].box, 1 / bwd.scale), wb)
+            near, run = (f[0], fwd) if wb < 0.5 else (b[0], bwd)
             frame = _frame(t, near, run.scale, "propagated", box)
-            frame.score = (1 - w) * float(f[0].score) + w * float(b[0].score)
+            frame.score = (1 - wb) * sf + wb * sb
         elif f:
             frame = _frame(t, f[0], fwd.scale, "propagated")
         elif b:

@@ -88,3 +88,24 @@ def test_end_split_join(track):
     assert [f.frame for f in join_frames(a, b)] == [f.frame for f in track.frames]
     with pytest.raises(ValueError, match="overlap"):
         join_frames(track, b)
+
+
+class Unsure(Scripted):
+    """Scripted, but unsure of itself going backward (a run that drifted off the lesion)."""
+
+    def propagate_iter(self, frames, prompt_box, direction):
+        for result in super().propagate_iter(frames, prompt_box, direction):
+            if direction == "backward":
+                result.score = 0.1
+            yield result
+
+
+def test_where_the_runs_meet_the_surer_one_counts_more(video, track):
+    moved = (100.0 + 2 * 30 + 40, 60.0, 160.0 + 2 * 30 + 40, 120.0)  # frame 40, 40 px right of the tracker
+    keys = [Keyframe(10, PROMPT.box, "prompt"), Keyframe(40, moved)]
+    with VideoFrames(video, 160) as source:
+        sure = repropagate(source, Scripted(), track, keys, changed=[40])
+        unsure = repropagate(source, Unsure(), track, keys, changed=[40])
+    forward_x = 100 + 2 * 15  # frame 25, halfway: the forward run's box
+    assert _boxes(sure)[25][0] == pytest.approx(forward_x + 20, abs=1.0)  # equal scores: halfway between
+    assert _boxes(unsure)[25][0] == pytest.approx(forward_x + 40 * 0.1 / 1.0, abs=1.0)
