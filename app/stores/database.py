@@ -325,7 +325,10 @@ def tracks_of(session: Session, procedure_id: int) -> tuple[list[dict[str, Any]]
             "id": track.id,
             "prompt": None if prompt is None else {
                 "id": prompt.id, "frame": prompt.frame, "box": [prompt.x0, prompt.y0, prompt.x1, prompt.y1],
-                "label": prompt.label, "source": prompt.source, "proposal": accepted.get(prompt.id)},
+                "label": prompt.label, "source": prompt.source,
+                # only where an accepted proposal made it: a run of `analyze` accepts none, and its record
+                # and the server's of the same inputs are the same
+                **({"proposal": accepted[prompt.id]} if prompt.id in accepted else {})},
             "frames": [{"frame": r.frame, "box": [r.x0, r.y0, r.x1, r.y1], "score": r.score, "outside": r.outside,
                         "origin": r.origin} for r in rows],
             "keyframes": keyframes_of(session, track.id),
