@@ -17,6 +17,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     source.add_argument("--voc", type=Path, help="directory of PASCAL VOC XML files (REAL-Colon style)")
     parser.add_argument("--propose", action="store_true",
                         help="also search each track's lesion elsewhere in the video and write proposals.json")
+    parser.add_argument("--keyframes", type=Path,
+                        help='JSON keyframe file, applied after the pipeline as a physician\'s corrections: '
+                             '[{"track": id, "frame": int, "box": [x0,y0,x1,y1]}] (track ids 1, 2, ... in prompt frame order)')
     parser.add_argument("--config", type=Path, help="JSON object of settings fields (overrides LESIONMAP_ variables)")
 
 
@@ -30,6 +33,6 @@ def run(args: argparse.Namespace) -> int:
     settings = Settings(**(load_config_file(args.config) if args.config else {}))
     with TerminalProgress() as progress:
         record = analyze(args.video, args.out, settings, progress.report, progress.done, prompts=args.prompts,
-                         voc=args.voc, propose=args.propose)
+                         voc=args.voc, propose=args.propose, keyframes=args.keyframes)
     print(f"wrote {args.out}: {len(record['lesions'])} lesion(s), record.json valid")
     return 0

@@ -22,6 +22,7 @@ from app.pipeline.tracking.correct import (
     repropagate,
     split_track,
 )
+from app.pipeline.tracking.prompts import make_prompt
 from app.pipeline.video import VideoFrames
 from app.stages.base import Followups, Stage, StageContext
 from app.stores.corrections import (
@@ -89,6 +90,12 @@ class Corrector:
         count, stride = self.store.video_frame_count(), et.track.stride
         if task.action in ("keyframe", "accept"):
             check_frame(task.track_id, _rows(et), stride, task.frame, count, tracked=task.action == "accept")
+            if task.action == "keyframe":
+                w, h = et.track.source_size
+                try:
+                    make_prompt(task.frame, list(task.box), width=w, height=h, frame_count=count)
+                except ValueError as exc:
+                    raise CorrectionRefused(str(exc)) from exc
             box = task.box if task.action == "keyframe" else \
                 next(f.box for f in et.track.frames if f.frame == task.frame)
             key = StoredKeyframe(task.frame, tuple(box), "drawn" if task.action == "keyframe" else "accepted",

@@ -19,8 +19,10 @@ from app.engines.load import load_engine
 from app.media.thumbnails import frame_outline
 from app.pipeline.record import build_record, config_hash, validate_record
 from app.pipeline.tracking.prompts import Prompt, load_prompt_file, load_voc_dir, seed_prompts
-from app.stages import PART_STAGES, PIPELINE, PROPOSALS, Part, Stage
+from app.stages import PART_STAGES, PIPELINE, PROPOSALS, STAGES, Part, Stage
+from app.stages.correction import STAGE as CORRECTION
 from app.stores.run_dir import RunDirStore
+from app.stores.run_dir_corrections import load_keyframe_file
 
 Report = Callable[[str, float, str], None]
 # Which stage's engine each record role names.
@@ -89,7 +91,8 @@ def load_prompts(facts: Any, prompts: Path | None, voc: Path | None) -> list[Pro
 
 
 def analyze(video: Path, out: Path, settings: Settings, report: Report, done: Callable[[str, float], None],
-            prompts: Path | None = None, voc: Path | None = None, propose: bool = False) -> dict[str, Any]:
+            prompts: Path | None = None, voc: Path | None = None, propose: bool = False,
+            keyframes: Path | None = None) -> dict[str, Any]:
     """Run every stage on `video`, write the run directory `out`, return the record. `propose`: the
     sightings search too, after the pipeline (proposals.json; a headless run accepts none of them)."""
     started = datetime.now(UTC)
@@ -107,6 +110,8 @@ def analyze(video: Path, out: Path, settings: Settings, report: Report, done: Ca
             prompt_count = len(loaded)
         stage_times[stage.name] = round(time.perf_counter() - t0, 3)
         done(stage.name, stage_times[stage.name])
+    if keyframes is not None:
+        _correct(store, settings, report, done, ids, keyframes, stage_times)
 
     t0 = time.perf_counter()
     docs = store.documents()
@@ -142,6 +147,20 @@ def analyze(video: Path, out: Path, settings: Settings, report: Report, done: Ca
     if problems:
         raise ValueError("the record does not match its schema (see validation.json):\n  " + "\n  ".join(problems))
     return record
+
+
+def _correct(store: RunDirStore, settings: Settings, report: Report, done: Callable[[str, float], None],
+             ids: Iterator[int], keyframes: Path, stage_times: dict[str, float]) -> None:
+    """The file's keyframes through the correction stage, then what its `then` names (Layer 3 for the
+    corrected tracks, Layer 4), as the queue runs them after a physician's correction."""
+    t0 = time.perf_counter()
+    store.queue_keyframes(load_keyframe_file(keyframes))
+    ctx = LocalContext(CORRECTION.name, {}, settings, store, report, job_id=next(ids))
+    CORRECTION.run(ctx)
+    for name, params in CORRECTION.then(ctx):
+        run_stage(STAGES[name], store, settings, report, ids, params)
+    stage_times[CORRECTION.name] = round(time.perf_counter() - t0, 3)
+    done(CORRECTION.name, stage_times[CORRECTION.name])
 
 
 def _json(doc: Any) -> str:

@@ -32,6 +32,7 @@ from app.pipeline.tracking import Track
 from app.pipeline.tracking.prompts import Prompt
 from app.pipeline.video import FullFrameSink, VideoInfo
 from app.stores.base import StoredPrompt, StoredTrack, VideoFacts
+from app.stores.run_dir_corrections import RunDirCorrections
 
 NAMES = ("config", "ingest", "topology", "tracks", "local3d", "identity", "proposals")
 
@@ -48,7 +49,7 @@ def _node_context(frame_nodes: FrameNodes | None, track: dict[str, Any]) -> dict
     return node_context(frame_nodes, [f["frame"] for f in track["frames"] if not f["outside"]])
 
 
-class RunDirStore:
+class RunDirStore(RunDirCorrections):
     """A run of `video` into the folder `out`. Opened with `settings`, the run writes its config first
     (the snapshot and its hash), so that one config file reproduces it; opened without, it only reads
     a finished run (the evaluation)."""
