@@ -17,7 +17,7 @@ UMASK = 0o077
 
 COMMANDS = [
     "serve", "worker", "migrate", "createuser", "demo", "synth",
-    "analyze", "evaluate", "evaluate_depth", "export", "sweep",
+    "analyze", "evaluate", "evaluate_depth", "export", "export_patient", "sweep",
 ]
 
 

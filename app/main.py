@@ -8,6 +8,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from fastapi import Depends, FastAPI, Request
+from fastapi.exceptions import RequestValidationError
 from fastapi.responses import RedirectResponse
 from fastapi.staticfiles import StaticFiles
 from starlette.middleware.sessions import SessionMiddleware
@@ -29,6 +30,7 @@ from app.api.routes import (
     jobs,
     local3d,
     pages,
+    patients,
     procedures,
     prompts,
     proposals,
@@ -55,6 +57,8 @@ def create_app() -> FastAPI:
     app.add_middleware(BodyTimeout, timeout_s=settings.body_timeout_s)
     app.add_middleware(SecurityHeaders, production=settings.env == "production", docs_policy=docs_csp())
 
+    app.add_exception_handler(RequestValidationError, patients.hide_patient_key)
+
     @app.exception_handler(LoginRequired)
     async def _to_login(request: Request, exc: LoginRequired) -> RedirectResponse:
         return RedirectResponse(f"/login?next={request.url.path}", status_code=303)
@@ -72,7 +76,7 @@ def create_app() -> FastAPI:
     app.include_router(docs.router)
     for router in (procedures.router, uploads.router, jobs.router, frames.router, topology.router,
                    prompts.router, tracks.router, corrections.router, local3d.router, identity.router,
-                   proposals.router, record.router, reports.router, admin.router):
+                   proposals.router, record.router, patients.router, reports.router, admin.router):
         app.include_router(router, dependencies=[Depends(get_current_user)])
     app.openapi = lambda: contract_openapi(app)
     return app

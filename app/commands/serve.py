@@ -40,6 +40,7 @@ def serve(host: str, port: int, start_worker: bool) -> int:
 
     from app.commands.sweep import sweep
     from app.core.migrate import upgrade
+    from app.services.patients import describe_secret
     from app.workers.supervisor import Supervisor
 
     settings = get_settings()
@@ -51,6 +52,7 @@ def serve(host: str, port: int, start_worker: bool) -> int:
     if start_worker and settings.queue_backend != "immediate":
         worker = Supervisor(worker_argv()).start()
     print(f"lesionmap {'(with worker) ' if worker else ''}serving at http://{host}:{port}/", flush=True)
+    print(describe_secret(settings), flush=True)
     try:
         uvicorn.Server(uvicorn_config(settings, host, port)).run()
     finally:

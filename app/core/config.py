@@ -32,6 +32,11 @@ class Settings(BaseSettings):
     data_dir: Path = Path("data")
     database_url: str | None = None
     secret_key: str = DEV_SECRET
+    # The key patient keys are hashed with (HMAC-SHA256; app/services/patients.py). Unset: a random
+    # secret made for this installation on first use, kept in <data_dir>/patient-key.secret (mode 0600).
+    # Every web and worker process must see the same one (a shared data dir, or this setting); losing it
+    # makes every stored patient unreachable by its key.
+    patient_key_secret: str | None = None
     upload_max_bytes: int = Field(default=20 * 1024**3, gt=0)
     # Every request body but a video upload's. JSON bodies are small (a prompt is ~60 bytes); a VOC
     # import (one XML of ~500 bytes per boxed frame) gets its own, larger cap.
@@ -139,6 +144,9 @@ class Settings(BaseSettings):
                 verified_files(self.nanotrack_dir or SHIPPED_DIR)
             except ModelFileError as exc:
                 problems.append(str(exc))
+        if self.patient_key_secret is not None and len(self.patient_key_secret) < SECRET_MIN_LENGTH:
+            problems.append(f"LESIONMAP_PATIENT_KEY_SECRET is {len(self.patient_key_secret)} characters; it needs at "
+                            f"least {SECRET_MIN_LENGTH}")
         if self.env != "development" and self.secret_key == DEV_SECRET:
             problems.append("LESIONMAP_SECRET_KEY must be set to a long random value outside development")
         elif self.env != "development" and len(self.secret_key) < SECRET_MIN_LENGTH:
@@ -184,7 +192,7 @@ class Settings(BaseSettings):
         """What reproduces a run: every field except secrets and deployment (paths, the database and
         queue, request limits, the worker's priority, the viewer's frame pack): one SQLite process and
         many workers on PostgreSQL give the same record, config hash included."""
-        skip = {"secret_key", "database_url", "data_dir", "redis_url", "queue_backend", "job_max_attempts",
+        skip = {"secret_key", "patient_key_secret", "database_url", "data_dir", "redis_url", "queue_backend", "job_max_attempts",
                 "job_max_deaths", "job_death_backoff_s",
                 "body_max_bytes", "import_max_bytes", "upload_expiry_hours", "uploads_per_user_max",
                 "video_min_side", "video_max_side", "body_timeout_s",

@@ -39,8 +39,9 @@ def _image(settings: Settings, procedure: Procedure, track_id: int, row: TrackFr
 
 
 def _provenance(session: Session, procedure: Procedure, settings: Settings) -> dict[str, Any]:
-    jobs = session.exec(select(Job).where(Job.procedure_id == procedure.id, Job.status == JobStatus.done)
-                        .order_by(Job.id)).all()
+    # a link to an earlier examination is the patient's record, not this procedure's: it leaves this one as it was
+    jobs = session.exec(select(Job).where(Job.procedure_id == procedure.id, Job.status == JobStatus.done,
+                                          Job.stage != "cross_exam").order_by(Job.id)).all()
     latest = {job.stage: job for job in jobs}
     engines = {role: ({"name": latest[stage].engine_name, "version": latest[stage].engine_version or ""}
                       if stage in latest and latest[stage].engine_name else None)

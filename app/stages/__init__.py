@@ -3,14 +3,14 @@ process, in pipeline order, written once against the RunStore contract (app/stor
 
 from __future__ import annotations
 
-from app.stages import correction, identity, ingest, local3d, proposals, topology, tracking
+from app.stages import correction, cross_exam, identity, ingest, local3d, proposals, topology, tracking
 from app.stages.base import Part, Stage, StageContext, StageParams
 
 # The order `analyze` runs them in; the queue follows each stage's `then`.
 PIPELINE: list[Stage] = [ingest.STAGE, topology.STAGE, tracking.STAGE, local3d.STAGE, identity.STAGE]
 
 STAGES: dict[str, Stage] = {stage.name: stage for stage in [*PIPELINE, topology.LOCALIZE, proposals.STAGE,
-                                                              correction.STAGE]}
+                                                              correction.STAGE, cross_exam.STAGE]}
 # Run by `analyze --propose` after the pipeline, and by the queue after each tracking run.
 PROPOSALS = proposals.STAGE
 # Run only as the parts of a fanned-out stage, never enqueued on their own.

@@ -35,6 +35,10 @@ class StageContext(Protocol):
     @property
     def store(self) -> RunStore: ...
 
+    def store_of(self, procedure_id: int) -> RunStore:
+        """Another procedure's store (linking a later procedure to an earlier one of its patient)."""
+        ...
+
     def progress(self, fraction: float, message: str = "") -> None:
         """Record progress; raises when the run was cancelled."""
 

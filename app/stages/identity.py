@@ -3,22 +3,32 @@ co-assignment from Layer 1's localization, temporal separation) and store the pr
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 from app.engines.base import verifier_of
 from app.engines.load import load_engine
 from app.pipeline.assemble import identity_input, registry_nodes
 from app.pipeline.identity import IdentityParams, TrackInput, score_tracks
 from app.pipeline.video import VideoFrames
 from app.stages.base import Stage, StageContext
-from app.stores.base import StoredTrack
+from app.stores.base import RunStore, StoredTrack
 
 
 def track_inputs(ctx: StageContext, tracks: list[StoredTrack], stride: int) -> list[TrackInput]:
-    topology = ctx.store.topology()
+    return store_inputs(ctx.store, tracks, stride,
+                        lambda i: ctx.progress(0.5 * i / len(tracks), f"cutting views of track {tracks[i].id}"))
+
+
+def store_inputs(store: RunStore, tracks: list[StoredTrack], stride: int,
+                 progress: Callable[[int], None] | None = None) -> list[TrackInput]:
+    """Layer 4's inputs of a store's tracks (their views cut from its video, nodes from its Layer 1)."""
+    topology = store.topology()
     nodes = None if topology is None else registry_nodes(topology)
     inputs = []
-    with VideoFrames(ctx.store.video_path()) as video:
+    with VideoFrames(store.video_path()) as video:
         for i, track in enumerate(tracks):
-            ctx.progress(0.5 * i / len(tracks), f"cutting views of track {track.id}")
+            if progress is not None:
+                progress(i)
             inputs.append(identity_input(video, track.id, track.frames, track.representative, nodes, stride))
     return inputs
 

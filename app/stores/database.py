@@ -19,6 +19,7 @@ from app.core.db import session_scope
 from app.media.frame_pack import frame_pack_writer, pack_folder
 from app.media.frame_source import FrameSource, frames_from
 from app.models import (
+    CrossLink,
     IdentityPair,
     IdentityRun,
     LesionPrompt,
@@ -31,6 +32,7 @@ from app.models import (
     TopoNode,
     Track,
     TrackFrameRow,
+    utcnow,
 )
 from app.pipeline.assemble import FrameBox, quality_with_local3d, write_cloud_dir
 from app.pipeline.identity import IdentityParams, PairScore
@@ -294,6 +296,14 @@ class DatabaseStore(CorrectionRows):
                        engine: dict[str, str], job_id: int | None) -> None:
         with session_scope() as session:
             sightings.save(session, self.procedure_id, track_id, proposals, engine, job_id)
+
+    def save_cross_link(self, earlier_id: int, document: dict[str, Any], job_id: int | None) -> None:
+        with session_scope() as session:
+            row = session.exec(select(CrossLink).where(CrossLink.earlier_id == earlier_id,
+                                                       CrossLink.later_id == self.procedure_id)).first()
+            row = row or CrossLink(earlier_id=earlier_id, later_id=self.procedure_id)
+            row.result, row.job_id, row.created_at = document, job_id, utcnow()
+            session.add(row)
 
     # evaluation -----------------------------------------------------------------------------------------
 

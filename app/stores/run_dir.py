@@ -238,6 +238,9 @@ class RunDirStore(RunDirCorrections):
         _write(self.out / "proposals.json", {"params": params, "engine": engine, "proposals": [
             p for key in sorted(self._proposals) for p in self._proposals[key]]})
 
+    def save_cross_link(self, earlier_id: int, document: dict[str, Any], job_id: int | None) -> None:
+        _write(self.out / f"cross_exam_{earlier_id}.json", {"earlier": earlier_id, **document})
+
     # reading a run --------------------------------------------------------------------------------------
 
     def documents(self) -> dict[str, dict[str, Any] | None]:

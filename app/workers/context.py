@@ -97,6 +97,9 @@ class JobContext:
     def store(self) -> DatabaseStore:
         return DatabaseStore(self.settings, self.procedure_id)
 
+    def store_of(self, procedure_id: int) -> DatabaseStore:
+        return DatabaseStore(self.settings, procedure_id)
+
     def part_keys(self) -> list[int]:
         with session_scope(write=False) as session:
             return list(session.exec(select(Job.id).where(Job.parent_id == self.job_id).order_by(Job.id)).all())

@@ -12,7 +12,7 @@ from fastapi.testclient import TestClient
 from sqlmodel import func, select
 
 from app.core.db import session_scope
-from app.models import AuditEvent, Job, LesionPrompt, SightingProposal
+from app.models import AuditEvent, CrossLink, Job, LesionPrompt, SightingProposal
 from tests.api.test_prompts_tracks import _voc
 from tests.utils.users import PASSWORD, login, new_user
 from tests.utils.videos import blob_box, write_video
@@ -89,6 +89,19 @@ def test_every_write_is_audited_with_the_user_who_made_it(app, client, seen_twic
     walk("POST", "/api/proposals/{proposal_id}/accept", f"/api/proposals/{accept_id}/accept")
     walk("POST", "/api/proposals/{proposal_id}/dismiss", f"/api/proposals/{dismiss_id}/dismiss")
     walk("POST", "/api/procedures/{procedure_id}/proposals/search", f"/api/procedures/{pid}/proposals/search", json={})
+    made_id = made.json()["procedure"]["id"]
+    patient = walk("POST", "/api/procedures/{procedure_id}/patient", f"/api/procedures/{pid}/patient",
+                   json={"patient_key": "walk-patient"}).json()["patient_id"]
+    walk("POST", "/api/procedures/{procedure_id}/patient", f"/api/procedures/{made_id}/patient",
+         json={"patient_key": "walk-patient"})
+    walk("POST", "/api/patients/{patient_id}/links", f"/api/patients/{patient}/links",
+         json={"earlier_id": pid, "later_id": made_id})
+    with session_scope() as session:  # a link as the job leaves it, whatever the walk's tiny videos gave
+        session.add(CrossLink(earlier_id=pid, later_id=made_id, result={"pairs": [
+            {"a": 1, "b": 2, "score": 0.4, "components": {}, "proposal": "review", "reason": "r", "views": None}]}))
+    walk("POST", "/api/patients/{patient_id}/decisions", f"/api/patients/{patient}/decisions",
+         json={"earlier_id": pid, "later_id": made_id, "a": 1, "b": 2, "action": "confirm"})
+    walk("DELETE", "/api/procedures/{procedure_id}/patient", f"/api/procedures/{made_id}/patient")
 
     track = min(client.get(f"/api/procedures/{pid}/tracks").json(), key=lambda t: t["first_frame"])
     tid, at = track["id"], track["first_frame"] + 4

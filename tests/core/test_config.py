@@ -133,3 +133,9 @@ def test_where_the_proxy_and_the_model_files_live_does_not_change_the_config_has
         shutil.copy(SHIPPED_DIR / name, tmp_path / name)
     moved = Settings(trusted_proxies="10.0.0.1", nanotrack_dir=tmp_path).snapshot()
     assert moved == Settings().snapshot()
+
+
+def test_a_patient_key_secret_given_must_be_long():
+    with pytest.raises(ValueError, match="LESIONMAP_PATIENT_KEY_SECRET"):
+        Settings(patient_key_secret="short")
+    assert Settings(patient_key_secret="p" * 32).patient_key_secret == "p" * 32

@@ -104,3 +104,28 @@ def test_integrity_upgrade_keeps_rows_and_stops_id_reuse(fresh_db_url):
         t3 = _insert(conn, "track", **track)
     assert t3 > t2
     assert _tables_reusing_ids(url) == []
+
+
+def test_patients_upgrade_adds_its_tables_and_leaves_procedures_as_they_were(fresh_db_url):
+    from sqlalchemy import text
+
+    url = fresh_db_url
+    upgrade(url, "0009_sighting_proposals")
+    engine = make_engine(url)
+    now = "2026-12-01 10:00:00.000000"
+    with engine.begin() as conn:
+        uid = _insert(conn, "user", email="a@b.c", full_name="", role="physician", is_active=True,
+                      hashed_password="x", created_at=now)
+        _insert(conn, "procedure", name="p", owner_id=uid, video_file="v.mp4", original_filename="v.mp4",
+                uid="f" * 32, sha256="0" * 64, size_bytes=1, fps=25.0, frame_count=10, width=8, height=8,
+                codec="h264", stride=1, status="ready", created_at=now)
+        rows_before = conn.execute(text("SELECT * FROM procedure")).all()
+    assert not {"patient", "patientprocedure", "crosslink", "crossdecision"} & set(inspect(engine).get_table_names())
+    engine.dispose()
+    upgrade(url)
+    check(url)
+    engine = make_engine(url)
+    assert {"patient", "patientprocedure", "crosslink", "crossdecision"} <= set(inspect(engine).get_table_names())
+    with engine.begin() as conn:
+        assert conn.execute(text("SELECT * FROM procedure")).all() == rows_before
+        assert conn.execute(text("SELECT count(*) FROM patient")).scalar() == 0
