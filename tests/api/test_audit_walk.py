@@ -96,9 +96,12 @@ def test_every_write_is_audited_with_the_user_who_made_it(app, client, seen_twic
          json={"patient_key": "walk-patient"})
     walk("POST", "/api/patients/{patient_id}/links", f"/api/patients/{patient}/links",
          json={"earlier_id": pid, "later_id": made_id})
-    with session_scope() as session:  # a link as the job leaves it, whatever the walk's tiny videos gave
-        session.add(CrossLink(earlier_id=pid, later_id=made_id, result={"pairs": [
-            {"a": 1, "b": 2, "score": 0.4, "components": {}, "proposal": "review", "reason": "r", "views": None}]}))
+    with session_scope() as session:  # a scored pair to decide, whatever the walk's tiny videos gave the job
+        row = session.exec(select(CrossLink).where(CrossLink.later_id == made_id)).first() or CrossLink(
+            earlier_id=pid, later_id=made_id)
+        row.result = {"pairs": [{"a": 1, "b": 2, "score": 0.4, "components": {}, "proposal": "review",
+                                 "reason": "r", "views": None}]}
+        session.add(row)
     walk("POST", "/api/patients/{patient_id}/decisions", f"/api/patients/{patient}/decisions",
          json={"earlier_id": pid, "later_id": made_id, "a": 1, "b": 2, "action": "confirm"})
     walk("DELETE", "/api/procedures/{procedure_id}/patient", f"/api/procedures/{made_id}/patient")

@@ -94,3 +94,9 @@ def lesions_page(request: Request, procedure: ProcedureDep, user: CurrentUser) -
 @router.get("/procedures/{procedure_id}/reports", response_class=HTMLResponse)
 def reports_page(request: Request, procedure: ProcedureDep, user: CurrentUser) -> HTMLResponse:
     return _procedure_page(request, "reports.html", "reports", procedure, user)
+
+
+@router.get("/procedures/{procedure_id}/patient", response_class=HTMLResponse)
+def patient_page(request: Request, procedure: ProcedureDep, user: CurrentUser) -> HTMLResponse:
+    """The procedure's patient: give the key, or see every examination of the patient as one history."""
+    return _procedure_page(request, "patient.html", "patient", procedure, user)

@@ -172,6 +172,7 @@ def _link_view(session: SessionDep, earlier_id: int, later_id: int) -> dict[str,
         raise HTTPException(status_code=404, detail=f"procedure {later_id} has not been linked to {earlier_id} yet")
     corr = state.link.result.get("correspondence", {})
     return {"earlier": earlier_id, "later": later_id, "matches": corr.get("matches", []),
+            "map_nodes": corr.get("map_nodes", []),
             "localized_fraction": corr.get("localized_fraction"),
             "pairs": [p.to_dict() for p in state.pairs],
             "joins": [{"a": a, "b": b, **why} for a, b, why in state.joins],
