@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 from functools import cache
+from pathlib import Path
 from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
@@ -27,6 +28,7 @@ from app.models import (
 )
 from app.pipeline.identity import IdentityParams
 from app.pipeline.record import SCHEMA_PATH as RECORD_SCHEMA_PATH
+from app.services.cross_exam import SCHEMA_PATH as PATIENT_SCHEMA_PATH
 
 Proposal = Literal["auto-merge", "review", "reject"]
 
@@ -430,7 +432,17 @@ def record_schema() -> dict[str, Any]:
     """app/schemas/record.schema.json (the record's one description) as an OpenAPI response schema: its
     `$defs` inlined, since inside /openapi.json a `#/$defs/...` reference would point at the wrong root,
     and without `$id` / `$schema`, which would re-base the document's other references."""
-    doc = json.loads(RECORD_SCHEMA_PATH.read_text())
+    return document_schema(RECORD_SCHEMA_PATH)
+
+
+@cache
+def patient_record_schema() -> dict[str, Any]:
+    """app/schemas/patient.schema.json as an OpenAPI response schema (as record_schema)."""
+    return document_schema(PATIENT_SCHEMA_PATH)
+
+
+def document_schema(path: Path) -> dict[str, Any]:
+    doc = json.loads(path.read_text())
     defs = doc.pop("$defs", {})
     doc.pop("$id", None)
     doc.pop("$schema", None)

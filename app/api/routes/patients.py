@@ -19,6 +19,7 @@ from sqlmodel import select
 from app.api.deps import CurrentUser, ProcedureDep, SessionDep, SettingsDep, WriterUser
 from app.api.fields import DbId
 from app.api.responses import errors
+from app.api.schemas import patient_record_schema
 from app.core.fields import JsonInt, Note
 from app.models import AuditEvent, CrossDecision, Job, JobPublic, Patient
 from app.services import patients as service
@@ -68,6 +69,19 @@ class PatientOut(BaseModel):
     id: int
     procedures: list[PatientProcedureOut]
     links: list[dict[str, Any]]
+
+
+class LinkOut(BaseModel):
+    """A link of a later procedure to the earlier one, as it stands (docs/cross-exam-format.md)."""
+    earlier: int
+    later: int
+    matches: list[dict[str, Any]]       # per later node: b_node, a_node, confidence, localized_share, frames
+    map_nodes: list[int]                 # the earlier's entry-map nodes
+    localized_fraction: float | None
+    pairs: list[dict[str, Any]]          # every lesion pair: a, b, score, components, proposal, reason, views
+    joins: list[dict[str, Any]]          # pairs joined now: a, b, by (auto-merge | physician) and score or user
+    queue: list[dict[str, Any]]          # pairs awaiting a decision, strongest first
+    decisions: list[dict[str, Any]]      # the log: a, b, action, user, time, note
 
 
 class LinkCreate(BaseModel):
@@ -179,7 +193,8 @@ def _link_view(session: SessionDep, earlier_id: int, later_id: int) -> dict[str,
             "queue": [p.to_dict() for p in state.queue], "decisions": state.decisions}
 
 
-@router.get("/patients/{patient_id}/links/{earlier_id}/{later_id}", responses=errors(404, 422))
+@router.get("/patients/{patient_id}/links/{earlier_id}/{later_id}", response_model=LinkOut,
+            responses=errors(404, 422))
 def read_link(patient_id: DbId, earlier_id: DbId, later_id: DbId, session: SessionDep, user: CurrentUser
               ) -> dict[str, Any]:
     """The node correspondence, the lesion pairs, the joins in force and the review queue."""
@@ -188,7 +203,8 @@ def read_link(patient_id: DbId, earlier_id: DbId, later_id: DbId, session: Sessi
     return _link_view(session, earlier_id, later_id)
 
 
-@router.post("/patients/{patient_id}/decisions", status_code=status.HTTP_201_CREATED, responses=errors(404, 422))
+@router.post("/patients/{patient_id}/decisions", response_model=LinkOut, status_code=status.HTTP_201_CREATED,
+             responses=errors(404, 422))
 def create_cross_decision(patient_id: DbId, body: CrossDecisionCreate, session: SessionDep, user: WriterUser
                           ) -> dict[str, Any]:
     """Confirm, reject or undo a cross-procedure pair (append-only, audited); answers the link as it now
@@ -208,7 +224,8 @@ def create_cross_decision(patient_id: DbId, body: CrossDecisionCreate, session: 
     return _link_view(session, body.earlier_id, body.later_id)
 
 
-@router.get("/patients/{patient_id}/record", responses=errors(404))
+@router.get("/patients/{patient_id}/record", responses={**errors(404), 200: {
+    "description": "the patient record", "content": {"application/json": {"schema": patient_record_schema()}}}})
 async def read_patient_record(patient_id: DbId, session: SessionDep, settings: SettingsDep, user: CurrentUser,
                               download: bool = False) -> JSONResponse:
     """The patient-level record (schema lesionmap.patient/1, app/schemas/patient.schema.json); audited."""
