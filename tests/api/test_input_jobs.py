@@ -25,6 +25,8 @@ BAD = [
     ("local3d", {"track_ids": [INT64_MAX + 1]}, "track_ids.0"),
     ("identity", {"threshold": 0.1}, "threshold"),
     ("ingest", {"x": "y" * 1000}, "x"),
+    ("cross_exam", {}, "earlier"),
+    ("cross_exam", {"earlier": 0}, "earlier"),
 ]
 
 
@@ -51,7 +53,7 @@ def test_every_stage_declares_the_params_its_run_code_reads():
     declared = {name: sorted(stage.params.model_fields) for name, stage in STAGES.items()}
     assert declared == {"ingest": [], "topology": ["entry_cut_frame"], "localize": ["entry_cut_frame"],
                         "tracking": ["prompt_ids"], "local3d": ["track_ids"], "identity": [],
-                        "proposals": ["track_ids"], "tracking.correct": []}
+                        "proposals": ["track_ids"], "tracking.correct": [], "cross_exam": ["earlier"]}
 
 
 @pytest.mark.parametrize("method, path", [("get", "/api/jobs/{n}"), ("post", "/api/jobs/{n}/cancel"),
