@@ -14,6 +14,7 @@ from sqlmodel import select
 from app.core.db import session_scope
 from app.models import AuditEvent, CrossDecision, Patient, PatientProcedure
 from app.services.cross_exam import validate_patient_record
+from tests.utils.examinations import prompts, two_examinations
 from tests.utils.users import login, new_user
 
 KEY = "MRN-0042-Ünïcode"
@@ -114,21 +115,19 @@ def test_anonymous_gets_nothing(anon, procedure):
     assert anon.post(f"/api/procedures/{procedure['id']}/patient", json={"patient_key": KEY}).status_code in (401, 403)
 
 
-def _seen_twice(client, tmp_path, name: str) -> int:
-    from tests.utils.videos import blob_box, write_blob_video
-
-    video = write_blob_video(tmp_path / f"{name}.mp4", frames=36, hidden=range(14, 22))
-    pid = client.post("/api/procedures", params={"filename": f"{name}.mp4"}, content=video.read_bytes()
+def _examination(client, truth, name: str) -> int:
+    pid = client.post("/api/procedures", params={"filename": f"{name}.mp4"}, content=truth.video_path.read_bytes()
                       ).json()["procedure"]["id"]
-    for frame in (6, 28):
-        assert client.post(f"/api/procedures/{pid}/prompts", json={"frame": frame, "box": blob_box(frame)}
-                           ).status_code == 201
+    for frame, box in prompts(truth):
+        assert client.post(f"/api/procedures/{pid}/prompts", json={"frame": frame, "box": box}).status_code == 201
     assert client.post(f"/api/procedures/{pid}/tracking", json={}).json()["status"] == "done"
     return pid
 
 
+@pytest.mark.slow  # two app.synth examinations through every layer, ~1 min
 def test_linking_two_examinations_a_decision_and_the_record(client, tmp_path):
-    earlier, later = _seen_twice(client, tmp_path, "earlier"), _seen_twice(client, tmp_path, "later")
+    a, b = two_examinations(tmp_path)
+    earlier, later = _examination(client, a, "earlier"), _examination(client, b, "later")
     before = {pid: client.get(f"/api/procedures/{pid}/record").json() for pid in (earlier, later)}
     patient_id = _link(client, earlier).json()["patient_id"]
     _link(client, later)
@@ -142,8 +141,7 @@ def test_linking_two_examinations_a_decision_and_the_record(client, tmp_path):
     assert done["status"] == "done", done["error"]
     assert done["stage"] == "cross_exam" and done["progress"] == 1.0
     link = client.get(f"/api/patients/{patient_id}/links/{earlier}/{later}").json()
-    # one match per node of the later map (the blob videos map to few nodes, maybe none), a pair per lesion pair
-    assert isinstance(link["matches"], list) and link["pairs"]
+    assert link["matches"] and link["pairs"] and link["map_nodes"]
     pair = link["pairs"][0]
     decided = client.post(f"/api/patients/{patient_id}/decisions", json={
         "earlier_id": earlier, "later_id": later, "a": pair["a"], "b": pair["b"], "action": "reject"})

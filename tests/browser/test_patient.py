@@ -7,30 +7,22 @@ from __future__ import annotations
 
 import pytest
 
-from app.synth import SynthConfig, generate
-from app.synth.followup import generate_followup
 from tests.browser.conftest import SCREENSHOTS, log_in, wait_idle
+from tests.utils.examinations import prompts, two_examinations
 
 pytestmark = pytest.mark.browser
 KEY = "HOSP-7731-browser"
 
 
 def _examination(page, server, headers, truth, name):
-    """Upload an app.synth procedure and box its lesion where it is seen largest, once per observation."""
     created = page.request.post(f"{server.url}/api/procedures?filename={name}.mp4", data=truth.video_path.read_bytes(),
                                 headers={**headers, "Content-Type": "application/octet-stream"})
     assert created.status == 201, created.text()
     pid = created.json()["procedure"]["id"]
     wait_idle(page, server, pid)
-    for les in truth.manifest["lesions"]:
-        for ob in les["observations"][:2]:
-            frames = [f for f in range(ob["first"], ob["last"] + 1) if dict(truth.boxes(f)).get(les["unique_id"])]
-            if len(frames) < 3:
-                continue
-            box = dict(truth.boxes(frames[len(frames) // 2]))[les["unique_id"]]
-            assert page.request.post(f"{server.url}/api/procedures/{pid}/prompts",
-                                     data={"frame": frames[len(frames) // 2], "box": list(box)},
-                                     headers=headers).status == 201
+    for frame, box in prompts(truth):
+        assert page.request.post(f"{server.url}/api/procedures/{pid}/prompts", data={"frame": frame, "box": box},
+                                 headers=headers).status == 201
     assert page.request.post(f"{server.url}/api/procedures/{pid}/tracking", data={}, headers=headers).ok
     wait_idle(page, server, pid, timeout=400)
     return pid
@@ -41,8 +33,7 @@ def test_two_examinations_as_one_history_and_a_decision_across_them(page, server
     page.on("request", lambda r: urls.append(r.url))
     log_in(page, server)
     headers = {"X-CSRF-Token": page.get_attribute('meta[name="csrf-token"]', "content")}
-    a = generate(SynthConfig(frames=300, width=160, height=144, lesions=1, seed=7, colon_length_mm=90.0), tmp_path / "a")
-    b = generate_followup(tmp_path / "a", tmp_path / "b", seed=8)
+    a, b = two_examinations(tmp_path)
     earlier = _examination(page, server, headers, a, "earlier")
     later = _examination(page, server, headers, b, "later")
 
