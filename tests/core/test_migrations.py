@@ -110,7 +110,7 @@ def test_patients_upgrade_adds_its_tables_and_leaves_procedures_as_they_were(fre
     from sqlalchemy import text
 
     url = fresh_db_url
-    upgrade(url, "0009_sighting_proposals")
+    upgrade(url, "0010_track_corrections")
     engine = make_engine(url)
     now = "2026-12-01 10:00:00.000000"
     with engine.begin() as conn:

@@ -1,8 +1,8 @@
 """patients: pseudonymous groups of procedures (a keyed hash of the key, never the key), links of a
 later procedure to an earlier one, and physician decisions on lesion pairs across them
 
-Revision ID: 0010_patients
-Revises: 0009_sighting_proposals
+Revision ID: 0011_patients
+Revises: 0010_track_corrections
 Create Date: 2026-12-24 06:56:44.582585
 """
 from collections.abc import Sequence
@@ -11,8 +11,8 @@ import sqlalchemy as sa
 import sqlmodel
 from alembic import op
 
-revision: str = '0010_patients'
-down_revision: str | None = '0009_sighting_proposals'
+revision: str = '0011_patients'
+down_revision: str | None = '0010_track_corrections'
 branch_labels: str | Sequence[str] | None = None
 depends_on: str | Sequence[str] | None = None
 
