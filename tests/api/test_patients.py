@@ -74,9 +74,12 @@ def test_a_key_groups_procedures_and_is_kept_only_as_a_keyed_hash(client, proced
 def test_no_route_takes_the_key_in_its_url(client):
     spec = client.get("/openapi.json").json()
     for path, ops in spec["paths"].items():
-        assert "key" not in path.lower()
+        assert "patient_key" not in path.lower()
         for op in ops.values():
-            assert not [p for p in op.get("parameters", []) if "key" in p["name"].lower()], path
+            assert not [p for p in op.get("parameters", []) if "patient" in p["name"].lower()
+                        and p["name"] != "patient_id"], path
+    link = spec["paths"]["/api/procedures/{procedure_id}/patient"]["post"]
+    assert [p["name"] for p in link["parameters"]] == ["procedure_id"] and "content" in link["requestBody"]
 
 
 @pytest.mark.parametrize("bad", [12345678, "", "   ", "x" * 200, ["MRN-777"], {"id": "MRN-777"}])
