@@ -57,6 +57,11 @@ class LocalContext:
     def set_engine(self, name: str, version: str) -> None:
         self.engine = (name, version)
 
+    def store_of(self, procedure_id: int) -> RunDirStore:
+        """`analyze` holds one run directory: examinations are linked on the server, where each is a procedure."""
+        raise ValueError(f"lesionmap analyze runs one procedure, not procedure {procedure_id} beside it: link "
+                         "examinations on the server (POST /api/patients/{id}/links)")
+
     def part_keys(self) -> list[int]:
         return list(self.keys)
 
