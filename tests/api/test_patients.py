@@ -174,3 +174,20 @@ def test_linking_two_examinations_a_decision_and_the_record(client, tmp_path):
 def _without_times(record: dict) -> dict:
     """The record less the moment it was made."""
     return {**record, "provenance": {k: v for k, v in record["provenance"].items() if k != "created_at"}}
+
+
+def test_the_command_line_exports_the_patient_record(client, procedure, tmp_path):
+    from app.cli import main
+
+    patient_id = _link(client, procedure["id"]).json()["patient_id"]
+    out = tmp_path / "patient.json"
+    assert main(["export-patient", str(patient_id), "--out", str(out)]) == 0
+    record = json.loads(out.read_text())
+    assert validate_patient_record(record) == [] and record["patient"] == {"id": patient_id}
+    assert [p["id"] for p in record["procedures"]] == [procedure["id"]]
+    assert KEY.lower() not in out.read_text().lower()
+    with session_scope(write=False) as session:
+        via = [e.detail.get("via") for e in session.exec(select(AuditEvent).where(
+            AuditEvent.action == "export_patient_record", AuditEvent.target_id == patient_id)).all()]
+    assert via == ["cli"]
+    assert main(["export-patient", "999999", "--out", str(out)]) == 2
