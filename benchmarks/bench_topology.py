@@ -8,7 +8,7 @@
 
 --synth runs the layer as `lesionmap analyze` does (default settings, stride auto) on each procedure that
 `lesionmap synth` wrote and scores the adopted variant (entry_tp050) on the withdrawal and re-pass
-frames against the ground-truth place, at --synth-tolerance mm of arc length (the realistic-speed table of benchmarks/RESULTS.md).
+frames against the ground-truth place, at --synth-tolerance mm of arc length and at 10 mm (the realistic-speed table of benchmarks/RESULTS.md).
 
 --places scores each folder holding video.mp4 + places.json (true place z_mm per frame, the independent
 renderer's format) as shared/reference/independent-l1/README.md defines it: every variant, at 10 and
@@ -109,8 +109,9 @@ def synth_accuracy(dirs: list[Path], tolerance: float, json_path: Path | None) -
     from app.pipeline.topology import ADOPTED, mapping_revisits
     from app.synth.truth import load_truth
 
-    cols = ("procedure", "speed", "frames", "precision", "recall", "localized_returning", "localized_all",
-            "nodes", "rejected", "seq_step", "max_skipped", "mapping_revisits", "layer_s")
+    cols = ("procedure", "look", "speed", "frames", "precision", "recall", "precision_10mm", "recall_10mm",
+            "localized_returning", "localized_all", "nodes", "rejected", "seq_step", "max_skipped", "revisit_gap",
+            "events", "mapping_revisits", "layer_s")
     print(" | ".join(cols))
     rows = []
     for d in dirs:
@@ -120,9 +121,14 @@ def synth_accuracy(dirs: list[Path], tolerance: float, json_path: Path | None) -
         layer_s = time.perf_counter() - t
         doc = result.to_json()
         s = evaluate_variant(doc, ADOPTED, truth.arc_length, tolerance, truth.phase != "insertion")
+        s10 = evaluate_variant(doc, ADOPTED, truth.arc_length, 10.0, truth.phase != "insertion")
         cfg = truth.manifest.get("config", {})
-        row = {"procedure": str(d), "speed": cfg.get("speed", "fast"), "frames": int(truth.arc_length.size),
+        row = {"procedure": str(d), "look": cfg.get("look", "default"), "speed": cfg.get("speed", "fast"),
+               "frames": int(truth.arc_length.size),
                "precision": round(s.returning_precision, 3), "recall": round(s.returning_recall, 3),
+               "precision_10mm": round(s10.returning_precision, 3), "recall_10mm": round(s10.returning_recall, 3),
+               "revisit_gap": doc["params"]["revisit_gap"],
+               "events": doc["variants"][ADOPTED]["summary"]["events"],
                "localized_returning": round(s.returning_localized / max(s.returning_queries, 1), 3),
                "localized_all": doc["variants"][ADOPTED]["summary"]["localized_fraction"],
                "nodes": len(doc["nodes"]), "rejected": len(doc["rejected"]),
