@@ -179,13 +179,14 @@ def _without_times(record: dict) -> dict:
 def test_the_command_line_exports_the_patient_record(client, procedure, tmp_path):
     from app.cli import main
 
-    patient_id = _link(client, procedure["id"]).json()["patient_id"]
+    key = f"CLI-{procedure['id']}-{tmp_path.name}"   # a patient of its own: the suite shares one database
+    patient_id = _link(client, procedure["id"], key).json()["patient_id"]
     out = tmp_path / "patient.json"
     assert main(["export-patient", str(patient_id), "--out", str(out)]) == 0
     record = json.loads(out.read_text())
     assert validate_patient_record(record) == [] and record["patient"] == {"id": patient_id}
     assert [p["id"] for p in record["procedures"]] == [procedure["id"]]
-    assert KEY.lower() not in out.read_text().lower()
+    assert key.lower() not in out.read_text().lower()
     with session_scope(write=False) as session:
         via = [e.detail.get("via") for e in session.exec(select(AuditEvent).where(
             AuditEvent.action == "export_patient_record", AuditEvent.target_id == patient_id)).all()]
