@@ -14,15 +14,16 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from sqlmodel import Session, select
+from sqlmodel import Session, func, select
 
 from app.core.config import Settings
-from app.models import CrossDecision, CrossLink, Procedure, User
+from app.models import AuditEvent, CrossDecision, CrossLink, Job, Procedure, User
 from app.pipeline.identity import DecisionEvent
 from app.pipeline.identity.cross import B_OFFSET, CrossPair, patient_lesions
 from app.services.identity_state import current
-from app.services.patients import procedures_of
+from app.services.patients import patient_of, procedures_of
 from app.stores.database import tracks_of
+from app.workers import runner
 
 SCHEMA_VERSION = "lesionmap.patient/1"
 SCHEMA_PATH = Path(__file__).resolve().parents[1] / "schemas" / "patient.schema.json"
@@ -70,6 +71,43 @@ def link_state(session: Session, earlier_id: int, later_id: int) -> LinkState | 
 
 def consecutive(procedures: list[Procedure]) -> list[tuple[Procedure, Procedure]]:
     return list(zip(procedures, procedures[1:], strict=False))
+
+
+class LinkRefused(Exception):
+    def __init__(self, status: int, detail: str) -> None:
+        super().__init__(detail)
+        self.status, self.detail = status, detail
+
+
+def check_pair(session: Session, patient_id: int, earlier_id: int, later_id: int) -> None:
+    """Only consecutive examinations of one patient are linked: anything else would join lesions of
+    different people, or skip the examination between."""
+    pairs = {(a.id, b.id) for a, b in consecutive(procedures_of(session, patient_id))}
+    if (earlier_id, later_id) not in pairs:
+        raise LinkRefused(422, f"procedures {earlier_id} and {later_id} are not consecutive examinations of "
+                               f"patient {patient_id}")
+
+
+def enqueue_link(session: Session, user: User, earlier_id: int, later_id: int, patient_id: int | None = None
+                 ) -> Job:
+    """Start the job that links the later procedure to the earlier one, audited. The one way a
+    cross_exam job starts, whichever route asks: `patient_id` None takes the later procedure's patient."""
+    if patient_id is None:
+        patient_id = patient_of(session, later_id)
+        if patient_id is None:
+            raise LinkRefused(422, f"procedure {later_id} belongs to no patient: link both examinations to "
+                                   "their patient first")
+    check_pair(session, patient_id, earlier_id, later_id)
+    running = session.exec(select(func.count()).select_from(Job).where(
+        Job.procedure_id == later_id, Job.stage == "cross_exam", Job.status.in_(["queued", "running", "waiting"]))).one()
+    if running:
+        raise LinkRefused(409, "a link job of this procedure is already queued or running")
+    params = {"earlier": earlier_id}
+    session.add(AuditEvent(user_id=user.id, action="enqueue", target_type="procedure", target_id=later_id,
+                           detail={"stage": "cross_exam", "params": params, "patient_id": patient_id}))
+    job = runner.enqueue(session, later_id, "cross_exam", params)
+    session.refresh(job)
+    return job
 
 
 def _sighting(procedure: Procedure, lesion_id: int, tracks: list[int], by_track: dict[int, dict[str, Any]]

@@ -192,3 +192,42 @@ def test_the_command_line_exports_the_patient_record(client, procedure, tmp_path
             AuditEvent.action == "export_patient_record", AuditEvent.target_id == patient_id)).all()]
     assert via == ["cli"]
     assert main(["export-patient", "999999", "--out", str(out)]) == 2
+
+
+def test_the_generic_job_route_keeps_the_patient_rules(app, client, tmp_path):
+    from tests.utils.videos import write_blob_video
+
+    video = write_blob_video(tmp_path / "p.mp4", frames=30)
+    a, b, c = (client.post("/api/procedures", params={"filename": f"{n}.mp4"}, content=video.read_bytes()
+                           ).json()["procedure"]["id"] for n in "abc")
+
+    def cross(later: int, earlier: int):
+        return client.post(f"/api/procedures/{later}/jobs", json={"stage": "cross_exam", "params": {"earlier": earlier}})
+
+    def cross_jobs(pid: int) -> list:
+        return [j for j in client.get(f"/api/procedures/{pid}/jobs").json()["data"] if j["stage"] == "cross_exam"]
+
+    # no patient at all
+    refused = cross(b, a)
+    assert refused.status_code == 422 and "no patient" in refused.json()["detail"], refused.text
+    # two patients
+    _link(client, a, f"GUARD-A-{tmp_path.name}")
+    _link(client, b, f"GUARD-B-{tmp_path.name}")
+    refused = cross(b, a)
+    assert refused.status_code == 422 and "not consecutive examinations" in refused.json()["detail"], refused.text
+    # one patient, but not consecutive (c lies between) or the wrong way round
+    _link(client, a, f"GUARD-B-{tmp_path.name}")
+    _link(client, c, f"GUARD-B-{tmp_path.name}")
+    assert cross(c, a).status_code == 422 and cross(a, b).status_code == 422
+    assert not any(cross_jobs(p) for p in (a, b, c))
+    with TestClient(app) as reviewer:
+        login(reviewer, new_user("reviewer"))
+        assert reviewer.post(f"/api/procedures/{b}/jobs", json={"stage": "cross_exam", "params": {"earlier": a}}
+                             ).status_code == 403
+    started = cross(b, a)
+    assert started.status_code == 201, started.text
+    assert started.json()["stage"] == "cross_exam" and [j["id"] for j in cross_jobs(b)] == [started.json()["id"]]
+    with session_scope(write=False) as session:
+        event = session.exec(select(AuditEvent).where(AuditEvent.action == "enqueue", AuditEvent.target_id == b)
+                             .order_by(AuditEvent.id.desc())).first()
+        assert event.detail["stage"] == "cross_exam" and event.detail["patient_id"] is not None

@@ -13,6 +13,7 @@ from app.api.fields import DbId
 from app.api.responses import errors
 from app.core.fields import Text
 from app.models import AuditEvent, Job, JobPublic, JobsPublic
+from app.services.cross_exam import LinkRefused, enqueue_link
 from app.stages import STAGES
 from app.workers import runner
 
@@ -48,11 +49,17 @@ def read_procedure_jobs(procedure: ProcedureDep, session: SessionDep) -> JobsPub
 
 
 @router.post("/procedures/{procedure_id}/jobs", response_model=JobPublic, status_code=status.HTTP_201_CREATED,
-             responses=errors(409))
+             responses=errors(409, 422))
 def create_job(procedure: ProcedureDep, body: JobCreate, session: SessionDep, user: WriterUser) -> Job:
     if body.stage not in STAGES:
         raise HTTPException(status_code=422, detail=f"unknown stage {body.stage!r}; one of {sorted(STAGES)}")
     params = _checked_params(body.stage, body.params, procedure.frame_count)
+    if body.stage == "cross_exam":
+        # the patient rules hold here too: one patient, consecutive examinations
+        try:
+            return enqueue_link(session, user, params["earlier"], procedure.id)
+        except LinkRefused as exc:
+            raise HTTPException(status_code=exc.status, detail=exc.detail) from None
     running = session.exec(select(func.count()).select_from(Job).where(
         Job.procedure_id == procedure.id, Job.stage == body.stage, Job.status.in_(["queued", "running", "waiting"]))).one()
     if running:

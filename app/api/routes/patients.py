@@ -13,7 +13,6 @@ from fastapi.exception_handlers import request_validation_exception_handler
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from pydantic import BaseModel
-from sqlalchemy import func
 from sqlmodel import select
 
 from app.api.deps import CurrentUser, ProcedureDep, SessionDep, SettingsDep, WriterUser
@@ -24,8 +23,14 @@ from app.core.fields import JsonInt, Note
 from app.models import AuditEvent, CrossDecision, Job, JobPublic, Patient
 from app.services import patients as service
 from app.services.audit import audit_now
-from app.services.cross_exam import consecutive, link_state, patient_record
-from app.workers import runner
+from app.services.cross_exam import (
+    LinkRefused,
+    check_pair,
+    consecutive,
+    enqueue_link,
+    link_state,
+    patient_record,
+)
 
 router = APIRouter(prefix="/api", tags=["patients"])
 KEY_ROUTE = "/api/procedures/{procedure_id}/patient"
@@ -155,10 +160,10 @@ def read_patient(patient_id: DbId, session: SessionDep, user: CurrentUser) -> Pa
 
 
 def _consecutive_pair(session: SessionDep, patient_id: int, earlier_id: int, later_id: int) -> None:
-    pairs = {(a.id, b.id) for a, b in consecutive(service.procedures_of(session, patient_id))}
-    if (earlier_id, later_id) not in pairs:
-        raise HTTPException(status_code=422, detail=f"procedures {earlier_id} and {later_id} are not consecutive "
-                            f"examinations of patient {patient_id}")
+    try:
+        check_pair(session, patient_id, earlier_id, later_id)
+    except LinkRefused as exc:
+        raise HTTPException(status_code=exc.status, detail=exc.detail) from None
 
 
 @router.post("/patients/{patient_id}/links", response_model=JobPublic, status_code=status.HTTP_201_CREATED,
@@ -166,18 +171,10 @@ def _consecutive_pair(session: SessionDep, patient_id: int, earlier_id: int, lat
 def create_link(patient_id: DbId, body: LinkCreate, session: SessionDep, user: WriterUser) -> Job:
     """Start the job that links a later procedure to the earlier one (progress: GET /api/jobs/{id})."""
     _get_patient(session, patient_id)
-    _consecutive_pair(session, patient_id, body.earlier_id, body.later_id)
-    running = session.exec(select(func.count()).select_from(Job).where(
-        Job.procedure_id == body.later_id, Job.stage == "cross_exam",
-        Job.status.in_(["queued", "running", "waiting"]))).one()
-    if running:
-        raise HTTPException(status_code=409, detail="a link job of this procedure is already queued or running")
-    params = {"earlier": body.earlier_id}
-    session.add(AuditEvent(user_id=user.id, action="enqueue", target_type="procedure", target_id=body.later_id,
-                           detail={"stage": "cross_exam", "params": params, "patient_id": patient_id}))
-    job = runner.enqueue(session, body.later_id, "cross_exam", params)
-    session.refresh(job)
-    return job
+    try:
+        return enqueue_link(session, user, body.earlier_id, body.later_id, patient_id)
+    except LinkRefused as exc:
+        raise HTTPException(status_code=exc.status, detail=exc.detail) from None
 
 
 def _link_view(session: SessionDep, earlier_id: int, later_id: int) -> dict[str, Any]:
