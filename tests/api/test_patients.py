@@ -194,6 +194,52 @@ def test_the_command_line_exports_the_patient_record(client, procedure, tmp_path
     assert main(["export-patient", "999999", "--out", str(out)]) == 2
 
 
+def _upload(client, path, **complete):
+    data = path.read_bytes()
+    upload = client.post("/api/uploads", json={"filename": path.name, "size": len(data)}).json()
+    put = client.put(f"/api/uploads/{upload['id']}", content=data,
+                     headers={"Content-Range": f"bytes 0-{len(data) - 1}/{len(data)}"})
+    assert put.status_code == 200, put.text
+    return upload["id"], put
+
+
+def test_the_key_given_at_upload_links_the_new_procedure(client, tmp_path, caplog):
+    from tests.utils.videos import write_blob_video
+
+    key = f"UPLOAD-{tmp_path.name}-Ünï"
+    video = write_blob_video(tmp_path / "given.mp4", frames=30)
+    caplog.set_level(logging.DEBUG)
+    upload_id, put = _upload(client, video)
+    # a bad key refuses the completion without quoting it, and the upload waits for a good one
+    for bad in ("   ", "MRN-777" * 40, ["MRN-777"]):
+        refused = client.post(f"/api/uploads/{upload_id}/complete", json={"patient_key": bad})
+        assert refused.status_code == 422 and "MRN-777" not in refused.text, refused.text
+    bare = client.post(f"/api/uploads/{upload_id}/complete", content=b'"MRN-777"',
+                       headers={"content-type": "application/json"})
+    assert bare.status_code == 422 and "MRN-777" not in bare.text
+    done = client.post(f"/api/uploads/{upload_id}/complete", json={"patient_key": key})
+    assert done.status_code == 201, done.text
+    pid = done.json()["procedure"]["id"]
+    patient_id = client.get(f"/api/procedures/{pid}/patient").json()["patient_id"]
+    assert patient_id is not None
+    # the same key later, spaced and cased otherwise, is the same patient
+    other = _link(client, client.post("/api/procedures", params={"filename": "b.mp4"}, content=video.read_bytes()
+                                      ).json()["procedure"]["id"], f" {key.lower()} ")
+    assert other.json()["patient_id"] == patient_id and other.json()["new_patient"] is False
+    said = _everything_said(put, done, other)
+    for form in (key, "MRN-777"):
+        assert form.lower() not in said.lower() and form.lower() not in caplog.text.lower()
+        assert form.lower() not in _audit_text().lower()
+    with session_scope(write=False) as session:
+        assert session.exec(select(AuditEvent).where(AuditEvent.action == "patient_link",
+                                                     AuditEvent.target_id == pid)).first() is not None
+    # without a key the upload is as before: no patient
+    plain_id, _ = _upload(client, video)
+    plain = client.post(f"/api/uploads/{plain_id}/complete")
+    assert plain.status_code == 201, plain.text
+    assert client.get(f"/api/procedures/{plain.json()['procedure']['id']}/patient").json() == {"patient_id": None}
+
+
 def test_the_generic_job_route_keeps_the_patient_rules(app, client, tmp_path):
     from tests.utils.videos import write_blob_video
 

@@ -34,13 +34,14 @@ from app.services.cross_exam import (
 
 router = APIRouter(prefix="/api", tags=["patients"])
 KEY_ROUTE = "/api/procedures/{procedure_id}/patient"
+KEY_ROUTES = (KEY_ROUTE, "/api/uploads/{upload_id}/complete")
 
 
 async def hide_patient_key(request: Request, exc: RequestValidationError) -> JSONResponse:
-    """A refused body of the route that takes a patient key is answered without the input, which may
+    """A refused body of a route that takes a patient key is answered without the input, which may
     be the key (FastAPI quotes each refused value)."""
     route = request.scope.get("route")
-    if getattr(route, "path", None) != KEY_ROUTE:
+    if getattr(route, "path", None) not in KEY_ROUTES:
         return await request_validation_exception_handler(request, exc)
     detail = [{k: v for k, v in e.items() if k not in ("input", "ctx")} for e in exc.errors()]
     return JSONResponse(status_code=422, content={"detail": jsonable_encoder(detail)})

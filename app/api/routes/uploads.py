@@ -4,7 +4,7 @@ as a procedure whose ingest job starts at once."""
 from __future__ import annotations
 
 import re
-from typing import Annotated
+from typing import Annotated, Any
 
 from fastapi import APIRouter, HTTPException, Query, Request, status
 from pydantic import BaseModel, Field
@@ -15,10 +15,17 @@ from app.api.responses import errors
 from app.api.schemas import UploadResult, UploadState
 from app.core.fields import Filename, JsonInt, Name
 from app.models import AuditEvent, JobPublic, ProcedurePublic, User
+from app.services import patients
 from app.services.procedures import register_video
 from app.services.uploads import ResumableUploads, StoredVideo, UploadError, store_stream
 
 router = APIRouter(prefix="/api", tags=["procedures"])
+
+
+class UploadComplete(BaseModel):
+    # any JSON value is taken here and judged by the patient service, whose messages never quote it
+    patient_key: Any = Field(None, description="the patient's pseudonymous key: the new procedure is put under "
+                             "that patient (stored only as a keyed hash, as POST /api/procedures/{id}/patient)")
 
 
 class UploadCreate(BaseModel):
@@ -46,8 +53,10 @@ def audit(session: SessionDep, user: User, action: str, **detail: object) -> Non
 
 
 def _register(session: SessionDep, settings: SettingsDep, user: WriterUser, stored: StoredVideo, filename: str,
-              name: str | None) -> UploadResult:
+              name: str | None, patient_key: Any = None) -> UploadResult:
     procedure, job = register_video(session, settings, user.id, stored, filename, name)
+    if patient_key is not None:
+        patients.link(session, settings, procedure, patient_key, user)
     return UploadResult(procedure=ProcedurePublic.model_validate(procedure), job=JobPublic.model_validate(job))
 
 
@@ -123,15 +132,24 @@ async def append_upload(upload_id: str, request: Request, user: WriterUser, sett
 
 
 @router.post("/uploads/{upload_id}/complete", response_model=UploadResult, status_code=status.HTTP_201_CREATED,
-             responses=errors(409))
-def complete_upload(upload_id: str, session: SessionDep, user: WriterUser, settings: SettingsDep) -> UploadResult:
+             responses=errors(409, 422))
+def complete_upload(upload_id: str, session: SessionDep, user: WriterUser, settings: SettingsDep,
+                    body: UploadComplete | None = None) -> UploadResult:
+    """Check the whole video and make it a procedure; with `patient_key`, under that patient (audited).
+    A bad key is refused before anything is made, and the upload waits for the next completion."""
+    key = body.patient_key if body else None
+    if key is not None:
+        try:
+            patients.key_hash(settings, key)
+        except patients.PatientKeyError as exc:
+            raise HTTPException(status_code=422, detail=str(exc)) from None
     uploads = ResumableUploads(settings)
     try:
         upload = uploads.get(upload_id, user.id)
         stored = uploads.complete(upload)
     except UploadError as exc:
         raise _upload_error(exc) from exc
-    return _register(session, settings, user, stored, upload.filename, upload.name or None)
+    return _register(session, settings, user, stored, upload.filename, upload.name or None, key)
 
 
 @router.delete("/uploads/{upload_id}", status_code=status.HTTP_204_NO_CONTENT)

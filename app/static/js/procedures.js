@@ -49,7 +49,9 @@ form?.addEventListener("submit", async (event) => {
   cancel.hidden = false;
   showStatus(status, `uploading ${file.name} (${fmtBytes(file.size)})…`);
   try {
-    await uploadFile(file, $("upload-name").value, view, { signal: sending.signal, onChecking: () => { cancel.hidden = true; } });
+    await uploadFile(file, $("upload-name").value, view, {
+      signal: sending.signal, onChecking: () => { cancel.hidden = true; }, patientKey: $("upload-patient-key").value,
+    });
     view.hide();
     showStatus(status, "uploaded", "ok");
     form.reset();

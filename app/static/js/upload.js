@@ -92,7 +92,9 @@ async function discard(file, path) {
 // `report` is a progress view (progress.js): show(sent, total, note), wait(note), interrupted().
 // `signal` (an AbortController's) cancels; `onChecking()` is called when every byte is sent and the
 // server checks the video, from when a cancel no longer applies (the procedure is being made).
-export async function uploadFile(file, name, report, { signal, onChecking } = {}) {
+// `patientKey` (optional) puts the new procedure under that patient; it goes in the completion's body,
+// never in a URL.
+export async function uploadFile(file, name, report, { signal, onChecking, patientKey } = {}) {
   const upload = await startOrResume(file, name);
   const path = `/api/uploads/${encodeURIComponent(upload.id)}`;
   const cancelled = () => signal?.aborted;
@@ -130,13 +132,23 @@ export async function uploadFile(file, name, report, { signal, onChecking } = {}
     if (cancelled()) return await discard(file, path);
     onChecking?.();
     report.wait("checking the video (checksum, frames)…");
-    const result = await api(`${path}/complete`, { method: "POST" });
+    const key = patientKey?.trim();
+    let result;
+    try {
+      result = await api(`${path}/complete`, { method: "POST", body: key ? { patient_key: key } : undefined });
+    } catch (err) {
+      // a refused key is answered before the video is checked: the server keeps every byte for the next try
+      if (err.status === 422 && String(err.detail).startsWith("the patient key")) err.keepUpload = true;
+      throw err;
+    }
     remembered.drop(fileKey(file));
     return result;
   } catch (err) {
     // The upload itself refused (not a video, too large, expired): the next try starts a new one. A
-    // lapsed login (401) or a lost connection keeps it, to resume after logging in again.
-    if (err instanceof ApiError && [400, 404, 410, 413, 415, 422].includes(err.status)) remembered.drop(fileKey(file));
+    // lapsed login (401), a lost connection or a refused patient key keeps it, to resume after.
+    if (err instanceof ApiError && !err.keepUpload && [400, 404, 410, 413, 415, 422].includes(err.status)) {
+      remembered.drop(fileKey(file));
+    }
     throw err;
   }
 }
