@@ -25,7 +25,7 @@ from schemathesis.python import asgi
 from sqlmodel import delete
 
 from app.core.db import session_scope
-from app.models import LoginFailure
+from app.models import LoginFailure, SightingProposal
 from tests.utils.users import PASSWORD, new_user
 from tests.utils.videos import blob_box, write_blob_video
 
@@ -77,8 +77,27 @@ def _seed(client, host: str, token: str, tmp_path) -> dict[str, object]:
     tracks = client.get(f"{host}/api/procedures/{pid}/tracks").json()
     jobs = client.get(f"{host}/api/procedures/{pid}/jobs").json()["data"]
     upload = client.post(f"{host}/api/uploads", json={"filename": "x.mp4", "size": 100}, headers=headers).json()
+    later = client.post(f"{host}/api/procedures", params={"filename": "later.mp4"}, data=video, headers=headers)
+    assert later.status_code == 201, later.text
+    later_id = later.json()["procedure"]["id"]
+    for procedure in (pid, later_id):  # two examinations of one patient, for the patient routes' ids
+        linked = client.post(f"{host}/api/procedures/{procedure}/patient", json={"patient_key": "FUZZ-0001"},
+                             headers=headers)
+        assert linked.status_code < 300, linked.text
     return {"procedure_id": pid, "prompt_id": prompts[0], "track_id": tracks[0]["id"], "job_id": jobs[-1]["id"],
-            "upload_id": upload["id"], "registry_index": 3, "frame": 10, "kind": "viser"}
+            "upload_id": upload["id"], "registry_index": 3, "frame": 10, "kind": "viser",
+            "patient_id": linked.json()["patient_id"], "earlier_id": pid, "later_id": later_id,
+            "proposal_id": _proposal(pid, prompts[0])}
+
+
+def _proposal(procedure_id: int, prompt_id: int) -> int:
+    """A pending sighting proposal: a blob video's search seldom proposes one, and its routes need an id."""
+    with session_scope() as session:
+        proposal = SightingProposal(procedure_id=procedure_id, source_prompt_id=prompt_id, frame=25,
+                                    x0=10, y0=10, x1=40, y1=40, score=0.7, rank=0)
+        session.add(proposal)
+        session.commit()
+        return proposal.id
 
 
 def _app():
