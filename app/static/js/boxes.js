@@ -21,6 +21,7 @@ export class BoxEditor {
     this.trackBoxes = [];
     this.frame = 0;
     this.selected = null;
+    this.selectedTrack = null;  // the track whose box corrections.js lets the physician drag
     this.drawing = false;
     this.undoStack = [];
     this.renamed = new Map();  // prompt ids re-created by an undo: old id -> new id
@@ -202,7 +203,15 @@ export class BoxEditor {
     const stroke = this.info.width / Math.max(1, this.svg.clientWidth || this.info.width);
     for (const t of this.trackBoxes) {
       const [x0, y0, x1, y1] = t.box;
-      nodes.push(svgEl("rect", { x: x0, y: y0, width: x1 - x0, height: y1 - y0, class: "track-box", "stroke-width": 2 * stroke }));
+      // A physician corrects a track by dragging its box or its corners (corrections.js).
+      const sel = this.info.writable && t.id === this.selectedTrack;
+      nodes.push(svgEl("rect", { x: x0, y: y0, width: x1 - x0, height: y1 - y0, "stroke-width": (sel ? 3 : 2) * stroke,
+        class: `track-box${this.info.writable ? " correctable" : ""}${sel ? " selected" : ""}`, "data-track": t.id }));
+      if (sel) {
+        const h = 5 * stroke;
+        [[x0, y0], [x1, y0], [x1, y1], [x0, y1]].forEach(([cx, cy], i) => nodes.push(svgEl("rect", {
+          x: cx - h, y: cy - h, width: 2 * h, height: 2 * h, class: `handle h${i}`, "data-track": t.id, "data-corner": i })));
+      }
       nodes.push(svgEl("text", { x: x0, y: Math.max(y0 - 3 * stroke, 12 * stroke), class: "box-label", "font-size": 12 * stroke }));
       nodes.at(-1).textContent = `track ${t.id}`;
     }

@@ -149,7 +149,9 @@ export class Player {
     const frame = this.loading * this.info.stride;
     this.loading = null;
     if (this.playing) return;
-    if (frame === this.frame && this.shownFrame !== frame) {  // first: the video has not shown it yet
+    // First: the video has not shown it yet, or a JPEG of another frame is up over the video (the
+    // video's frame behind it may be this one, left from before: its seek then shows nothing new).
+    if (frame === this.frame && (this.shownFrame !== frame || (this.imgFrame !== null && this.imgFrame !== frame))) {
       this.imgFrame = frame;
       this.jpegFirst += 1;
       this.img.hidden = false;

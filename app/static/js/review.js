@@ -7,6 +7,10 @@ const info = procedureInfo();
 const status = $("review-status");
 const say = (t, k = "") => showStatus(status, t, k);
 let items = [], at = 0, fromQueue = true, lastDecided = [];
+// Pairs decided before a physician corrected one of their tracks: the decision stands; look again.
+let changed = new Set();
+const pairKey = (a, b) => `${Math.min(a, b)}:${Math.max(a, b)}`;
+const CHANGED = "track changed since decided";
 
 function count(label, value, hint) { return el("div", { class: "count", title: hint }, el("strong", {}, value ?? "–"), label); }
 
@@ -23,10 +27,14 @@ async function loadSummary() {
 async function loadItems() {
   const queue = await api(`/api/procedures/${info.id}/identity/queue`);
   fromQueue = queue.count > 0;
+  changed = new Set((queue.changed || []).map((d) => pairKey(d.a, d.b)));
   items = fromQueue ? queue.data : await api(`/api/procedures/${info.id}/identity/pairs`);
   $("queue-note").textContent = fromQueue ? `${queue.count} pair(s) wait for a decision.`
     : items.length ? `The review queue is empty; you may review any of the ${items.length} scored pair(s) (auto-merged and auto-rejected ones included).`
       : "No pairs to review.";
+  if (changed.size) {
+    $("queue-note").append(` ${CHANGED[0].toUpperCase()}${CHANGED.slice(1)}: ${(queue.changed || []).map((d) => `#${d.a} · #${d.b} (${d.action})`).join(", ")}.`);
+  }
   at = Math.min(at, Math.max(0, items.length - 1));
   render();
 }
@@ -47,7 +55,8 @@ function render() {
   const proposal = item.proposal ? el("span", { class: `badge ${item.proposal === "auto-merge" ? "ok" : item.proposal === "reject" ? "bad" : ""}` }, item.proposal) : null;
   box.replaceChildren(
     el("p", {}, `Pair ${at + 1} of ${items.length}: tracks `, el("strong", {}, `#${item.a} and #${item.b}`), " · score ",
-      el("span", { class: "score", "data-score": item.score }, fmtNum(item.score, 3)), " ", proposal),
+      el("span", { class: "score", "data-score": item.score }, fmtNum(item.score, 3)), " ", proposal,
+      changed.has(pairKey(item.a, item.b)) ? el("span", { class: "badge flag track-changed", title: "a track of this pair was corrected after the decision; it stays in force" }, CHANGED) : null),
     el("div", { class: "pair" }, view(item.a, item.evidence?.a), view(item.b, item.evidence?.b)),
     el("table", { class: "paper" }, el("thead", {}, el("tr", {}, el("th", {}, "Component"), el("th", {}, "Value"))),
       el("tbody", {}, Object.entries(comp).map(([k, v]) => el("tr", {}, el("td", {}, k), el("td", {}, v === null ? "– (not available)" : fmtNum(v, 3)))))),
@@ -61,7 +70,7 @@ async function loadLog() {
   // A stale decision named tracks that were re-run since: it stays in the log and shapes nothing.
   $("decisions").replaceChildren(...(log.length ? log.slice().reverse().map((d) => el("tr", { "data-action": d.action, class: d.stale ? "stale" : "" },
     el("td", {}, new Date(d.at).toLocaleString()), el("td", {}, d.user || `user ${d.user_id}`),
-    el("td", {}, d.stale ? `${d.action} (stale: tracks re-run)` : d.action),
+    el("td", {}, d.stale ? `${d.action} (stale: tracks re-run)` : d.action, d.track_changed ? el("span", { class: "badge flag track-changed" }, CHANGED) : null),
     el("td", {}, `#${d.a} · #${d.b}`), el("td", {}, d.note))) : [el("tr", {}, el("td", { colspan: 5, class: "meta" }, "No decisions yet."))]));
 }
 

@@ -56,8 +56,8 @@ export function lostRuns(frames, first, last) {
 }
 
 export class Tracks {
-  constructor(info, { lanes, list, detail, masks, onSeek, onBoxes }) {
-    Object.assign(this, { info, lanes, list, detail, masks, onSeek, onBoxes });
+  constructor(info, { lanes, list, detail, masks, onSeek, onBoxes, laneMarks = () => [], onSelect = () => {} }) {
+    Object.assign(this, { info, lanes, list, detail, masks, onSeek, onBoxes, laneMarks, onSelect });
     this.tracks = [];
     this.frames = new Map();  // track id -> {index: Map(frame -> i), frames}
     this.selected = null;
@@ -89,7 +89,8 @@ export class Tracks {
       const lost = lostRuns(this.frames.get(t.id), first, last).map(([a, b]) => el("span", { class: "lane-lost",
         style: `left:${this.xPct(a)}%;width:max(2px,${this.xPct(b) - this.xPct(a)}%)`,
         title: `Track ${t.id}: lesion lost, frames ${a}–${b} (no box claimed)` }));
-      return el("div", { class: "lane", "data-track": t.id }, el("span", { class: "lane-label" }, `#${t.id}`), bar, ...lost, rep);
+      return el("div", { class: "lane", "data-track": t.id }, el("span", { class: "lane-label" }, `#${t.id}`), bar, ...lost, rep,
+        ...this.laneMarks(t));
     });
     this.lanes.replaceChildren(...rows, this.playhead);
     this.lanes.hidden = !rows.length;
@@ -117,6 +118,7 @@ export class Tracks {
     this.renderLanes();
     this.renderList();
     this.showDetail(id);
+    this.onSelect(id);
   }
 
   showDetail(id) {

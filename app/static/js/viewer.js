@@ -3,6 +3,7 @@ import { api } from "./api.js";
 import { $, el, fmtPct, problemList, procedureInfo, showStatus } from "./dom.js";
 import { watchJobs } from "./jobs.js";
 import { BoxEditor } from "./boxes.js";
+import { Corrections } from "./corrections.js";
 import { Player } from "./player.js";
 import { Proposals } from "./proposals.js";
 import { drawGrowth, Timeline } from "./timeline.js";
@@ -19,7 +20,13 @@ $("video").hidden = !useVideo;
 const player = new Player(info, { img: $("frame"), video: useVideo ? $("video") : null, wrap: $("frame-wrap"), scrub: $("scrub"), label: $("frame-label"), gotoInput: $("goto"), playButton: $("play") });
 const boxes = new BoxEditor(info, $("boxes"), { onStatus: say, onChange: renderPrompts });
 const tracks = new Tracks(info, { lanes: $("lanes"), list: $("track-list"), detail: $("track-detail"), masks: $("masks"),
-  onSeek: (frame) => player.showVideoFrame(frame), onBoxes: (b) => boxes.setTrackBoxes(b) });
+  onSeek: (frame) => player.showVideoFrame(frame), onBoxes: (b) => boxes.setTrackBoxes(b),
+  laneMarks: (t) => corrections.laneMarks(t), onSelect: (id) => corrections.onSelect(id) });
+const corrections = new Corrections(info, { tracks, boxes, svg: $("boxes"), status,
+  buttons: { accept: $("kf-accept"), redraw: $("kf-redraw"), deleteKeyframe: $("kf-delete"), end: $("kf-end"),
+    split: $("kf-split"), join: $("kf-join"), undo: $("kf-undo") },
+  onSeek: (frame) => { player.pause(); player.showVideoFrame(frame); }, onJob: (job) => jobs.track(job),
+  promptFrame: (t) => boxes.prompts.find((p) => p.id === t.prompt_id)?.frame ?? null });
 const timeline = new Timeline(info, $("timeline"), $("timeline-overlay"), { writable: info.writable,
   onPick: (frame, a) => { player.pause(); player.showVideoFrame(a ? a.video_frame : frame); showNode(a); },
   onCutDrag: (frame) => setCut(frame) });
@@ -28,11 +35,12 @@ const proposals = new Proposals(info, { list: $("proposal-list"), status: $("pro
   onAccepted: (done) => { if (done.job_id) jobs.track({ id: done.job_id, stage: "tracking", status: "queued" }); boxes.load().catch(() => {}); },
   onJob: (job) => jobs.track(job),
   trackOf: (id) => tracks.tracks.find((t) => t.id === id) || null });
-window.lesionmapViewer = { player, boxes, tracks, timeline, proposals };  // for the browser tests' measurements
+window.lesionmapViewer = { player, boxes, tracks, timeline, proposals, corrections };  // for the browser tests' measurements
 
 let toldVideoProblem = false;
 player.onChange((p) => {
   boxes.setFrame(p.videoFrame);
+  corrections.setFrame(p.videoFrame);
   tracks.setFrame(p.videoFrame);
   timeline.setPlayhead(p.videoFrame);
   if (timeline.data) showNode(timeline.assignmentAt(p.videoFrame));  // the matched node follows the playhead
@@ -158,9 +166,15 @@ $("new-box")?.addEventListener("click", () => boxes.startDrawing());
 $("delete-box")?.addEventListener("click", () => boxes.deleteSelected());
 $("undo")?.addEventListener("click", () => boxes.undo());
 
+// Track corrections: K / Shift+K accept / delete a keyframe, R redraw, E / Shift+E end here forward /
+// backward, S split, G join, U undo (C/R/S/U as on the review page, where they do not clash here).
+const CORRECTION_KEYS = { k: (shift) => (shift ? corrections.deleteKeyframe() : corrections.accept()), r: () => corrections.startRedraw(),
+  e: (shift) => corrections.end(shift ? "backward" : "forward"), s: () => corrections.split(), g: () => corrections.startJoin(),
+  u: () => corrections.undo() };
+
 document.addEventListener("keydown", (e) => {
   const typing = e.target.closest?.("input:not([type=range]), select, textarea");
-  if (e.key === "Escape") { toggleHelp(false); boxes.cancel(); say(""); return; }
+  if (e.key === "Escape") { toggleHelp(false); boxes.cancel(); corrections.cancel(); say(""); return; }
   if (typing) return;
   const key = e.key.toLowerCase();
   if ((e.ctrlKey || e.metaKey) && key === "z") { e.preventDefault(); boxes.undo(); return; }
@@ -174,6 +188,7 @@ document.addEventListener("keydown", (e) => {
   else if (key === "a") { e.preventDefault(); proposals.accept(); }
   else if (key === "x") { e.preventDefault(); proposals.dismiss(); }
   else if (key === "j") { e.preventDefault(); proposals.jump(); }
+  else if (info.writable && key in CORRECTION_KEYS) { e.preventDefault(); CORRECTION_KEYS[key](e.shiftKey); }
   else if (e.key === "[" || e.key === "]") { e.preventDefault(); proposals.step(e.key === "]" ? 1 : -1); }
   else if (e.key === "?" || e.key === "F1") { e.preventDefault(); toggleHelp(); }
 });
@@ -184,7 +199,7 @@ const jobs = watchJobs(info.id, $("jobs"), (job) => {
   if (job.stage === "topology" && job.status === "done") player.framesPacked = true;  // its decode wrote the pack
   if (["topology", "localize"].includes(job.stage)) loadTopology().catch((err) => showStatus(timelineStatus, err.message, "error"));
   if (["tracking", "local3d", "identity", "localize"].includes(job.stage)) {
-    Promise.all([tracks.load(), boxes.load()]).then(() => tracks.setFrame(player.videoFrame))
+    Promise.all([tracks.load(), boxes.load()]).then(() => corrections.load()).then(() => tracks.setFrame(player.videoFrame))
       .catch((err) => say(`Tracks failed to load: ${err.message}`, "error"));
   }
   if (job.stage === "tracking" && job.status === "done") say(`Tracking done: ${job.message}.`, "ok");
@@ -193,6 +208,6 @@ const jobs = watchJobs(info.id, $("jobs"), (job) => {
 
 const start = Number(new URLSearchParams(location.search).get("frame") || 0);
 player.show(Math.round(start / info.stride));
-Promise.all([boxes.load(), tracks.load()]).then(() => { tracks.setFrame(player.videoFrame); return proposals.load(); })
+Promise.all([boxes.load(), tracks.load()]).then(() => { tracks.setFrame(player.videoFrame); return Promise.all([corrections.load(), proposals.load()]); })
   .catch((err) => say(`Could not load boxes, tracks or proposals: ${err.message}`, "error"));
 loadTopology().catch((err) => showStatus(timelineStatus, `Timeline failed: ${err.message}`, "error"));
