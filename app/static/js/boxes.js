@@ -14,6 +14,25 @@ function svgEl(tag, attrs) {
 
 const boxOf = (p) => [p.x0, p.y0, p.x1, p.y1];
 
+/** The box a drag gives at source point (x, y): `d.kind` is draw (from `d.start`), move (`d.before`
+ * shifted, kept inside the frame) or a corner resize of `d.before` (corners 0 top-left, 1 top-right,
+ * 2 bottom-right, 3 bottom-left). Shared by the prompt editor and the track corrections. */
+export function draggedBox(d, x, y, width, height) {
+  if (d.kind === "draw") {
+    return [Math.min(d.start[0], x), Math.min(d.start[1], y), Math.max(d.start[0], x), Math.max(d.start[1], y)];
+  }
+  if (d.kind === "move") {
+    const [x0, y0, x1, y1] = d.before;
+    const dx = Math.max(-x0, Math.min(width - x1, x - d.start[0]));
+    const dy = Math.max(-y0, Math.min(height - y1, y - d.start[1]));
+    return [x0 + dx, y0 + dy, x1 + dx, y1 + dy];
+  }
+  const b = [...d.before];
+  if (d.corner === 0 || d.corner === 3) b[0] = x; else b[2] = x;
+  if (d.corner === 0 || d.corner === 1) b[1] = y; else b[3] = y;
+  return [Math.min(b[0], b[2]), Math.min(b[1], b[3]), Math.max(b[0], b[2]), Math.max(b[1], b[3])];
+}
+
 export class BoxEditor {
   constructor(info, svg, { onStatus, onChange }) {
     Object.assign(this, { info, svg, onStatus, onChange });
@@ -93,20 +112,7 @@ export class BoxEditor {
     const d = this.drag;
     if (!d) return;
     const [x, y] = this._point(e);
-    if (d.kind === "draw") {
-      d.box = [Math.min(d.start[0], x), Math.min(d.start[1], y), Math.max(d.start[0], x), Math.max(d.start[1], y)];
-    } else if (d.kind === "move") {
-      const [x0, y0, x1, y1] = d.before;
-      const dx = Math.max(-x0, Math.min(this.info.width - x1, x - d.start[0]));
-      const dy = Math.max(-y0, Math.min(this.info.height - y1, y - d.start[1]));
-      d.box = [x0 + dx, y0 + dy, x1 + dx, y1 + dy];
-    } else {
-      const b = [...d.before];
-      // corners: 0 top-left, 1 top-right, 2 bottom-right, 3 bottom-left
-      if (d.corner === 0 || d.corner === 3) b[0] = x; else b[2] = x;
-      if (d.corner === 0 || d.corner === 1) b[1] = y; else b[3] = y;
-      d.box = [Math.min(b[0], b[2]), Math.min(b[1], b[3]), Math.max(b[0], b[2]), Math.max(b[1], b[3])];
-    }
+    d.box = draggedBox(d, x, y, this.info.width, this.info.height);
     this.render();
   }
 

@@ -4,6 +4,7 @@
 // track's latest correction. The server queues each and applies it in a `tracking.correct` job; the
 // corrected box is shown at once and the lane and boxes are reloaded when the correction is done.
 import { api } from "./api.js";
+import { draggedBox } from "./boxes.js";
 import { el, showStatus } from "./dom.js";
 
 const MIN_SIDE = 3;
@@ -105,19 +106,7 @@ export class Corrections {
     const d = this.drag;
     if (!d) return;
     const [x, y] = this.boxes._point(e);
-    if (d.kind === "draw") {
-      d.box = [Math.min(d.start[0], x), Math.min(d.start[1], y), Math.max(d.start[0], x), Math.max(d.start[1], y)];
-    } else if (d.kind === "move") {
-      const [x0, y0, x1, y1] = d.before;
-      const dx = Math.max(-x0, Math.min(this.info.width - x1, x - d.start[0]));
-      const dy = Math.max(-y0, Math.min(this.info.height - y1, y - d.start[1]));
-      d.box = [x0 + dx, y0 + dy, x1 + dx, y1 + dy];
-    } else {
-      const b = [...d.before];
-      if (d.corner === 0 || d.corner === 3) b[0] = x; else b[2] = x;
-      if (d.corner === 0 || d.corner === 1) b[1] = y; else b[3] = y;
-      d.box = [Math.min(b[0], b[2]), Math.min(b[1], b[3]), Math.max(b[0], b[2]), Math.max(b[1], b[3])];
-    }
+    d.box = draggedBox(d, x, y, this.info.width, this.info.height);
     this.showBox(d.id, d.box);
   }
 
