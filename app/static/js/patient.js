@@ -5,6 +5,7 @@
 import { api } from "./api.js";
 import { $, el, fmtNum, procedureInfo, showStatus } from "./dom.js";
 import { isActive } from "./jobs.js";
+import { reviewKeys } from "./review_keys.js";
 
 const info = procedureInfo();
 const say = (t, k = "") => showStatus($("patient-status"), t, k);
@@ -161,13 +162,6 @@ $("confirm")?.addEventListener("click", () => decide("confirm"));
 $("reject")?.addEventListener("click", () => decide("reject"));
 $("skip")?.addEventListener("click", () => { at = (at + 1) % Math.max(1, items.length); renderPair(); sayReview("Skipped."); });
 $("undo")?.addEventListener("click", () => lastDecided.length && decide("undo", lastDecided.at(-1)));
-document.addEventListener("keydown", (e) => {
-  if (e.target.closest?.("input, textarea, select") || e.altKey || e.metaKey) return;
-  const k = e.key.toLowerCase();
-  if (e.ctrlKey && k === "z") { e.preventDefault(); $("undo")?.click(); return; }
-  if (e.ctrlKey) return;
-  const button = { c: "confirm", r: "reject", s: "skip", u: "undo" }[k];
-  if (button && $(button) && !$(button).disabled && !$("xreview-card").hidden) { e.preventDefault(); $(button).click(); }
-});
+reviewKeys(() => !$("xreview-card").hidden);
 
 load().catch((err) => say(`Could not load the patient: ${err.message}`, "error"));

@@ -2,6 +2,7 @@
 // pair), confirm / reject / skip / undo with keys C / R / S / U, the decision log and the counts.
 import { api } from "./api.js";
 import { $, el, fmtNum, procedureInfo, showStatus } from "./dom.js";
+import { reviewKeys } from "./review_keys.js";
 
 const info = procedureInfo();
 const status = $("review-status");
@@ -93,13 +94,6 @@ $("confirm")?.addEventListener("click", () => decide("confirm"));
 $("reject")?.addEventListener("click", () => decide("reject"));
 $("skip")?.addEventListener("click", () => { at = (at + 1) % Math.max(1, items.length); render(); say("Skipped."); });
 $("undo")?.addEventListener("click", () => lastDecided.length && decide("undo", lastDecided.at(-1)));
-document.addEventListener("keydown", (e) => {
-  if (e.target.closest?.("input, textarea, select") || e.altKey || e.metaKey) return;
-  const k = e.key.toLowerCase();
-  if (e.ctrlKey && k === "z") { e.preventDefault(); $("undo")?.click(); return; }
-  if (e.ctrlKey) return;
-  const button = { c: "confirm", r: "reject", s: "skip", u: "undo" }[k];
-  if (button && $(button) && !$(button).disabled) { e.preventDefault(); $(button).click(); }
-});
+reviewKeys();
 
 Promise.all([loadSummary(), loadItems(), loadLog()]).catch((err) => say(`Could not load the review: ${err.message}`, "error"));
