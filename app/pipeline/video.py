@@ -134,16 +134,28 @@ def _planes(frame: av.VideoFrame) -> YuvPlanes:
 FullFrameSink = Callable[[int, YuvPlanes], None]
 
 
-def _resized(frame: av.VideoFrame, width: int | None, fmt: str = "rgb24") -> np.ndarray:
-    """The frame out of YUV, in `fmt` (rgb24, or bgr24 for OpenCV), scaled down to `width`."""
+def _resized(frame: av.VideoFrame, width: int | None, fmt: str = "rgb24", interpolation: str | None = None
+             ) -> np.ndarray:
+    """The frame out of YUV, in `fmt` (rgb24, or bgr24 for OpenCV), scaled down to `width` (with the
+    scaler's `interpolation`, e.g. "AREA"; None: its bilinear default)."""
     if width is None or width >= frame.width:
         return frame.to_ndarray(format=fmt)
     height = max(2, round(frame.height * width / frame.width))
-    return frame.to_ndarray(format=fmt, width=width, height=height)
+    if interpolation is None:
+        return frame.to_ndarray(format=fmt, width=width, height=height)
+    return frame.to_ndarray(format=fmt, width=width, height=height, interpolation=interpolation)
+
+
+def as_decoded(rgb: np.ndarray, width: int | None = None, interpolation: str | None = None) -> np.ndarray:
+    """An RGB image as a stage would get it decoded from a video: through 4:2:0 YUV, and scaled to
+    `width` the way the decoder scales (what evaluation needs to score a stage on its own frames)."""
+    return _resized(av.VideoFrame.from_ndarray(np.ascontiguousarray(rgb), format="rgb24").reformat(format="yuv420p"),
+                    width, interpolation=interpolation)
 
 
 def iter_frames(path: Path, stride: int = 1, width: int | None = None,
-                start: int = 0, stop: int | None = None) -> Iterator[tuple[int, np.ndarray]]:
+                start: int = 0, stop: int | None = None, interpolation: str | None = None
+                ) -> Iterator[tuple[int, np.ndarray]]:
     """Sequential decode of frames start, start+stride, ... < stop as (video frame index, rgb)."""
     container = _open(path)
     index = -1
@@ -154,7 +166,7 @@ def iter_frames(path: Path, stride: int = 1, width: int | None = None,
             if stop is not None and index >= stop:
                 break
             if index >= start and (index - start) % stride == 0:
-                yield index, _resized(frame, width)
+                yield index, _resized(frame, width, interpolation=interpolation)
     except av.error.FFmpegError as exc:
         raise damaged(index + 1, exc) from exc
     finally:
@@ -334,9 +346,10 @@ class VideoFrames:
     Frame numbers are ranks of presentation timestamps (the same numbering as video.iter_frames);
     if the stream lacks usable timestamps it falls back to sequential decoding from frame 0."""
 
-    def __init__(self, path: Path, width: int | None = None):
+    def __init__(self, path: Path, width: int | None = None, interpolation: str | None = None):
         self.path = Path(path)
         self.width = width
+        self.interpolation = interpolation  # the scaler's, when frames are scaled to `width` (see _resized)
         self._container = _open(self.path)
         stream = self._container.streams.video[0]
         self.source_size = (stream.codec_context.width, stream.codec_context.height)
@@ -366,7 +379,7 @@ class VideoFrames:
         if start >= stop:
             return
         if not self.seekable:
-            yield from iter_frames(self.path, stride, self.width, start=start, stop=stop)
+            yield from iter_frames(self.path, stride, self.width, start=start, stop=stop, interpolation=self.interpolation)
             return
         target = self._pts[start]
         key = max((k for k in self._keys if k <= target), default=self._keys[0])
@@ -384,7 +397,7 @@ class VideoFrames:
                     return
                 reached = max(reached, index + 1)
                 if needed(index):
-                    yield index, _resized(frame, self.width)
+                    yield index, _resized(frame, self.width, interpolation=self.interpolation)
         except av.error.FFmpegError as exc:
             raise damaged(reached, exc) from exc
 
@@ -394,7 +407,7 @@ class VideoFrames:
         forward costs one frame and a jump the frames since its keyframe; only the asked frame is
         converted out of YUV. Not thread-safe: one caller at a time."""
         frame = self._frame(index)
-        return None if frame is None else _resized(frame, self.width, fmt)
+        return None if frame is None else _resized(frame, self.width, fmt, self.interpolation)
 
     def read_planes(self, index: int) -> YuvPlanes | None:
         """Frame `index` at source size as its YUV planes (see read), or None past the end."""
@@ -446,11 +459,20 @@ class VideoFrames:
             if rgb is not None:
                 yield index, rgb
 
-    def backward(self, start: int, stop: int, stride: int = 1, window: int = 32) -> Iterator[tuple[int, np.ndarray]]:
-        """start, start-stride, ... > stop (stop exclusive, may be -1), decoded window by window."""
-        hi = start
+    def backward(self, start: int, stop: int, stride: int = 1, window: int = 64) -> Iterator[tuple[int, np.ndarray]]:
+        """start, start-stride, ... > stop (stop exclusive, may be -1), decoded window by window.
+
+        A window never reaches back past the keyframe its last frame is decoded from: the seek lands
+        there anyway, so each group of frames between keyframes is decoded once, where windows of a
+        fixed length decoded the frames between a keyframe and the window's start once per window.
+        `window` (frames yielded) bounds the memory when keyframes are far apart."""
+        hi = min(start, self.frame_count - 1)
+        hi = start - (-(-(start - hi) // stride)) * stride  # on the stride grid of `start`
+        stop = max(stop, -1)  # no frame before the first
         while hi > stop:
             lo = max(stop + 1, hi - stride * (window - 1))
+            if self.seekable:
+                lo = max(lo, int(self._key_of[hi]))
             lo = hi - ((hi - lo) // stride) * stride  # stay on the stride grid of `start`
             chunk = list(self.frames(lo, hi + 1, stride))
             yield from reversed(chunk)

@@ -80,3 +80,27 @@ def test_layer_1s_strided_decode_skips_the_unused_b_frames_and_gives_the_same_fr
     assert [f.index for f in got] == sorted(every)
     assert all(np.array_equal(f.rgb, every[f.index]) for f in got)
     assert len(decoded_pts) < 0.8 * 4 * GOP  # the odd B-frames were not decoded
+
+
+def test_going_back_decodes_each_frame_about_once(clip, decoded_pts):
+    """Windows end at keyframes: one that began between two of them decoded the frames from the
+    keyframe up to its start again, for every window. What is left over is the decoder's reordering
+    delay: the frames after a window's end it needs before handing on that window's last B-frames."""
+    truth = dict(iter_frames(clip))
+    with VideoFrames(clip) as frames:
+        got = list(frames.backward(4 * GOP - 1, -1))
+    assert [i for i, _ in got] == list(range(4 * GOP - 1, -1, -1))
+    assert all(np.array_equal(rgb, truth[i]) for i, rgb in got)
+    assert len(decoded_pts) < 4 * GOP + GOP // 4, len(decoded_pts)  # fixed windows of 32: 104
+
+
+def test_going_back_from_past_the_end_starts_at_the_last_frame_on_the_grid(clip):
+    with VideoFrames(clip) as frames:
+        got = [i for i, _ in frames.backward(4 * GOP + 4, 4 * GOP - 12, stride=3)]
+    assert got == list(range(4 * GOP + 4 - 6, 4 * GOP - 12, -3))
+
+
+def test_going_back_past_the_first_frame_ends_there(clip):
+    with VideoFrames(clip) as frames:
+        got = [i for i, _ in frames.backward(7, -50, stride=2)]
+    assert got == [7, 5, 3, 1]
