@@ -24,7 +24,7 @@ from app.engines.base import verifier_of  # noqa: E402
 from app.engines.load import load_engine  # noqa: E402
 from app.pipeline.assemble import FrameBox, identity_input, local3d_inputs  # noqa: E402
 from app.pipeline.identity import IdentityParams, score_tracks  # noqa: E402
-from app.pipeline.local3d import default_intrinsics, reconstruct_track  # noqa: E402
+from app.pipeline.local3d import reconstruct_track  # noqa: E402
 from app.pipeline.tracking import track_prompt  # noqa: E402
 from app.pipeline.tracking.correct import Keyframe, repropagate  # noqa: E402
 from app.pipeline.tracking.prompts import Prompt  # noqa: E402
@@ -69,9 +69,9 @@ def main() -> None:
 
     depth = load_engine("depth", settings)
     t0 = time.perf_counter()
-    frames, masks, rep, indices = local3d_inputs(args.video, _boxes(fixed), fixed.representative,
-                                                 settings.local3d_max_frames)
-    reconstruct_track(frames, masks, default_intrinsics(w, h), depth, rep, indices)
+    got = local3d_inputs(args.video, _boxes(fixed), fixed.representative, settings.local3d_max_frames,
+                         depth.work_width)
+    reconstruct_track(got.frames, got.masks, got.intrinsics, depth, got.rep, got.indices)
     t_l3 = time.perf_counter() - t0
 
     embedder = load_engine("embedder", settings)
@@ -85,7 +85,7 @@ def main() -> None:
     total = t_l2 + t_l3 + t_l4
     print(f"re-propagation (Layer 2)   {t_l2:7.2f} s  ({hi - lo + 1} frames in the stretches' span)")
     print(f"  decode only, same span    {t_decode:7.2f} s  ({decoded} frames at width {tracker.work_width})")
-    print(f"Layer 3, this track        {t_l3:7.2f} s  ({len(frames)} frames)")
+    print(f"Layer 3, this track        {t_l3:7.2f} s  ({len(got.frames)} frames)")
     print(f"Layer 4, the procedure     {t_l4:7.2f} s  ({len(inputs)} tracks, {len(pairs)} pairs)")
     print(f"total                      {total:7.2f} s  (target <= 10 s)")
 

@@ -30,6 +30,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--frames", type=int, default=32, help="evaluated frames per video (paper: 32)")
     parser.add_argument("--save-baselines", action="store_true",
                         help="also write the baselines' depth maps as .npy")
+    parser.add_argument("--as-layer3", choices=("source", "working"), default=None,
+                        help="give the engines the frames as Layer 3 does from a video (4:2:0, scaled by the "
+                        "decoder): at source size, or at the engine's working width (scored at the folder's size)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -37,7 +40,7 @@ def run(args: argparse.Namespace) -> int:
 
     engine = depth_engine(args.engine)
     rep = evaluate_folders(args.folders, args.out, engine, args.frames, args.save_baselines,
-                           log=lambda m: print(m, file=sys.stderr))
+                           log=lambda m: print(m, file=sys.stderr), as_layer3=args.as_layer3)
     for method, body in rep["methods"].items():
         o = body["overall"]
         print(f"{method:18s} AbsRel {o['absrel']:.4f}  RMSE {o['rmse_mm']:.2f} mm  delta<1.25 {o['delta125']:.4f}")

@@ -50,6 +50,10 @@ class DepthEngine(Engine):
     # Frames are downscaled to this width to find the border (the mask is scaled back): the view's
     # outline does not need full resolution, and 48 frames at 1240 px would cost seconds.
     fov_detect_width = 640
+    # The widest frames the engine uses: Layer 3 decodes a track's frames at this width (with the
+    # intrinsics scaled to match) instead of at source size only for the engine to shrink them.
+    # None: frames at source size.
+    work_width: int | None = None
 
     def __init_subclass__(cls, **kwargs: Any) -> None:
         super().__init_subclass__(**kwargs)

@@ -24,7 +24,11 @@ def depth_engine(name: str | None) -> Any:
 
 
 def evaluate_folders(folders: list[Path], out: Path, engine: Any, frames_per_video: int = 32,
-                     save_baselines: bool = False, log=print) -> dict[str, Any]:
+                     save_baselines: bool = False, log=print, as_layer3: str | None = None) -> dict[str, Any]:
+    """as_layer3: the engines get the frames as Layer 3 hands them over from a video (through the
+    decoder's 4:2:0 and scaling): "source" at source size, "working" at the engine's working width
+    with the camera scaled to match; None: the folder's frames as they are. Scoring is always at the
+    folder's size."""
     from app.engines.depth.classical import PhotometricOnlyDepth
     from app.evaluation.depth import (
         DepthProtocol,
@@ -37,7 +41,12 @@ def evaluate_folders(folders: list[Path], out: Path, engine: Any, frames_per_vid
     )
     from app.evaluation.depth_c3vd import export_synth, is_synth_dir, read_c3vd_folder
     from app.pipeline.fov import DEPTH_FOV_PARAMS, border_mask, fov_params_json
-    from app.pipeline.local3d.intrinsics import default_intrinsics
+    from app.pipeline.local3d.intrinsics import default_intrinsics, scale_intrinsics
+    from app.pipeline.assemble import LAYER3_INTERPOLATION
+    from app.pipeline.video import as_decoded
+
+    if as_layer3 not in (None, "source", "working"):
+        raise ValueError(f"as_layer3 must be 'source', 'working' or None, got {as_layer3!r}")
 
     protocol = DepthProtocol(frames_per_video=frames_per_video)
     out.mkdir(parents=True, exist_ok=True)
@@ -69,9 +78,15 @@ def evaluate_folders(folders: list[Path], out: Path, engine: Any, frames_per_vid
                              "intrinsics": K.tolist(), "intrinsics_source":
                              "intrinsics.json" if video.intrinsics is not None else "default_intrinsics",
                              "fov": fov_summary(fov)}
+        given, given_K = frames, K
+        if as_layer3 is not None:
+            given = [as_decoded(f, engine.work_width if as_layer3 == "working" else None, LAYER3_INTERPOLATION)
+                     for f in frames]
+            given_K = scale_intrinsics(K, given[0].shape[1] / W)
+            videos_meta[name]["engine_frame_size"] = [given[0].shape[1], given[0].shape[0]]
         for mname, eng in methods.items():
             t0 = time.perf_counter()
-            res = eng.reconstruct(frames, None, K, ref=ref, fov=fov)
+            res = eng.reconstruct(given, None, given_K, ref=ref, fov=fov)
             timings[mname] += time.perf_counter() - t0
             save_dir = out / name / ("depth" if mname == engine_name else f"depth_{mname}")
             if mname == engine_name or save_baselines:
@@ -94,7 +109,7 @@ def evaluate_folders(folders: list[Path], out: Path, engine: Any, frames_per_vid
             f", FOV mask applied ({100 * videos_meta[name]['fov']['masked_fraction']:.1f} % of pixels masked)"
             if fov is not None else ""))
     rep = report(per_method, protocol)
-    rep.update(engine=engine.info(), engine_params=_plain(getattr(engine, "params", None)),
+    rep.update(engine=engine.info(), engine_params=_plain(getattr(engine, "params", None)), as_layer3=as_layer3,
                videos=videos_meta, seconds=timings, depth_files="<video>/depth/<frame id>_pred.npy",
                fov={"rule": "when a video's frames show a black scope border, only pixels inside the field of "
                             "view are scored, and predictions are NaN outside it (videos.<video>.fov)",

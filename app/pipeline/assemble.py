@@ -13,7 +13,8 @@ import cv2
 import numpy as np
 
 from app.pipeline.identity import TrackInput, TrackView, make_view, nodes_for_frames, spread_view_frames
-from app.pipeline.local3d import LocalCloud, subsample_interval
+from app.pipeline.local3d import LocalCloud, default_intrinsics, subsample_interval
+from app.pipeline.local3d.intrinsics import scale_intrinsics
 from app.pipeline.local3d.reconstruct import write_outputs
 from app.pipeline.tracking.masks import rle_decode
 from app.pipeline.video import VideoFrames
@@ -42,21 +43,42 @@ def _decode(video: VideoFrames, wanted: Sequence[int]) -> dict[int, np.ndarray]:
     return dict(video.pick(wanted))
 
 
-def local3d_inputs(video_path: Path, frames: Sequence[FrameBox], representative: int | None, cap: int
-                   ) -> tuple[list[np.ndarray], list[np.ndarray | None], int, list[int]]:
-    """The track's visible frames subsampled to `cap` (always keeping the representative), at source
-    size, with their masks; returns (frames, masks, position of the representative, video frames)."""
+# Layer 3's frames are shrunk by area averaging, as the engines shrank source-size frames themselves
+# (OpenCV's INTER_AREA), not by the scaler's bilinear default the other stages see: on app.synth at
+# 640x576 the bilinear frames gave AbsRel 0.1829 / delta 0.720 against 0.1809 / 0.728 at source size.
+LAYER3_INTERPOLATION = "AREA"
+
+
+@dataclass(frozen=True)
+class Local3dInputs:
+    """What Layer 3 reconstructs of one track: its chosen frames (RGB, at the engine's working width or
+    the source size, whichever is smaller) with their masks at that size, the camera at that size, the
+    representative's position among them and their video frame indices."""
+
+    frames: list[np.ndarray]
+    masks: list[np.ndarray | None]
+    intrinsics: np.ndarray
+    rep: int
+    indices: list[int]
+
+
+def local3d_inputs(video_path: Path, frames: Sequence[FrameBox], representative: int | None, cap: int,
+                   width: int | None = None) -> Local3dInputs:
+    """The track's visible frames subsampled to `cap` (always keeping the representative), decoded at
+    `width` (None: source size), with their masks, and default intrinsics scaled to that width."""
     tracked = [f for f in frames if not f.outside]
     if not tracked:
         raise ValueError("the track has no visible frame to reconstruct")
     rep = next((i for i, f in enumerate(tracked) if f.frame == representative), len(tracked) // 2)
     picks = subsample_interval(0, len(tracked) - 1, cap, keep=(rep,))
     chosen = [tracked[i] for i in picks]
-    with VideoFrames(video_path) as video:
+    with VideoFrames(video_path, width, LAYER3_INTERPOLATION) as video:
         decoded = _decode(video, [f.frame for f in chosen])
-        size = video.source_size
-    return ([decoded[f.frame] for f in chosen], [_mask(f, size) for f in chosen], picks.index(rep),
-            [f.frame for f in chosen])
+        source = video.source_size
+    rgb = [decoded[f.frame] for f in chosen]
+    size = (rgb[0].shape[1], rgb[0].shape[0])
+    intrinsics = scale_intrinsics(default_intrinsics(*source), size[0] / source[0])
+    return Local3dInputs(rgb, [_mask(f, size) for f in chosen], intrinsics, picks.index(rep), [f.frame for f in chosen])
 
 
 def view_frames(frames: Sequence[FrameBox], representative: int | None, n: int = 8) -> list[tuple[FrameBox, str]]:

@@ -9,7 +9,7 @@ from pydantic import Field
 
 from app.engines.load import load_engine
 from app.pipeline.assemble import local3d_inputs
-from app.pipeline.local3d import default_intrinsics, reconstruct_track
+from app.pipeline.local3d import reconstruct_track
 from app.stages.base import MAX_IDS, Part, RowId, Stage, StageContext, StageParams
 
 
@@ -41,10 +41,10 @@ def run_track(ctx: StageContext) -> None:
     engine = load_engine("depth", ctx.settings)
     ctx.set_engine(engine.name, str(engine.version))
     ctx.progress(0.0, f"track {track_id}: decoding its interval")
-    frames, masks, rep, indices = local3d_inputs(ctx.store.video_path(), track.frames, track.representative,
-                                                 ctx.settings.local3d_max_frames)
-    ctx.progress(0.3, f"track {track_id}: reconstructing {len(frames)} frames")
-    cloud = reconstruct_track(frames, masks, default_intrinsics(*track.source_size), engine, rep, indices)
+    got = local3d_inputs(ctx.store.video_path(), track.frames, track.representative, ctx.settings.local3d_max_frames,
+                         engine.work_width)
+    ctx.progress(0.3, f"track {track_id}: reconstructing {len(got.frames)} frames")
+    cloud = reconstruct_track(got.frames, got.masks, got.intrinsics, engine, got.rep, got.indices)
     ctx.check_cancel()
     ctx.store.save_cloud(track_id, cloud, {"name": engine.name, "version": str(engine.version)},
                          ctx.parent_id or ctx.job_id)

@@ -126,3 +126,15 @@ def test_borderless_frames_are_scored_as_before(tmp_path):
     rows = {r["frame"]: r["absrel"] for r in rep["methods"]["classical"]["frames"]["plain"]}
     assert rows == pytest.approx(whole, rel=1e-6)
     assert all(np.isfinite(np.load(p)).all() for p in (out / "plain" / "depth").glob("*_pred.npy"))
+
+
+def test_the_frames_layer_3_decodes_at_working_width_are_scored_at_the_folders_size(tmp_path):
+    frames, depths, K, _, _ = render_tube(n_frames=10, size=(480, 384), step=1.5)
+    folder = write_c3vd_folder(tmp_path / "tube", frames, depths, K)
+    out = tmp_path / "out"
+    assert main(["evaluate-depth", str(folder), "--out", str(out), "--frames", "8", "--as-layer3", "working"]) == 0
+    rep = json.loads((out / "metrics.json").read_text())
+    assert rep["as_layer3"] == "working" and rep["videos"]["tube"]["engine_frame_size"] == [320, 256]
+    assert np.load(sorted((out / "tube" / "depth").glob("*_pred.npy"))[0]).shape == (384, 480)
+    m = {k: v["overall"] for k, v in rep["methods"].items()}
+    assert m["classical"]["absrel"] < m["constant"]["absrel"]

@@ -139,6 +139,7 @@ class ClassicalDepth(DepthEngine):
 
     def __init__(self, params: ClassicalDepthParams | None = None, **_: Any) -> None:
         self.params = params or ClassicalDepthParams()
+        self.work_width = self.params.work_width
 
     def info(self) -> dict[str, str]:
         return {"name": self.name, "version": self.version}

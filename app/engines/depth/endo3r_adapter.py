@@ -39,6 +39,7 @@ class Endo3RDepth(DepthEngine):
         self.dust3r_checkpoint = Path(dust3r_checkpoint) if dust3r_checkpoint else None
         self.device = device
         self.resolution = int(resolution)
+        self.work_width = self.resolution
         self._model = None
 
     @classmethod
