@@ -40,9 +40,9 @@ def evaluate_folders(folders: list[Path], out: Path, engine: Any, frames_per_vid
         report,
     )
     from app.evaluation.depth_c3vd import export_synth, is_synth_dir, read_c3vd_folder
+    from app.pipeline.assemble import LAYER3_INTERPOLATION
     from app.pipeline.fov import DEPTH_FOV_PARAMS, border_mask, fov_params_json
     from app.pipeline.local3d.intrinsics import default_intrinsics, scale_intrinsics
-    from app.pipeline.assemble import LAYER3_INTERPOLATION
     from app.pipeline.video import as_decoded
 
     if as_layer3 not in (None, "source", "working"):

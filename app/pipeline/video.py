@@ -141,8 +141,6 @@ def _resized(frame: av.VideoFrame, width: int | None, fmt: str = "rgb24", interp
     if width is None or width >= frame.width:
         return frame.to_ndarray(format=fmt)
     height = max(2, round(frame.height * width / frame.width))
-    if interpolation is None:
-        return frame.to_ndarray(format=fmt, width=width, height=height)
     return frame.to_ndarray(format=fmt, width=width, height=height, interpolation=interpolation)
 
 
@@ -463,8 +461,9 @@ class VideoFrames:
         """start, start-stride, ... > stop (stop exclusive, may be -1), decoded window by window.
 
         A window never reaches back past the keyframe its last frame is decoded from: the seek lands
-        there anyway, so each group of frames between keyframes is decoded once, where windows of a
-        fixed length decoded the frames between a keyframe and the window's start once per window.
+        there anyway, so each group of frames between keyframes is decoded about once (the decoder
+        still reads a few frames past a window's end to hand on its last B-frames), where windows of
+        a fixed length decoded the frames between a keyframe and the window's start once per window.
         `window` (frames yielded) bounds the memory when keyframes are far apart."""
         hi = min(start, self.frame_count - 1)
         hi = start - (-(-(start - hi) // stride)) * stride  # on the stride grid of `start`
