@@ -132,6 +132,24 @@ def log_in(page, server: Server) -> None:
     page.wait_for_url(f"{server.url}/")
 
 
+def upload_and_track(page, server: Server, video: Path, prompt_frame: int = 6) -> tuple[int, list[dict]]:
+    """`video` (write_blob_video's) uploaded through the page's session, its disc prompted at
+    `prompt_frame`, tracked, and every job left to finish: (procedure id, its jobs)."""
+    from tests.utils.videos import blob_box
+
+    headers = {"X-CSRF-Token": page.get_attribute('meta[name="csrf-token"]', "content")}
+    created = page.request.post(f"{server.url}/api/procedures?filename={video.name}", data=video.read_bytes(),
+                                headers={**headers, "Content-Type": "application/octet-stream"})
+    assert created.status == 201, created.text()
+    pid = created.json()["procedure"]["id"]
+    wait_idle(page, server, pid)
+    prompt = page.request.post(f"{server.url}/api/procedures/{pid}/prompts",
+                               data={"frame": prompt_frame, "box": blob_box(prompt_frame)}, headers=headers)
+    assert prompt.status == 201, prompt.text()
+    assert page.request.post(f"{server.url}/api/procedures/{pid}/tracking", data={}, headers=headers).ok
+    return pid, wait_idle(page, server, pid)
+
+
 def wait_idle(page, server: Server, procedure_id: int, timeout: float = 240.0) -> list[dict]:
     """Until no job of the procedure is queued or running (through the page's own session)."""
     deadline = time.monotonic() + timeout

@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import pytest
 
-from tests.browser.conftest import SCREENSHOTS, log_in, wait_idle
-from tests.utils.videos import blob_box, write_blob_video
+from tests.browser.conftest import SCREENSHOTS, log_in, upload_and_track
+from tests.utils.videos import write_blob_video
 
 pytestmark = pytest.mark.browser
 
@@ -15,18 +15,7 @@ def test_the_lane_marks_the_frames_where_the_lesion_was_lost(page, server, tmp_p
     log_in(page, server)
     # the disc is out of view for three frames: the track bridges them and goes on once it is back
     video = write_blob_video(tmp_path / "gap.mp4", frames=36, hidden=range(14, 17))
-    token = page.get_attribute('meta[name="csrf-token"]', "content")
-    headers = {"X-CSRF-Token": token}
-    created = page.request.post(f"{server.url}/api/procedures?filename=gap.mp4", data=video.read_bytes(),
-                                headers={**headers, "Content-Type": "application/octet-stream"})
-    assert created.status == 201, created.text()
-    pid = created.json()["procedure"]["id"]
-    wait_idle(page, server, pid)
-    prompt = page.request.post(f"{server.url}/api/procedures/{pid}/prompts", data={"frame": 6, "box": blob_box(6)},
-                               headers=headers)
-    assert prompt.status == 201, prompt.text()
-    assert page.request.post(f"{server.url}/api/procedures/{pid}/tracking", data={}, headers=headers).ok
-    jobs = wait_idle(page, server, pid)
+    pid, jobs = upload_and_track(page, server, video)
     assert all(j["status"] == "done" for j in jobs), jobs
 
     page.goto(f"{server.url}/procedures/{pid}")

@@ -6,8 +6,8 @@ from __future__ import annotations
 
 import pytest
 
-from tests.browser.conftest import SCREENSHOTS, log_in, wait_idle
-from tests.utils.videos import blob_box, write_blob_video
+from tests.browser.conftest import SCREENSHOTS, log_in, upload_and_track, wait_idle
+from tests.utils.videos import write_blob_video
 
 pytestmark = pytest.mark.browser
 
@@ -15,17 +15,7 @@ pytestmark = pytest.mark.browser
 def test_accepting_a_proposal_with_its_key_makes_a_track(page, server, tmp_path):
     log_in(page, server)
     video = write_blob_video(tmp_path / "twice.mp4", frames=36, hidden=range(14, 22))
-    token = page.get_attribute('meta[name="csrf-token"]', "content")
-    headers = {"X-CSRF-Token": token}
-    created = page.request.post(f"{server.url}/api/procedures?filename=twice.mp4", data=video.read_bytes(),
-                                headers={**headers, "Content-Type": "application/octet-stream"})
-    assert created.status == 201, created.text()
-    pid = created.json()["procedure"]["id"]
-    wait_idle(page, server, pid)
-    assert page.request.post(f"{server.url}/api/procedures/{pid}/prompts", data={"frame": 6, "box": blob_box(6)},
-                             headers=headers).status == 201
-    assert page.request.post(f"{server.url}/api/procedures/{pid}/tracking", data={}, headers=headers).ok
-    jobs = wait_idle(page, server, pid)
+    pid, jobs = upload_and_track(page, server, video)
     assert any(j["stage"] == "proposals" and j["status"] == "done" for j in jobs), jobs
 
     page.goto(f"{server.url}/procedures/{pid}")

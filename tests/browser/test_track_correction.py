@@ -6,8 +6,8 @@ from __future__ import annotations
 
 import pytest
 
-from tests.browser.conftest import SCREENSHOTS, log_in, wait_idle
-from tests.utils.videos import blob_box, write_blob_video
+from tests.browser.conftest import SCREENSHOTS, log_in, upload_and_track
+from tests.utils.videos import write_blob_video
 
 pytestmark = pytest.mark.browser
 
@@ -17,17 +17,7 @@ FRAME = 20
 def test_dragging_a_track_box_makes_a_keyframe_that_undo_removes(page, server, tmp_path):
     log_in(page, server)
     video = write_blob_video(tmp_path / "correct.mp4", frames=30)
-    token = page.get_attribute('meta[name="csrf-token"]', "content")
-    headers = {"X-CSRF-Token": token}
-    created = page.request.post(f"{server.url}/api/procedures?filename=correct.mp4", data=video.read_bytes(),
-                                headers={**headers, "Content-Type": "application/octet-stream"})
-    assert created.status == 201, created.text()
-    pid = created.json()["procedure"]["id"]
-    wait_idle(page, server, pid)
-    assert page.request.post(f"{server.url}/api/procedures/{pid}/prompts", data={"frame": 6, "box": blob_box(6)},
-                             headers=headers).status == 201
-    assert page.request.post(f"{server.url}/api/procedures/{pid}/tracking", data={}, headers=headers).ok
-    wait_idle(page, server, pid)
+    pid, _ = upload_and_track(page, server, video)
     track = page.request.get(f"{server.url}/api/procedures/{pid}/tracks").json()[0]["id"]
 
     page.goto(f"{server.url}/procedures/{pid}")
